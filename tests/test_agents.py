@@ -1,0 +1,283 @@
+"""DDPG / TD3 pure functions: presets, targets, delays, exploration, learning.
+
+Also defines the tiny stand-in env (a 2-D point that must reach a goal) and a
+contract-following batched wrapper that tests/test_train.py imports.
+"""
+import dataclasses
+
+import numpy as np
+import jax
+import jax.numpy as jnp
+import pytest
+from brax.envs.base import Env, State
+
+from jaxnav import agents
+from jaxnav.agents import ddpg, td3
+from jaxnav.replay import Transition
+
+
+# ---------------------------------------------------------------------------
+# Stand-in env: a point in [-1, 1]^2, velocity control, goal at radius 0.6.
+
+class PointEnv(Env):
+    dt = 0.1
+
+    def __init__(self, nan_after: int = -1):
+        self.nan_after = nan_after  # >= 0: reward turns NaN after that many steps
+
+    @property
+    def observation_size(self):
+        return 4
+
+    @property
+    def action_size(self):
+        return 2
+
+    @property
+    def backend(self):
+        return "jax"
+
+    def reset(self, rng):
+        ang = jax.random.uniform(rng, (), minval=-jnp.pi, maxval=jnp.pi)
+        goal = 0.6 * jnp.array([jnp.cos(ang), jnp.sin(ang)])
+        pos = jnp.zeros(2)
+        z = jnp.zeros(())
+        info = {"pos": pos, "target": goal, "t": jnp.zeros((), jnp.int32)}
+        metrics = {"crash": z, "arrive": z, "distance": jnp.linalg.norm(goal - pos)}
+        return State(None, self._obs(pos, goal), z, z, metrics, info)
+
+    def _obs(self, pos, goal):
+        return jnp.concatenate([pos, goal - pos])
+
+    def step(self, state, action):
+        pos, goal = state.info["pos"], state.info["target"]
+        new = pos + 0.1 * jnp.clip(action, -1, 1)
+        d0, d1 = jnp.linalg.norm(goal - pos), jnp.linalg.norm(goal - new)
+        arrive = (d1 < 0.1).astype(jnp.float32)
+        crash = (jnp.max(jnp.abs(new)) > 1.0).astype(jnp.float32)
+        reward = 10.0 * (d0 - d1) + 10.0 * arrive - 10.0 * crash
+        t = state.info["t"] + 1
+        if self.nan_after >= 0:
+            reward = jnp.where(t > self.nan_after, jnp.nan, reward)
+        done = jnp.maximum(arrive, crash)
+        info = {**state.info, "pos": new, "t": t}
+        metrics = {"crash": crash, "arrive": arrive, "distance": d1}
+        return state.replace(obs=self._obs(new, goal), reward=reward, done=done,
+                             metrics=metrics, info=info)
+
+
+class BatchedAutoReset:
+    """The training-wrapper contract: one key in, N envs, auto-reset, time limit."""
+
+    def __init__(self, env, num_envs, episode_length):
+        self.env, self.n, self.T = env, num_envs, episode_length
+        self.action_size = env.action_size
+        self.observation_size = env.observation_size
+
+    def reset(self, rng):
+        k_env, k_next = jax.random.split(rng)
+        s = jax.vmap(self.env.reset)(jax.random.split(k_env, self.n))
+        z = jnp.zeros((self.n,))
+        info = {**s.info, "steps": jnp.zeros((self.n,), jnp.int32), "rng": jax.random.split(k_next, self.n),
+                "next_obs": s.obs, "terminated": z, "truncated": z}
+        return s.replace(info=info)
+
+    def step(self, state, action):
+        inner_info = {k: v for k, v in state.info.items()
+                      if k not in ("steps", "rng", "next_obs", "terminated", "truncated")}
+        ns = jax.vmap(self.env.step)(state.replace(info=inner_info), action)
+        steps = state.info["steps"] + 1
+        terminated = ns.done
+        truncated = jnp.where((steps >= self.T) & (terminated == 0), 1.0, 0.0)
+        done = jnp.maximum(terminated, truncated)
+        keys = jax.vmap(jax.random.split)(state.info["rng"])
+        fresh = jax.vmap(self.env.reset)(keys[:, 0])
+        pick = lambda a, b: jnp.where(done.reshape(done.shape + (1,) * (a.ndim - 1)) > 0, a, b)
+        info = jax.tree.map(pick, fresh.info, ns.info)
+        info.update(steps=jnp.where(done > 0, 0, steps), rng=keys[:, 1], next_obs=ns.obs,
+                    terminated=terminated, truncated=truncated)
+        return ns.replace(obs=pick(fresh.obs, ns.obs), done=done, info=info)
+
+
+def wrap(env, num_envs, episode_length):
+    return BatchedAutoReset(env, num_envs, episode_length)
+
+
+# ---------------------------------------------------------------------------
+
+MODULES = {"ddpg": ddpg, "td3": td3}
+
+
+def test_hrse_presets_follow_the_study():
+    for m in (ddpg, td3):
+        c = m.make_config("hrse")
+        assert c.actor_hidden == (500, 500, 500) and c.critic_branch == 500 and c.critic_hidden == (500, 500)
+        assert (c.actor_lr, c.critic_lr, c.gamma, c.tau, c.batch_size) == (1e-4, 1e-4, 0.9, 0.01, 512)
+        assert (c.update_every, c.learning_starts, c.buffer_size) == (5, 512, 1_000_000)
+        assert c.noise == "epsilon" and c.eps_start == 0.9 and c.eps_decay == 0.99995
+        k = m.make_config("keras_rl")
+        assert (k.noise, k.ou_theta, k.ou_sigma, k.ou_dt, k.learning_starts) == ("ou", 0.15, 0.3, 0.01, 5000)
+        p = m.make_config("parallel")
+        assert p.noise == "gaussian" and p.sigma_min < p.sigma_max
+    p = td3.make_config("parallel")
+    assert p.policy_delay == 2 and p.target_noise == 0.2 and p.target_noise_clip == 0.5
+
+
+@pytest.mark.parametrize("algo,preset,kw,msg", [
+    ("td3", "nope", {}, "unknown TD3 preset"),
+    ("ddpg", "nope", {}, "unknown DDPG preset"),
+    ("sac", "hrse", {}, "unknown algorithm"),
+    ("ddpg", "hrse", {"actor_lr": -1e-3}, "actor_lr"),
+    ("td3", "parallel", {"batch_size": 10_000, "buffer_size": 5_000}, "exceeds buffer_size"),
+    ("td3", "parallel", {"noise": "pink"}, "unknown noise"),
+    ("td3", "parallel", {"policy_delay": 0}, "policy_delay"),
+])
+def test_bad_configs_raise_value_error(algo, preset, kw, msg):
+    with pytest.raises(ValueError, match=msg):
+        agents.make_config(algo, preset, **kw)
+
+
+def _small(m, **kw):
+    base = dict(actor_hidden=(32, 32), critic_hidden=(32, 32), batch_size=64, buffer_size=1000,
+                learning_starts=64)
+    return m.make_config("parallel", **{**base, **kw})
+
+
+def _batch(key, n=64, obs=4, act=2, terminated=0.0, truncated=0.0):
+    k = jax.random.split(key, 4)
+    return Transition(jax.random.normal(k[0], (n, obs)), jax.random.uniform(k[1], (n, act), minval=-1, maxval=1),
+                      jax.random.normal(k[2], (n,)), jax.random.normal(k[3], (n, obs)),
+                      jnp.full((n,), terminated), jnp.full((n,), truncated))
+
+
+@pytest.mark.parametrize("name", ["ddpg", "td3"])
+def test_targets_bootstrap_through_truncation_not_termination(name):
+    m = MODULES[name]
+    cfg = _small(m, normalize_obs=False, reward_scale=1.0, gamma=0.9)
+    st = m.init(cfg, jax.random.PRNGKey(0), 4, 2, 8)
+    # give the target critic a clearly non-zero output
+    st = st._replace(target_critic=jax.tree.map(lambda x: x + 0.3, st.target_critic))
+    key = jax.random.PRNGKey(1)
+    term = _batch(key, terminated=1.0)
+    trunc = _batch(key, truncated=1.0)
+    y_term = m.td_target(cfg, st, term, key)
+    y_trunc = m.td_target(cfg, st, trunc, key)
+    np.testing.assert_allclose(np.asarray(y_term), np.asarray(term.reward), rtol=1e-6)
+    boot = np.asarray(y_trunc - trunc.reward) / 0.9
+    assert np.min(np.abs(boot)) > 1e-3  # truncated transitions do bootstrap
+
+
+def test_td3_target_is_min_of_the_two_critics():
+    cfg = _small(td3, normalize_obs=False, reward_scale=1.0, target_noise=0.0, gamma=0.5)
+    st = td3.init(cfg, jax.random.PRNGKey(0), 4, 2, 8)
+    b = _batch(jax.random.PRNGKey(2))
+    actor, critic = ddpg.networks(cfg, 4, 2)
+    a2 = actor.apply(st.target_actor, b.next_obs)
+    q = [critic.apply(jax.tree.map(lambda x: x[i], st.target_critic), b.next_obs, a2) for i in (0, 1)]
+    assert not np.allclose(np.asarray(q[0]), np.asarray(q[1]))  # two independent critics
+    want = b.reward + 0.5 * jnp.minimum(q[0], q[1])
+    np.testing.assert_allclose(np.asarray(td3.td_target(cfg, st, b, jax.random.PRNGKey(3))),
+                               np.asarray(want), rtol=1e-5, atol=1e-6)
+
+
+def _changed(a, b):
+    return any(not np.array_equal(np.asarray(x), np.asarray(y)) for x, y in
+               zip(jax.tree.leaves(a), jax.tree.leaves(b)))
+
+
+def test_td3_policy_delay_moves_actor_and_targets_every_second_update():
+    cfg = _small(td3, policy_delay=2)
+    st0 = td3.init(cfg, jax.random.PRNGKey(0), 4, 2, 8)
+    upd = jax.jit(td3.update, static_argnums=0)
+    st1, i1 = upd(cfg, st0, _batch(jax.random.PRNGKey(1)), jax.random.PRNGKey(2))
+    assert _changed(st0.critic, st1.critic)
+    assert not _changed(st0.actor, st1.actor) and not _changed(st0.target_critic, st1.target_critic)
+    assert float(i1["actor_updated"]) == 0.0
+    st2, i2 = upd(cfg, st1, _batch(jax.random.PRNGKey(3)), jax.random.PRNGKey(4))
+    assert _changed(st1.actor, st2.actor) and _changed(st1.target_critic, st2.target_critic)
+    assert _changed(st1.target_actor, st2.target_actor)
+    assert float(i2["actor_updated"]) == 1.0 and int(st2.updates) == 2
+
+
+def test_ddpg_targets_follow_polyak():
+    cfg = _small(ddpg, tau=0.25)
+    st0 = ddpg.init(cfg, jax.random.PRNGKey(0), 4, 2, 8)
+    st1, _ = ddpg.update(cfg, st0, _batch(jax.random.PRNGKey(1)), jax.random.PRNGKey(2))
+    for t0, o1, t1 in zip(jax.tree.leaves(st0.target_actor), jax.tree.leaves(st1.actor),
+                          jax.tree.leaves(st1.target_actor)):
+        np.testing.assert_allclose(np.asarray(t1), np.asarray(0.25 * o1 + 0.75 * t0), rtol=1e-5, atol=1e-7)
+
+
+def test_gaussian_sigma_redrawn_only_at_episode_start_and_within_range():
+    cfg = _small(td3, sigma_min=0.1, sigma_max=0.4)
+    es = ddpg.explore_init(cfg, jax.random.PRNGKey(0), 256, 2)
+    assert float(es.sigma.min()) >= 0.1 and float(es.sigma.max()) <= 0.4
+    assert float(jnp.std(es.sigma)) > 0.05  # genuinely mixed across envs
+    new = jnp.arange(256) % 2 == 0
+    a, es2 = ddpg.explore(cfg, es, jnp.zeros((256, 2)), jax.random.PRNGKey(1), new)
+    changed = np.asarray(es2.sigma != es.sigma)
+    assert changed[0::2].mean() > 0.95 and not changed[1::2].any()
+    assert float(jnp.max(jnp.abs(a))) <= 1.0
+    # noise scale follows each env's sigma: large-sigma envs move further
+    big, _ = ddpg.explore(cfg, es, jnp.zeros((256, 2)), jax.random.PRNGKey(2), jnp.zeros(256, bool))
+    s = np.asarray(es.sigma)
+    mag = np.abs(np.asarray(big)).mean(1)
+    assert mag[s > 0.3].mean() > 1.5 * mag[s < 0.2].mean()
+
+
+def test_ou_noise_is_correlated_and_resets():
+    cfg = ddpg.make_config("keras_rl")
+    es = ddpg.explore_init(cfg, jax.random.PRNGKey(0), 64, 2)
+    xs, no_reset = [], jnp.zeros(64, bool)
+    for i in range(50):
+        _, es = ddpg.explore(cfg, es, jnp.zeros((64, 2)), jax.random.PRNGKey(i), no_reset)
+        xs.append(np.asarray(es.ou))
+    xs = np.stack(xs)
+    lag1 = np.corrcoef(xs[1:].ravel(), xs[:-1].ravel())[0, 1]
+    assert lag1 > 0.9  # theta*dt = 0.0015: a slowly wandering process
+    _, es_r = ddpg.explore(cfg, es, jnp.zeros((64, 2)), jax.random.PRNGKey(99), jnp.ones(64, bool))
+    # after a reset the state is one fresh increment, sigma*sqrt(dt) = 0.03 scale
+    assert float(jnp.std(es_r.ou)) < 0.06 < float(np.std(xs[-1]))
+
+
+def test_epsilon_noise_decays_per_transition_and_pushes_linear_forward():
+    cfg = ddpg.make_config("hrse")
+    es = ddpg.explore_init(cfg, jax.random.PRNGKey(0), 1000, 2)
+    a, es2 = ddpg.explore(cfg, es, jnp.zeros((1000, 2)), jax.random.PRNGKey(1), jnp.zeros(1000, bool))
+    np.testing.assert_allclose(float(es2.eps), 0.9 * 0.99995 ** 1000, rtol=1e-5)
+    a = np.asarray(a)
+    perturbed = np.any(a != 0, axis=1)
+    assert 0.85 < perturbed.mean() < 0.95  # eps = 0.9
+    assert a[:, 1].min() >= 0 and a[:, 1].max() <= 0.8  # u * 0.4 in sigmoid units
+    assert np.abs(a[:, 0]).max() <= 0.2  # (u - 0.5) * 0.4
+
+
+@pytest.mark.parametrize("name", ["ddpg", "td3"])
+def test_actor_critic_solves_a_contextual_bandit(name):
+    """One-step task, reward -(a - target(s))^2: the critic must learn Q and the
+    actor must follow its gradient to the best action."""
+    m = MODULES[name]
+    cfg = _small(m, batch_size=128, actor_lr=1e-3, critic_lr=1e-3, layer_norm=False,
+                 normalize_obs=False, reward_scale=1.0, max_grad_norm=None)
+    st = m.init(cfg, jax.random.PRNGKey(0), 4, 2, 8)
+
+    def best(obs):
+        return jnp.tanh(obs[:, :2])
+
+    @jax.jit
+    def train(st, key):
+        def body(st, k):
+            k1, k2, k3 = jax.random.split(k, 3)
+            obs = jax.random.normal(k1, (128, 4))
+            act = jax.random.uniform(k2, (128, 2), minval=-1, maxval=1)
+            r = -jnp.sum((act - best(obs)) ** 2, axis=1)
+            b = Transition(obs, act, r, obs, jnp.ones(128), jnp.zeros(128))
+            return m.update(cfg, st, b, k3)
+        return jax.lax.scan(body, st, jax.random.split(key, 1500))
+
+    test_obs = jax.random.normal(jax.random.PRNGKey(9), (256, 4))
+    err0 = float(jnp.mean(jnp.sum((m.policy(cfg, st, test_obs) - best(test_obs)) ** 2, 1)))
+    st, info = train(st, jax.random.PRNGKey(1))
+    err = float(jnp.mean(jnp.sum((m.policy(cfg, st, test_obs) - best(test_obs)) ** 2, 1)))
+    assert err < 0.1 * err0 and err < 0.05, (err0, err)
+    assert float(info["critic_loss"][-100:].mean()) < float(info["critic_loss"][:100].mean())
