@@ -70,8 +70,8 @@ def _segment_transitions(seg, idx, spec) -> Transitions:
     # the reward's progress is measured to the target the step was driven toward,
     # even where the next tick shows a newly drawn one
     dist_same, _ = spec.geometry(seg.pose[1:], seg.target[:-1])
-    zero = np.zeros(1, np.float32)
-    last_lin, last_ang = np.concatenate([zero, lin[:-1]]), np.concatenate([zero, ang[:-1]])
+    lin0, ang0, _ = spec.commands(spec.action_from_cmd(seg.cmd_before[:1], seg.cmd_before[1:]))
+    last_lin, last_ang = np.concatenate([lin0, lin[:-1]]), np.concatenate([ang0, ang[:-1]])
     obs = spec.observation(ranges[:-1], dist[:-1], angle[:-1], last_lin, last_ang)
     next_obs = spec.observation(ranges[1:], dist[1:], angle[1:], lin, ang)
     reward, crash, arrive = spec.reward(ranges[1:], dist[:-1], dist_same, ang, sig)

@@ -54,6 +54,7 @@ class Segment:
     pose: np.ndarray        # (T+1, 3) x, y, yaw
     target: np.ndarray      # (T+1, 2)
     cmd: np.ndarray         # (T, 2) linear m/s, angular rad/s
+    cmd_before: np.ndarray  # (2,) the command in effect before tick 0 (0 at a reset)
     ended: bool             # True if the recording closed the episode itself
     terminated: bool        # ... and said it terminated (crash/arrival)
 
@@ -180,7 +181,8 @@ def segments(rec: Recording, dt: float, target=None) -> tuple[list[Segment], Sca
             return None
         si, oi = _latest(scan_t, ticks), _latest(odom_t, ticks)
         # the command in effect for most of step k: the latest one issued by its middle
-        ci = _latest(cmd_t, ticks[:-1] + dt_ns // 2)
+        # (index -1 = the step before tick 0, whose command the first observation holds)
+        ci = _latest(cmd_t, np.concatenate([ticks[:1] - dt_ns, ticks[:-1]]) + dt_ns // 2)
         cmd = np.where((ci >= 0)[:, None] & (cmd_t[np.maximum(ci, 0)] >= lo)[:, None],
                        cmd_v[np.maximum(ci, 0)], 0.0)
         if len(goals):
@@ -191,7 +193,7 @@ def segments(rec: Recording, dt: float, target=None) -> tuple[list[Segment], Sca
             tgt = goal_p[gi]
         else:
             tgt = np.broadcast_to(fixed, (len(ticks), 2)).copy()
-        return Segment(path, ticks, scan_r[si], odom_p[oi], tgt, cmd, ended, terminated)
+        return Segment(path, ticks, scan_r[si], odom_p[oi], tgt, cmd[1:], cmd[0], ended, terminated)
 
     out: list[Segment] = []
     episodes = rec.messages.get(EPISODE_TOPIC, [])
@@ -222,9 +224,16 @@ def segments(rec: Recording, dt: float, target=None) -> tuple[list[Segment], Sca
         grid = np.arange(t_start, scan_t[-1] + 1, dt_ns, dtype=np.int64)
         stale = int(MAX_STALE_S * 1e9)
         si, oi = _latest(scan_t, grid), _latest(odom_t, grid)
-        fresh = (si >= 0) & (oi >= 0)
-        fresh &= (grid - scan_t[np.maximum(si, 0)] <= stale)
-        fresh &= (grid - odom_t[np.maximum(oi, 0)] <= stale)
+        def inside(times, i):
+            # a tick counts only inside a stream: a recent message before it and,
+            # unless it falls on the last one, another soon after it
+            prev_ok = (i >= 0) & (grid - times[np.maximum(i, 0)] <= stale)
+            on_last = (i >= 0) & (times[np.maximum(i, 0)] == grid)
+            nxt = times[np.minimum(i + 1, len(times) - 1)]
+            next_ok = (i + 1 < len(times)) & (nxt - grid <= stale)
+            return prev_ok & (next_ok | on_last)
+
+        fresh = inside(scan_t, si) & inside(odom_t, oi)
         k = 0
         while k < len(grid):
             if not fresh[k]:

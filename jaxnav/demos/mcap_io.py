@@ -82,14 +82,15 @@ class DemoWriter:
     def __init__(self, path: str | os.PathLike, env_name: str,
                  settings: Mapping[str, Any] | None = None, *,
                  start_ns: int | None = None, flush_interval_s: float = 1.0,
-                 compression: CompressionType = CompressionType.ZSTD):
+                 compression: CompressionType = CompressionType.ZSTD,
+                 chunk_size: int = 1024 * 1024):
         self.path = os.fspath(path)
         parent = os.path.dirname(self.path)
         if parent:
             os.makedirs(parent, exist_ok=True)
         self._file = open(self.path, "wb")
         self._writer = McapWriter(self._file, compression=compression,
-                                  use_statistics=True)
+                                  chunk_size=chunk_size, use_statistics=True)
         self._writer.start(profile="ros2",
                            library=f"jaxnav mcap-ros2-support/{_mcap_ros2_version}")
         self._channels: dict[str, int] = {}
