@@ -202,7 +202,7 @@ def test_td3_policy_delay_moves_actor_and_targets_every_second_update():
 def test_ddpg_targets_follow_polyak():
     cfg = _small(ddpg, tau=0.25)
     st0 = ddpg.init(cfg, jax.random.PRNGKey(0), 4, 2, 8)
-    st1, _ = ddpg.update(cfg, st0, _batch(jax.random.PRNGKey(1)), jax.random.PRNGKey(2))
+    st1, _ = jax.jit(ddpg.update, static_argnums=0)(cfg, st0, _batch(jax.random.PRNGKey(1)), jax.random.PRNGKey(2))
     for t0, o1, t1 in zip(jax.tree.leaves(st0.target_actor), jax.tree.leaves(st1.actor),
                           jax.tree.leaves(st1.target_actor)):
         np.testing.assert_allclose(np.asarray(t1), np.asarray(0.25 * o1 + 0.75 * t0), rtol=1e-5, atol=1e-7)
