@@ -1,0 +1,358 @@
+"""TurtleBot3 navigation with collision avoidance: the DDPG study's task (hrse_corridor.md).
+
+Observation (28 values with the study's 24-beam lidar)::
+
+    [0:B]   lidar ranges / range_max          (B = number of beams, beam 0 to the right)
+    [B]     distance to the target (m)
+    [B+1]   angle to the target in the robot frame, wrap(atan2(target - pos) - yaw), rad
+    [B+2]   linear velocity command just applied (m/s)
+    [B+3]   angular velocity command just applied (rad/s)
+
+Action: 2 values in [-1, 1] (the range brax's trainers assume)::
+
+    a[0] -> angular velocity = a[0] * max_angular_cmd rad/s   (the study's tanh head, 1 rad/s)
+    a[1] -> sigmoid-equivalent s = (a[1] + 1) / 2, linear velocity = s * max_linear_cmd m/s
+            (the study's sigmoid head times 0.26 m/s)
+
+Both commands are then clipped to the robot model's velocity limits.
+
+Semantics (`semantics=`):
+* ``"episodic"`` (default, the one to learn with): a crash or an arrival ends the episode
+  (`terminated`); the time limit (500 steps) comes from the training wrapper and is a
+  truncation, so learners bootstrap through it.
+* ``"trial"`` (the original code): a crash costs -200 and puts the robot back at the
+  start, an arrival gives +100 and draws a new target, and only the 500-step time limit
+  ends the trial. `info['terminated']` still marks those events (the state jumps), so
+  learners do not bootstrap across them.
+"""
+from __future__ import annotations
+
+import dataclasses
+import math
+from typing import Any
+
+import jax
+import jax.numpy as jnp
+import mujoco
+import numpy as np
+from brax.envs.base import Env, State
+from mujoco import mjx
+
+from jaxnav.sim import footprint, lidar, world
+
+SEMANTICS = ("episodic", "trial")
+TARGET_RULES = ("corridor", "maze")
+CRASH_SOURCES = ("lidar", "overlap", "either")
+
+
+@dataclasses.dataclass(frozen=True)
+class NavConfig:
+    world: str = "corridor"               # a study world name or a path to an MJCF file
+    robot: str = "waffle_pi"
+    mode: str = "kinematic"               # "kinematic" (exact planar motion) or "dynamic" (MJX physics)
+    lidar: str | lidar.LidarConfig = "hrse"
+    semantics: str = "episodic"
+    episode_length: int = 500             # steps per episode / trial (applied by the training wrapper)
+    control_dt: float = 0.1               # s of simulated time per step
+    target_rule: str = "corridor"
+    start_pose: tuple[float, float, float] = (0.0, 0.0, math.pi)
+    max_linear_cmd: float = 0.26          # m/s for a sigmoid output of 1
+    max_angular_cmd: float = 1.0          # rad/s for a tanh output of 1
+    wheel_acceleration: float | None = None  # m/s^2 per wheel (the Gazebo drive plugin's 1.0); None = instant
+    crash_range: float = 0.25             # any beam below: crash (-200)
+    near_range: float = 0.5               # any beam below: -80
+    arrive_distance: float = 1.0
+    crash_source: str = "lidar"           # what ends an episode as a crash: "lidar" (the study), "overlap", "either"
+    # reward weights (420 = (5 / 0.1) * 1.2 * 7 in the original code)
+    progress_scale: float = 420.0
+    arrive_reward: float = 100.0
+    crash_reward: float = -200.0
+    near_reward: float = -80.0
+    angular_punish: float = -1.0
+    angular_punish_above: float = 0.8     # rad/s
+    linear_punish: float = -2.0
+    linear_punish_below: float = 0.2      # on the sigmoid output, not m/s
+    substeps: int = 20                    # dynamic mode: physics steps per control step (5 ms)
+
+    def __post_init__(self):
+        def choice(name, value, options):
+            if value not in options:
+                raise ValueError(f"{name}={value!r} is not valid: use one of {list(options)}")
+        choice("mode", self.mode, world.MODES)
+        choice("robot", self.robot, world.ROBOTS)
+        choice("semantics", self.semantics, SEMANTICS)
+        choice("target_rule", self.target_rule, TARGET_RULES)
+        choice("crash_source", self.crash_source, CRASH_SOURCES)
+        if isinstance(self.lidar, str):
+            choice("lidar", self.lidar, lidar.PRESETS)
+        elif not isinstance(self.lidar, lidar.LidarConfig):
+            raise ValueError(f"lidar must be a preset name {list(lidar.PRESETS)} or a LidarConfig")
+        for name in ("episode_length", "substeps"):
+            if int(getattr(self, name)) < 1:
+                raise ValueError(f"{name} must be >= 1, got {getattr(self, name)}")
+        for name in ("control_dt", "max_linear_cmd", "max_angular_cmd", "arrive_distance"):
+            if not getattr(self, name) > 0:
+                raise ValueError(f"{name} must be > 0, got {getattr(self, name)}")
+        if self.wheel_acceleration is not None and not self.wheel_acceleration > 0:
+            raise ValueError(f"wheel_acceleration must be > 0 or None, got {self.wheel_acceleration}")
+        if len(self.start_pose) != 3:
+            raise ValueError(f"start_pose must be (x, y, yaw), got {self.start_pose}")
+
+    @property
+    def lidar_config(self) -> lidar.LidarConfig:
+        return lidar.PRESETS[self.lidar] if isinstance(self.lidar, str) else self.lidar
+
+
+def wrap_angle(a):
+    return (a + jnp.pi) % (2 * jnp.pi) - jnp.pi
+
+
+def action_to_command(action: jax.Array, cfg: NavConfig):
+    """[-1, 1]^2 -> (linear m/s, angular rad/s, sigmoid-equivalent linear output)."""
+    action = jnp.clip(action, -1.0, 1.0)
+    angular = action[..., 0] * cfg.max_angular_cmd
+    sigmoid = 0.5 * (action[..., 1] + 1.0)
+    return sigmoid * cfg.max_linear_cmd, angular, sigmoid
+
+
+def command_to_action(linear, angular, cfg: NavConfig):
+    """Inverse of `action_to_command` (used to turn recorded /cmd_vel into actions)."""
+    a0 = jnp.asarray(angular) / cfg.max_angular_cmd
+    a1 = 2.0 * jnp.asarray(linear) / cfg.max_linear_cmd - 1.0
+    return jnp.clip(jnp.stack([a0, a1], -1), -1.0, 1.0)
+
+
+def target_geometry(x, y, yaw, target):
+    distance = jnp.hypot(target[..., 0] - x, target[..., 1] - y)
+    heading = jnp.arctan2(target[..., 1] - y, target[..., 0] - x)
+    return distance, wrap_angle(heading - yaw)
+
+
+def observation(ranges, distance, angle, linear_cmd, angular_cmd, range_max):
+    """The study's state vector (see the module docstring)."""
+    extra = jnp.stack([distance, angle, linear_cmd, angular_cmd], -1)
+    return jnp.concatenate([ranges / range_max, extra], -1)
+
+
+def reward_terms(ranges, prev_distance, distance, angular_cmd, linear_sigmoid, cfg: NavConfig,
+                 range_max: float):
+    """The original reward, term by term. Returns (dict of terms, crash, arrive)."""
+    min_range = jnp.min(ranges, -1)
+    crash = min_range < cfg.crash_range
+    arrive = distance < cfg.arrive_distance
+    terms = {
+        "progress": cfg.progress_scale * (prev_distance - distance),
+        "laser": jnp.sum(ranges / range_max, -1) - ranges.shape[-1],
+        "collision": jnp.where(crash, cfg.crash_reward, jnp.where(min_range < cfg.near_range, cfg.near_reward, 0.0)),
+        "angular": jnp.where(jnp.abs(angular_cmd) > cfg.angular_punish_above, cfg.angular_punish, 0.0),
+        "linear": jnp.where(linear_sigmoid < cfg.linear_punish_below, cfg.linear_punish, 0.0),
+        "arrive": jnp.where(arrive, cfg.arrive_reward, 0.0),
+    }
+    return terms, crash, arrive
+
+
+def sample_target(rng, rule: str):
+    """Targets drawn as in the study (hrse_corridor.md, 'Episode')."""
+    k_u, k_v, k_i, k_j = jax.random.split(rng, 4)
+    u, v = jax.random.uniform(k_u), jax.random.uniform(k_v)
+    i = jnp.where(jax.random.bernoulli(k_i), 1.0, -1.0)
+    if rule == "corridor":
+        return jnp.stack([(u - 0.5) * 5 + 14 * i, (v - 0.5) * 3])
+    j = jnp.where(jax.random.bernoulli(k_j), 1.0, -1.0)
+    return jnp.stack([(u - 0.5) * 5 + 12 * i, (v - 0.5) * 5 + 12 * j])
+
+
+def _yaw_quat(yaw):
+    return jnp.stack([jnp.cos(yaw / 2), jnp.zeros_like(yaw), jnp.zeros_like(yaw), jnp.sin(yaw / 2)])
+
+
+def _quat_to_mat(q):
+    w, x, y, z = q[0], q[1], q[2], q[3]
+    return jnp.array([
+        [1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)],
+        [2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)],
+        [2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)]])
+
+
+class NavEnv(Env):
+    """One TurtleBot3 in a static world. Pure `reset` / `step`; batch with `jax.vmap` or wrappers."""
+
+    def __init__(self, config: NavConfig):
+        self.config = cfg = config
+        self.lidar_config = cfg.lidar_config
+        self.mj_model: mujoco.MjModel = world.compose_model(cfg.world, cfg.robot, cfg.mode)
+        self.mj_model.opt.timestep = cfg.control_dt / cfg.substeps if cfg.mode == "dynamic" else cfg.control_dt
+        self.robot = world.robot_geometry(self.mj_model)
+        self.geoms = world.static_geoms(self.mj_model)
+        self.lidar = lidar.Lidar(self.lidar_config, self.geoms, scan_height=float(self.robot.scan_offset[2]))
+        rects, circles = footprint.obstacle_shapes(self.geoms, self.robot.height)
+        self._rects, self._circles = jnp.asarray(rects, jnp.float32), jnp.asarray(circles, jnp.float32)
+        self._mjx_model = mjx.put_model(self.mj_model)
+        self._target_mocap = int(self.mj_model.body("target").mocapid[0])
+        if cfg.mode == "dynamic":
+            self._wheel_qvel = np.array([self.mj_model.joint(f"wheel_{s}").dofadr[0] for s in ("left", "right")])
+        # the start pose is fixed, so the scan seen there is too: cast it once, not at every reset
+        self._data0 = self._start_data()
+        x0, y0, yaw0 = cfg.start_pose
+        self._start_raw = np.asarray(jax.jit(self._raw_scan)(self._data0, jnp.float32(x0), jnp.float32(y0),
+                                                             jnp.float32(yaw0)))
+
+    # ------------------------------------------------------------------ brax API
+    @property
+    def observation_size(self) -> int:
+        return self.lidar_config.num_beams + 4
+
+    @property
+    def action_size(self) -> int:
+        return 2
+
+    @property
+    def backend(self) -> str:
+        return "mjx"
+
+    @property
+    def dt(self) -> float:
+        return self.config.control_dt
+
+    def reset(self, rng: jax.Array) -> State:
+        cfg = self.config
+        k_target, k_noise, k_next = jax.random.split(rng, 3)
+        target = sample_target(k_target, cfg.target_rule)
+        data = self._data0.replace(mocap_pos=self._data0.mocap_pos.at[self._target_mocap, :2].set(target))
+        x, y, yaw = (jnp.float32(v) for v in cfg.start_pose)
+        ranges = self.lidar_config.finalize(jnp.asarray(self._start_raw), k_noise)
+        distance, angle = target_geometry(x, y, yaw, target)
+        zero = jnp.zeros(())
+        obs = observation(ranges, distance, angle, zero, zero, self.lidar_config.range_max)
+        info = {
+            "target": target, "prev_distance": distance, "velocity": jnp.zeros(2), "rng": k_next,
+            "steps": jnp.zeros((), jnp.int32), "terminated": zero, "truncated": zero, "ranges": ranges,
+        }
+        metrics = {"crash": zero, "crash_lidar": zero, "crash_overlap": zero, "arrive": zero,
+                   "distance": distance, "min_range": jnp.min(ranges)}
+        return State(pipeline_state=data, obs=obs, reward=zero, done=zero, metrics=metrics, info=info)
+
+    def step(self, state: State, action: jax.Array) -> State:
+        cfg = self.config
+        info = state.info
+        k_noise, k_target, k_next = jax.random.split(info["rng"], 3)
+        linear, angular, sigmoid = action_to_command(action, cfg)
+        linear = jnp.clip(linear, -self.robot.max_linear, self.robot.max_linear)
+        angular = jnp.clip(angular, -self.robot.max_angular, self.robot.max_angular)
+        velocity = self._accelerate(info["velocity"], linear, angular)
+        data = state.pipeline_state
+        if cfg.mode == "kinematic":
+            data = self._move_kinematic(data, velocity)
+        else:
+            data = self._move_dynamic(data, velocity)
+        x, y, yaw = self.base_pose(data)
+        raw = self._raw_scan(data, x, y, yaw)
+        ranges = self.lidar_config.finalize(raw, k_noise)
+        target = info["target"]
+        distance, angle = target_geometry(x, y, yaw, target)
+        terms, crash_lidar, arrive = reward_terms(ranges, info["prev_distance"], distance, angular, sigmoid, cfg,
+                                                  self.lidar_config.range_max)
+        crash_overlap = footprint.overlaps(x, y, yaw, self.robot.footprint_center, self.robot.footprint_half,
+                                           self._rects, self._circles)
+        crash = {"lidar": crash_lidar, "overlap": crash_overlap, "either": crash_lidar | crash_overlap}[cfg.crash_source]
+        if cfg.crash_source != "lidar":  # the collision penalty follows the chosen crash signal
+            terms["collision"] = jnp.where(crash, cfg.crash_reward, jnp.where(
+                jnp.min(ranges) < cfg.near_range, cfg.near_reward, 0.0))
+        reward = sum(terms.values())
+        terminated = (crash | arrive).astype(jnp.float32)
+        obs = observation(ranges, distance, angle, velocity[0], velocity[1], self.lidar_config.range_max)
+        if cfg.semantics == "trial":
+            # the original loop: a crash puts the robot back at the start, an arrival moves the target
+            new_target = jnp.where(arrive, sample_target(k_target, cfg.target_rule), target)
+            start = self._data0
+            data = jax.tree.map(lambda s, d: jnp.where(crash, s, d), start, data)
+            data = data.replace(mocap_pos=data.mocap_pos.at[self._target_mocap, :2].set(new_target))
+            velocity = jnp.where(crash, jnp.zeros(2), velocity)
+            x, y, yaw = self.base_pose(data)
+            start_ranges = self.lidar_config.finalize(jnp.asarray(self._start_raw), k_noise)
+            ranges = jnp.where(crash, start_ranges, ranges)
+            target = new_target
+            distance, angle = target_geometry(x, y, yaw, target)
+            obs = observation(ranges, distance, angle, velocity[0], velocity[1], self.lidar_config.range_max)
+            done = jnp.zeros(())
+        else:
+            done = terminated
+        new_info = dict(info, target=target, prev_distance=distance, velocity=velocity, rng=k_next,
+                        steps=info["steps"] + 1, terminated=terminated, truncated=jnp.zeros(()), ranges=ranges)
+        metrics = dict(state.metrics, crash=crash.astype(jnp.float32), crash_lidar=crash_lidar.astype(jnp.float32),
+                       crash_overlap=crash_overlap.astype(jnp.float32), arrive=arrive.astype(jnp.float32),
+                       distance=distance, min_range=jnp.min(ranges))
+        return state.replace(pipeline_state=data, obs=obs, reward=reward, done=done, metrics=metrics, info=new_info)
+
+    # ------------------------------------------------------------------ helpers
+    def reset_fields(self):
+        """Names of pipeline_state fields that `step` changes (all of them in dynamic mode)."""
+        if self.config.mode == "kinematic":
+            return ("qpos", "qvel", "time", "mocap_pos")
+        return None
+
+    def base_pose(self, data):
+        """(x, y, yaw) of base_footprint."""
+        if self.config.mode == "kinematic":
+            return data.qpos[0], data.qpos[1], data.qpos[2]
+        q = data.qpos[3:7]
+        yaw = jnp.arctan2(2 * (q[0] * q[3] + q[1] * q[2]), 1 - 2 * (q[2] ** 2 + q[3] ** 2))
+        return data.qpos[0], data.qpos[1], yaw
+
+    def _raw_scan(self, data, x, y, yaw):
+        off = self.robot.scan_offset
+        if self.config.mode == "kinematic":
+            c, s = jnp.cos(yaw), jnp.sin(yaw)
+            return self.lidar.cast_planar(x + c * off[0] - s * off[1], y + s * off[0] + c * off[1], yaw)
+        frame = _quat_to_mat(data.qpos[3:7])
+        return self.lidar.cast_3d(data.qpos[:3] + frame @ jnp.asarray(off, jnp.float32), frame)
+
+    def _accelerate(self, velocity, linear, angular):
+        if self.config.wheel_acceleration is None:
+            return jnp.stack([linear, angular])
+        # the drive plugin ramps each wheel's speed at a bounded rate
+        half = 0.5 * self.robot.wheel_separation
+        wheels_now = jnp.stack([velocity[0] - half * velocity[1], velocity[0] + half * velocity[1]])
+        wheels_cmd = jnp.stack([linear - half * angular, linear + half * angular])
+        limit = self.config.wheel_acceleration * self.config.control_dt
+        wheels = wheels_now + jnp.clip(wheels_cmd - wheels_now, -limit, limit)
+        return jnp.stack([0.5 * (wheels[0] + wheels[1]), (wheels[1] - wheels[0]) / (2 * half)])
+
+    def _move_kinematic(self, data, velocity):
+        v, w = velocity[0], velocity[1]
+        dt = self.config.control_dt
+        x, y, yaw = data.qpos[0], data.qpos[1], data.qpos[2]
+        # exact arc for constant (v, w): chord v*dt*sinc(w*dt/2) along the mid-step heading
+        half = 0.5 * w * dt
+        chord = v * dt * jnp.sinc(half / jnp.pi)
+        mid = yaw + half
+        qpos = jnp.stack([x + chord * jnp.cos(mid), y + chord * jnp.sin(mid), wrap_angle(yaw + w * dt)])
+        qvel = jnp.stack([v * jnp.cos(yaw + 2 * half), v * jnp.sin(yaw + 2 * half), w])
+        return data.replace(qpos=qpos, qvel=qvel, time=data.time + dt)
+
+    def _move_dynamic(self, data, velocity):
+        half = 0.5 * self.robot.wheel_separation
+        r = self.robot.wheel_radius
+        ctrl = jnp.stack([velocity[0] - half * velocity[1], velocity[0] + half * velocity[1]]) / r
+        data = data.replace(ctrl=ctrl)
+        return jax.lax.fori_loop(0, self.config.substeps, lambda _, d: mjx.step(self._mjx_model, d), data)
+
+    def _start_data(self):
+        x, y, yaw = self.config.start_pose
+        d = mujoco.MjData(self.mj_model)
+        if self.config.mode == "kinematic":
+            d.qpos[:3] = [x, y, yaw]
+        else:
+            d.qpos[:3] = [x, y, 0.0]
+            d.qpos[3:7] = [math.cos(yaw / 2), 0, 0, math.sin(yaw / 2)]
+        mujoco.mj_forward(self.mj_model, d)
+        data = mjx.put_data(self.mj_model, d)
+        return jax.tree.map(lambda a: a.astype(jnp.float32) if a.dtype == jnp.float64 else a, data)
+
+    def world_outline(self, ax=None):
+        """Draw the obstacles top-down on a matplotlib axis (a new figure when ax is None)."""
+        import matplotlib.pyplot as plt
+        if ax is None:
+            _, ax = plt.subplots(figsize=(8, 8))
+        footprint.draw_world(ax, self.geoms)
+        return ax

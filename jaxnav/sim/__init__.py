@@ -1,0 +1,1 @@
+"""Simulation and sensors: robot + world composition, the batched lidar, footprint checks."""
