@@ -68,12 +68,17 @@ class EpisodeRecorder:
         self._observe(state)
         self.open = True
 
-    def step(self, action, next_state) -> None:
-        """The action taken from the last recorded state, and the state it led to."""
+    def step(self, action, next_state, command=None) -> None:
+        """The action taken from the last recorded state, and the state it led to.
+
+        ``command`` (linear m/s, angular rad/s): the /cmd_vel that produced
+        ``action``, when the caller has it exactly (teleop); else it is derived.
+        """
         from jaxnav.envs import nav
 
-        lin, ang, _ = nav.action_to_command(np.asarray(action, np.float32), self.env.config)
-        self.writer.command(self.t, float(lin), float(ang))
+        if command is None:
+            command = nav.action_to_command(np.asarray(action, np.float32), self.env.config)[:2]
+        self.writer.command(self.t, float(command[0]), float(command[1]))
         self.t += float(self.env.config.control_dt)
         self.writer.reward(self.t, float(next_state.reward))
         self._observe(next_state)

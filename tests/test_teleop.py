@@ -1,0 +1,158 @@
+"""jaxnav.teleop: the key semantics, the text view, and the program through a pty."""
+
+import math
+import os
+import pty
+import select
+import struct
+import subprocess
+import sys
+import time
+
+import numpy as np
+import pytest
+
+from jaxnav.teleop import MODEL_LIMITS, Limits, key_update, render
+
+LIM = Limits(0.0, 0.26, 1.0)
+
+
+def run_keys(keys, state=(0.0, 0.0, 0.0, 0.0), limits=LIM):
+    out = []
+    for k in keys:
+        state = key_update(k, *state, limits)
+        out.append(state)
+    return out
+
+
+def test_w_raises_target_and_command_ramps_half_a_step_per_tick():
+    seq = run_keys(["w", "w", None, None, None])
+    assert [s[0] for s in seq] == [0.01, 0.02, 0.02, 0.02, 0.02]
+    assert [s[2] for s in seq] == [0.005, 0.01, 0.015, 0.02, 0.02]
+
+
+def test_a_d_steer_with_half_step_ramp_and_sign():
+    seq = run_keys(["a", None, "d", "d", None, None, None])
+    assert [s[1] for s in seq] == [0.1, 0.1, 0.0, -0.1, -0.1, -0.1, -0.1]
+    assert [s[3] for s in seq] == [0.05, 0.1, 0.05, 0.0, -0.05, -0.1, -0.1]
+
+
+@pytest.mark.parametrize("stop", ["s", " "])
+def test_stop_zeroes_targets_and_commands_at_once(stop):
+    assert key_update(stop, 0.2, -0.7, 0.15, -0.5, LIM) == (0.0, 0.0, 0.0, 0.0)
+
+
+def test_targets_are_clamped_to_the_limits():
+    s = run_keys(["w"] * 40 + ["a"] * 40)[-1]
+    assert s[0] == 0.26 and s[1] == 1.0
+    s = run_keys(["x"] * 5)[-1]
+    assert s[0] == 0.0  # this env cannot reverse
+    burger = MODEL_LIMITS["burger"]
+    s = run_keys(["x"] * 30 + ["d"] * 40, limits=burger)[-1]
+    assert s[0] == -0.22 and s[1] == -2.84  # clamped onto the limit, as constrain() does
+    assert run_keys(["d"] * 40, limits=MODEL_LIMITS["waffle_pi"])[-1][1] == -1.82
+
+
+def test_other_keys_change_nothing_but_the_ramp_goes_on():
+    assert key_update("z", 0.1, 0.0, 0.0, 0.0, LIM) == (0.1, 0.0, 0.005, 0.0)
+    assert key_update(None, 0.0, 0.0, 0.0, 0.0, LIM) == (0.0, 0.0, 0.0, 0.0)
+
+
+def test_render_places_robot_target_obstacles_and_beams():
+    rects = np.array([[2.0, 0.0, 1.0, 0.0, 0.5, 0.5]])   # a box 2 m ahead (+x)
+    circles = np.array([[-2.0, 2.0, 0.3]])
+    view = render(21, 41, (0.0, 0.0, 0.0), (0.0, -2.0), np.array([1.0]), np.array([0.0]),
+                  rects, circles, scale=0.2)
+    assert len(view) == 21 and all(len(r) == 41 for r in view)
+    assert view[10][20] == ">"                      # robot at the centre facing +x
+    assert view[10 + 5][20] == "X"                  # target 2 m below (0.4 m per row)
+    assert view[10][25] == "*"                      # beam hit 1 m ahead
+    assert view[10][28] == "#" and view[10][26] == " "  # box spans x 1.5..2.5 m
+    assert view[10 - 5][10] == "#"                  # the circle
+    facing_up = render(21, 41, (0.0, 0.0, math.pi / 2), (50.0, 0.0), [], [], rects[:0], circles[:0])
+    assert facing_up[10][20] == "^" and "x" in facing_up[10]  # off-screen target on the border
+
+
+def test_not_a_terminal_is_a_clear_message(tmp_path):
+    r = subprocess.run([sys.executable, "-m", "jaxnav.teleop", "--out", str(tmp_path / "t.mcap")],
+                       stdin=subprocess.DEVNULL, capture_output=True, text=True, timeout=60)
+    assert r.returncode == 2
+    assert "not a TTY" in r.stderr and "Traceback" not in r.stderr
+    assert not (tmp_path / "t.mcap").exists()
+
+
+def _read_until(fd, pattern: bytes, timeout: float) -> bytes:
+    buf, end = b"", time.time() + timeout
+    while pattern not in buf and time.time() < end:
+        r, _, _ = select.select([fd], [], [], 0.2)
+        if r:
+            try:
+                buf += os.read(fd, 65536)
+            except OSError:
+                break
+    return buf
+
+
+def _drain(fd, seconds):
+    end = time.time() + seconds
+    while time.time() < end:
+        r, _, _ = select.select([fd], [], [], 0.05)
+        if r:
+            try:
+                os.read(fd, 65536)
+            except OSError:
+                return
+
+
+@pytest.mark.parametrize("quit_with", [b"q", b"\x03"])
+def test_program_in_a_pty_records_what_was_driven(tmp_path, quit_with):
+    import fcntl
+    import termios
+
+    from jaxnav.demos.mcap_io import CMD_TOPIC, EPISODE_TOPIC, SCAN_TOPIC, read_recording
+
+    out = tmp_path / "drive.mcap"
+    master, slave = pty.openpty()
+    fcntl.ioctl(slave, termios.TIOCSWINSZ, struct.pack("HHHH", 30, 100, 0, 0))
+    env = dict(os.environ, TERM="xterm")
+
+    def controlling_tty():
+        # a session of its own with the pty as its terminal, so ^C raises SIGINT
+        os.setsid()
+        fcntl.ioctl(0, termios.TIOCSCTTY, 0)
+
+    proc = subprocess.Popen([sys.executable, "-m", "jaxnav.teleop", "--env", "corridor",
+                             "--out", str(out)], stdin=slave, stdout=slave, stderr=slave,
+                            env=env, close_fds=True, preexec_fn=controlling_tty)
+    os.close(slave)
+    try:
+        screen = _read_until(master, b"episode 1 step", 90)
+        assert b"episode 1 step" in screen, screen[-2000:]
+        for k in (b"w", b"w", b"w", b"a"):
+            os.write(master, k)
+            _drain(master, 0.15)
+        _drain(master, 1.0)  # let the ramp finish: targets 0.03 m/s, 0.1 rad/s
+        os.write(master, quit_with)
+        tail = _read_until(master, b"recorded to", 30)
+        assert proc.wait(timeout=30) == 0
+        assert b"Traceback" not in tail
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+        os.close(master)
+    rec = read_recording(out)  # finished: no recovery warning
+    assert not rec.recovered
+    all_cmds = [(m.linear.x, m.angular.z) for _, _, m in rec.messages[CMD_TOPIC]]
+    first = next(i for i, c in enumerate(all_cmds) if c != (0.0, 0.0))
+    assert all_cmds[first] == (0.005, 0.0)  # exactly the ramp's first half step
+    cmds = all_cmds[first:]
+    lin = [c[0] for c in cmds]
+    assert len(cmds) >= 12  # ~1.6 s at 10 Hz after the first key
+    assert max(lin) == 0.03
+    assert np.all(np.diff(lin) >= -1e-9) and np.all(np.diff(lin) <= 0.005 + 1e-9)
+    assert cmds[-1] == pytest.approx((0.03, 0.1))
+    t = np.array([t for t, _, _ in rec.messages[CMD_TOPIC]])
+    assert np.allclose(np.diff(t), 1e8)  # one 0.1 s step per tick
+    assert len(rec.messages[SCAN_TOPIC]) == len(all_cmds) + 1
+    ends = [m.data for _, _, m in rec.messages[EPISODE_TOPIC]]
+    assert '"start"' in ends[0] and '"recording stopped"' in ends[-1]
