@@ -434,9 +434,10 @@ def _progress(row, total_steps, window):
 # Evaluation
 
 def robot_xy(env, state):
-    """Planar robot position [.., 2] from a state, or None if the env shows none."""
-    if hasattr(env, "robot_xy"):
-        return env.robot_xy(state)
+    """Planar robot position [M, 2] of a batch of M states, or None if the env shows none."""
+    if hasattr(env, "base_pose") and state.pipeline_state is not None:
+        x, y, _ = jax.vmap(env.base_pose)(state.pipeline_state)
+        return jnp.stack([x, y], -1)
     for k in ("pos", "xy", "robot_xy", "position"):
         if k in state.info:
             return state.info[k][..., :2]
@@ -444,8 +445,6 @@ def robot_xy(env, state):
 
 
 def target_xy(env, state):
-    if hasattr(env, "target_xy"):
-        return env.target_xy(state)
     for k in ("target", "goal", "target_xy"):
         if k in state.info:
             return state.info[k][..., :2]
@@ -515,15 +514,35 @@ def evaluate(env, algo_name: str, acfg, agent_state, key, missions: int = 20,
     return res
 
 
-def world_shapes(env):
-    """World geometry for plotting, when the env offers it."""
+def draw_world(env, ax) -> bool:
+    """Draw the env's obstacles when it offers `world_outline` (either drawing on
+    an axis, `world_outline(ax)`, or returning patches / [K, 2] polygons)."""
+    from matplotlib.patches import Patch
+
+    fn = None
     for obj in (env, getattr(env, "unwrapped", None), getattr(env, "world", None)):
         if obj is not None and hasattr(obj, "world_outline"):
-            try:
-                return list(obj.world_outline())
-            except Exception:  # noqa: BLE001
-                return None
-    return None
+            fn = obj.world_outline
+            break
+    if fn is None:
+        return False
+    n_before = len(ax.patches) + len(ax.lines) + len(ax.collections)
+    try:
+        out = fn(ax)
+    except TypeError:
+        out = fn()
+    drew = len(ax.patches) + len(ax.lines) + len(ax.collections) > n_before
+    if isinstance(out, (list, tuple)):
+        for sh in out:
+            if isinstance(sh, Patch):
+                ax.add_patch(sh)
+                drew = True
+            else:
+                arr = np.asarray(sh, dtype=float)
+                if arr.ndim == 2 and arr.shape[1] == 2:
+                    ax.fill(arr[:, 0], arr[:, 1], color="0.6", alpha=0.8)
+                    drew = True
+    return drew
 
 
 def plot_trajectories(env, result: dict, path: str, title: str = "") -> bool:
@@ -532,21 +551,9 @@ def plot_trajectories(env, result: dict, path: str, title: str = "") -> bool:
     import matplotlib
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
-    from matplotlib.patches import Patch
 
     fig, ax = plt.subplots(figsize=(8, 7))
-    drew_world = False
-    shapes = world_shapes(_ensure_env(env))
-    for sh in shapes or []:
-        if isinstance(sh, Patch):
-            sh.set_facecolor(sh.get_facecolor() if sh.get_fill() else "none")
-            ax.add_patch(sh)
-            drew_world = True
-        else:
-            arr = np.asarray(sh, dtype=float)
-            if arr.ndim == 2 and arr.shape[1] == 2:
-                ax.fill(arr[:, 0], arr[:, 1], color="0.6", alpha=0.8)
-                drew_world = True
+    drew_world = draw_world(_ensure_env(env), ax)
     colors = {"success": "tab:green", "collision": "tab:red", "timeout": "0.5", "running": "0.5"}
     trajs = result.get("_trajectories") or []
     for tr, oc in zip(trajs, result["outcomes"]):

@@ -1,0 +1,179 @@
+"""Train DDPG / TD3 on the study's corridor (or maze), evaluate, plot.
+
+    python -m experiments.corridor                      # default: a few minutes on 2 CPU cores
+    python -m experiments.corridor --algo ddpg --preset hrse --num-envs 64
+    python -m experiments.corridor --full               # the study's own run (see --full)
+    python -m experiments.corridor --resume runs/corridor-td3-parallel-s0
+
+Writes into --out (default runs/<env>-<algo>-<preset>-s<seed>): metrics.csv,
+tb/ (TensorBoard), checkpoint.npz, reward_curve.png, q_curve.png,
+trajectories.png and summary.json.
+
+Evaluation runs the deterministic policy on --eval-missions random missions
+of up to --eval-steps steps (default 1000, not the 500 of a training
+episode: at the robot's 0.26 m/s a 500-step trial covers 13 m, less than
+the 10.5-15.5 m to many corridor targets).
+"""
+from __future__ import annotations
+
+import argparse
+import csv
+import dataclasses
+import json
+import os
+import sys
+import time
+
+# Defaults measured on this project's 2-core CPU (see the README / issue 3 report).
+DEFAULTS = dict(algo="td3", preset="parallel", num_envs=256, steps=1_500_000)
+# --full: the study's run (hrse_corridor.md): plain DDPG, its nets and schedule,
+# one robot, 80k steps (160 trials x 500 steps).
+FULL = dict(algo="ddpg", preset="hrse", num_envs=1, steps=80_000)
+
+
+def parse_args(argv=None):
+    p = argparse.ArgumentParser(prog="python -m experiments.corridor", description=__doc__,
+                                formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("--algo", choices=["ddpg", "td3"], default=None)
+    p.add_argument("--preset", default=None, help="hrse | keras_rl | parallel")
+    p.add_argument("--num-envs", type=int, default=None)
+    p.add_argument("--steps", type=int, default=None, help="env transitions in total")
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--env", choices=["corridor", "maze"], default="corridor")
+    p.add_argument("--out", default=None)
+    p.add_argument("--resume", default=None, metavar="DIR",
+                   help="continue the run in DIR from its checkpoint (its settings are used)")
+    p.add_argument("--full", action="store_true",
+                   help="the study's scale: DDPG, preset hrse, 1 env, 80k steps (explicit flags win)")
+    p.add_argument("--episode-length", type=int, default=500)
+    p.add_argument("--chunk-steps", type=int, default=None,
+                   help="vector env steps per jitted chunk (default: about 50k transitions)")
+    p.add_argument("--checkpoint-every", type=int, default=10, help="chunks between checkpoints")
+    p.add_argument("--eval-missions", type=int, default=20)
+    p.add_argument("--eval-steps", type=int, default=1000)
+    p.add_argument("--no-progress", action="store_true")
+    return p.parse_args(argv)
+
+
+def _plot_curves(rows, out_dir, title):
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    import numpy as np
+
+    steps = np.array([float(r["env_steps"]) for r in rows])
+
+    def col(k):
+        return np.array([float(r[k]) if r[k] not in ("", None) else np.nan for r in rows])
+
+    fig, ax = plt.subplots(1, 2, figsize=(11, 4))
+    ax[0].plot(steps, col("ep_return"), label="episode return")
+    ax[0].set_xlabel("env steps")
+    ax[0].set_ylabel("mean return of episodes ended in chunk")
+    ax[0].set_title(title)
+    ax2 = ax[0].twinx()
+    ax2.plot(steps, col("success_rate"), color="tab:green", alpha=0.7, label="success")
+    ax2.plot(steps, col("crash_rate"), color="tab:red", alpha=0.7, label="crash")
+    ax2.set_ylim(0, 1)
+    ax2.set_ylabel("rate")
+    ax2.legend(loc="lower right", fontsize=8)
+    ax[1].plot(steps, col("step_reward"))
+    ax[1].set_xlabel("env steps")
+    ax[1].set_ylabel("mean reward per step")
+    fig.tight_layout()
+    fig.savefig(os.path.join(out_dir, "reward_curve.png"), dpi=110)
+    plt.close(fig)
+
+    fig, ax = plt.subplots(figsize=(6, 4))
+    ax.plot(steps, col("q_mean"))
+    ax.set_xlabel("env steps")
+    ax.set_ylabel("mean Q of sampled batches")
+    ax.set_title(title)
+    fig.tight_layout()
+    fig.savefig(os.path.join(out_dir, "q_curve.png"), dpi=110)
+    plt.close(fig)
+
+
+def main(argv=None):
+    args = parse_args(argv)
+    import jax
+
+    import jaxnav
+    from jaxnav import agents, train
+
+    base = FULL if args.full else DEFAULTS
+    algo = args.algo or base["algo"]
+    preset = args.preset or base["preset"]
+    num_envs = args.num_envs if args.num_envs is not None else base["num_envs"]
+    steps = args.steps if args.steps is not None else base["steps"]
+    chunk = args.chunk_steps or max(1, 50_000 // max(num_envs, 1))
+    if args.full and args.chunk_steps is None:
+        chunk = 5000
+
+    if args.resume:
+        meta = train.read_meta(os.path.join(args.resume, train.CHECKPOINT))
+        tcfg = train.TrainConfig(**meta["train_config"])
+        env_name = meta.get("env") or args.env
+        acfg = None
+        out = args.out or args.resume
+    else:
+        tcfg = train.TrainConfig(algo=algo, preset=preset, num_envs=num_envs, total_steps=steps,
+                                 episode_length=args.episode_length, chunk_steps=chunk, seed=args.seed,
+                                 checkpoint_every=args.checkpoint_every,
+                                 eval_missions=args.eval_missions)
+        acfg = agents.make_config(algo, preset)  # ValueError on a bad preset, before any compile
+        train.check_configs(tcfg, acfg)
+        env_name = args.env
+        out = args.out or os.path.join("runs", f"{env_name}-{algo}-{preset}-s{args.seed}")
+    if args.eval_missions < 1 or args.eval_steps < 1:
+        raise ValueError("--eval-missions and --eval-steps must be >= 1")
+
+    env = jaxnav.make(env_name)
+    t0 = time.perf_counter()
+    res = train.train(env, tcfg, acfg, out_dir=out, resume=args.resume, progress=not args.no_progress,
+                      env_name=env_name)
+    t_train = time.perf_counter() - t0
+
+    t1 = time.perf_counter()
+    ev = train.evaluate(env, res.tcfg.algo, res.acfg, res.carry.agent,
+                        jax.random.PRNGKey(10_000 + res.tcfg.seed), missions=args.eval_missions,
+                        episode_length=args.eval_steps)
+    t_eval = time.perf_counter() - t1
+    title = f"{env_name} {res.tcfg.algo}/{res.tcfg.preset} x{res.tcfg.num_envs}"
+    world = train.plot_trajectories(env, ev, os.path.join(out, "trajectories.png"),
+                                    title=f"{title}: {ev['success']}/{ev['missions']} success, "
+                                          f"{ev['collision']} collision, {ev['timeout']} timeout")
+    with open(os.path.join(out, "metrics.csv")) as f:
+        rows = list(csv.DictReader(f))
+    _plot_curves(rows, out, title)
+
+    hist = res.history
+    # the compiled chunk's steady-state speed: skip the first chunk (cache warm-up)
+    sps = [r["steps_per_s"] for r in hist[1:]] or [r["steps_per_s"] for r in hist]
+    summary = {
+        "env": env_name, "algo": res.tcfg.algo, "preset": res.tcfg.preset,
+        "num_envs": res.tcfg.num_envs, "seed": res.tcfg.seed, "env_steps": res.env_steps,
+        "updates": int(res.carry.agent.updates),
+        "wall_s": {"train_and_compile": round(t_train, 1), "compile": round(res.compile_s, 1),
+                   "chunks": round(res.train_s, 1), "eval": round(t_eval, 1)},
+        "env_steps_per_s": round(sorted(sps)[len(sps) // 2], 1) if sps else None,
+        "final_chunk": {k: hist[-1][k] for k in ("ep_return", "success_rate", "crash_rate", "q_mean")}
+        if hist else None,
+        "eval": {k: v for k, v in ev.items() if not k.startswith("_")},
+        "eval_steps": args.eval_steps, "world_drawn": world,
+        "train_config": dataclasses.asdict(res.tcfg), "agent_config": dataclasses.asdict(res.acfg),
+    }
+    with open(os.path.join(out, "summary.json"), "w") as f:
+        json.dump(summary, f, indent=1)
+    print(f"{title}: {res.env_steps:,d} env steps in {t_train:.0f} s (compile {res.compile_s:.0f} s), "
+          f"eval {ev['success']}/{ev['missions']} success, {ev['collision']} collision, "
+          f"{ev['timeout']} timeout, mean path {ev['mean_path_length_m']:.1f} m; wrote {out}")
+    return summary
+
+
+if __name__ == "__main__":
+    try:
+        main()
+    except ValueError as e:
+        print(f"error: {e}", file=sys.stderr)
+        sys.exit(2)
