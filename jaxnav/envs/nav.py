@@ -226,7 +226,7 @@ class NavEnv(Env):
         obs = observation(ranges, distance, angle, zero, zero, self.lidar_config.range_max)
         info = {
             "target": target, "prev_distance": distance, "velocity": jnp.zeros(2), "rng": k_next,
-            "steps": jnp.zeros((), jnp.int32), "terminated": zero, "truncated": zero, "ranges": ranges,
+            "terminated": zero, "truncated": zero, "ranges": ranges,
         }
         metrics = {"crash": zero, "crash_lidar": zero, "crash_overlap": zero, "arrive": zero,
                    "distance": distance, "min_range": jnp.min(ranges)}
@@ -234,6 +234,8 @@ class NavEnv(Env):
 
     def step(self, state: State, action: jax.Array) -> State:
         cfg = self.config
+        if jnp.shape(action)[-1:] != (2,):
+            raise ValueError(f"action must have shape (2,) = (angular, linear) in [-1, 1], got {jnp.shape(action)}")
         info = state.info
         k_noise, k_target, k_next = jax.random.split(info["rng"], 3)
         linear, angular, sigmoid = action_to_command(action, cfg)
@@ -278,7 +280,7 @@ class NavEnv(Env):
         else:
             done = terminated
         new_info = dict(info, target=target, prev_distance=distance, velocity=velocity, rng=k_next,
-                        steps=info["steps"] + 1, terminated=terminated, truncated=jnp.zeros(()), ranges=ranges)
+                        terminated=terminated, truncated=jnp.zeros(()), ranges=ranges)
         metrics = dict(state.metrics, crash=crash.astype(jnp.float32), crash_lidar=crash_lidar.astype(jnp.float32),
                        crash_overlap=crash_overlap.astype(jnp.float32), arrive=arrive.astype(jnp.float32),
                        distance=distance, min_range=jnp.min(ranges))

@@ -42,12 +42,15 @@ class TimeLimit(Wrapper):
 
     def reset(self, rng):
         state = self.env.reset(rng)
+        state.info["steps"] = jnp.zeros(jnp.shape(state.done), jnp.int32)
         state.info["truncation"] = state.info["truncated"]
         return state
 
     def step(self, state, action):
+        steps = state.info["steps"] + 1
         state = self.env.step(state, action)
-        out_of_time = state.info["steps"] >= self.episode_length
+        state.info["steps"] = steps
+        out_of_time = steps >= self.episode_length
         truncated = jnp.where(out_of_time, 1.0 - state.info["terminated"], 0.0)
         state.info["truncated"] = truncated
         state.info["truncation"] = truncated   # brax's name for the same flag
@@ -72,9 +75,6 @@ class FreshAutoReset(Wrapper):
         return state
 
     def step(self, state, action):
-        if "steps" in state.info:  # brax's EpisodeWrapper counts on from here
-            state.info["steps"] = jnp.where(state.done > 0, jnp.zeros_like(state.info["steps"]), state.info["steps"])
-        state = state.replace(done=jnp.zeros_like(state.done))
         nstate = self.env.step(state, action)
         split = jax.vmap(jax.random.split) if nstate.info["reset_rng"].ndim > 1 else jax.random.split
         keys = split(nstate.info["reset_rng"])

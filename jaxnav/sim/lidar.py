@@ -83,18 +83,26 @@ def _nearest(t: jax.Array, valid: jax.Array) -> jax.Array:
     return jnp.where(valid & (t >= 0), t, jnp.inf)
 
 
-def _quad_roots(a, b, c):
-    """Roots of a t^2 + 2 b t + c = 0 as mj_ray's ray_quad takes them (no root if det < mjMINVAL)."""
-    det = b * b - a * c
-    ok = det >= MINVAL
-    root = jnp.sqrt(jnp.where(ok, det, 0.0))
-    a_safe = jnp.where(a > MINVAL, a, 1.0)
-    ok = ok & (a > MINVAL)
-    return (-b - root) / a_safe, (-b + root) / a_safe, ok
+def _ray_roots(p, d, radius_sq, axes=3):
+    """Crossings of p + t d with the sphere |x| = r (over the first `axes` coordinates).
+
+    The root is built from the perpendicular offset of the centre from the ray, not from
+    b^2 - a c: in float32 the textbook form loses ~1e-4 m at 10 m, this one does not.
+    Returns (t_near, t_far, ok); ok is False where mj_ray's ray_quad finds no root.
+    """
+    p, d = p[..., :axes], d[..., :axes]
+    a = jnp.sum(d * d, -1)
+    ok = a > MINVAL
+    a_safe = jnp.where(ok, a, 1.0)
+    centre_t = -jnp.sum(d * p, -1) / a_safe
+    perp = p + centre_t[..., None] * d
+    half_sq = (radius_sq - jnp.sum(perp * perp, -1)) / a_safe   # (b^2 - a c) / a^2
+    ok = ok & (half_sq * a_safe * a_safe >= MINVAL)
+    half = jnp.sqrt(jnp.where(ok, half_sq, 0.0))
+    return centre_t - half, centre_t + half, ok
 
 
-def _first_root(a, b, c):
-    t0, t1, ok = _quad_roots(a, b, c)
+def _first_root(t0, t1, ok):
     return jnp.where(ok, jnp.where(t0 >= 0, t0, jnp.where(t1 >= 0, t1, jnp.inf)), jnp.inf)
 
 
@@ -115,10 +123,7 @@ def _box3(p, d, s):
 
 
 def _sphere3(p, d, s):
-    a = jnp.sum(d * d, -1)
-    b = jnp.sum(d * p, -1)
-    c = jnp.sum(p * p, -1) - s[..., 0] ** 2
-    return _first_root(a, b, c)
+    return _first_root(*_ray_roots(p, d, s[..., 0] ** 2))
 
 
 def _ellipsoid3(p, d, s):
@@ -126,10 +131,7 @@ def _ellipsoid3(p, d, s):
 
 
 def _round_side(p, d, r, h):
-    a = d[..., 0] ** 2 + d[..., 1] ** 2
-    b = d[..., 0] * p[..., 0] + d[..., 1] * p[..., 1]
-    c = p[..., 0] ** 2 + p[..., 1] ** 2 - r ** 2
-    t = _first_root(a, b, c)
+    t = _first_root(*_ray_roots(p, d, r ** 2, axes=2))
     return jnp.where(jnp.abs(p[..., 2] + t * d[..., 2]) <= h, t, jnp.inf)
 
 
@@ -148,10 +150,9 @@ def _cylinder3(p, d, s):
 def _capsule3(p, d, s):
     r, h = s[..., 0], s[..., 1]
     best = _round_side(p, d, r, h)
-    a = jnp.sum(d * d, -1)
     for side in (-1.0, 1.0):
         q = p - jnp.stack([jnp.zeros_like(h), jnp.zeros_like(h), side * h], -1)
-        t0, t1, ok = _quad_roots(a, jnp.sum(d * q, -1), jnp.sum(q * q, -1) - r * r)
+        t0, t1, ok = _ray_roots(q, jnp.broadcast_to(d, jnp.broadcast_shapes(d.shape, q.shape)), r * r)
         for t in (t0, t1):
             z = p[..., 2] + t * d[..., 2]
             cap = (z >= h) if side > 0 else (z <= -h)
@@ -266,12 +267,13 @@ class Lidar:
         if self._circles.shape[0]:
             cx, cy, r2 = (self._circles[:, k, None] for k in range(3))
             ox, oy = x - cx, y - cy
+            # unit beams: the centre projects to t = -b; half chord from the perpendicular offset
             b = ox * dx + oy * dy
-            c = (ox * ox + oy * oy - r2)
-            det = b * b - c
-            root = jnp.sqrt(jnp.maximum(det, 0.0))
-            t0, t1 = -b - root, -b + root
-            t = jnp.where(det >= MINVAL, jnp.where(t0 >= 0, t0, jnp.where(t1 >= 0, t1, jnp.inf)), jnp.inf)
+            px, py = ox - b * dx, oy - b * dy
+            half_sq = r2 - (px * px + py * py)
+            half = jnp.sqrt(jnp.maximum(half_sq, 0.0))
+            t0, t1 = -b - half, -b + half
+            t = jnp.where(half_sq >= MINVAL, jnp.where(t0 >= 0, t0, jnp.where(t1 >= 0, t1, jnp.inf)), jnp.inf)
             best = jnp.minimum(best, jnp.min(t, axis=0))
         if self._fallback:
             origin = jnp.stack([x, y, jnp.asarray(self.scan_height, self.dtype)])

@@ -85,10 +85,13 @@ def compose_xml(world: str | os.PathLike, robot: str = "waffle_pi", mode: str = 
     if mode == "kinematic":
         _kinematic_robot(robot_root)
     root = ET.Element("mujoco", model=f"{world_root.get('model', wpath.stem)}_{robot}_{mode}")
-    for tag in ("compiler", "option"):
-        node = robot_root.find(tag)
-        if node is not None:
-            root.append(node)
+    # the robot has no angles in it, so the world's compiler settings (degrees by default) govern
+    attrib = dict(robot_root.find("compiler").attrib)
+    if world_root.find("compiler") is not None:
+        attrib.update(world_root.find("compiler").attrib)
+    ET.SubElement(root, "compiler", attrib=attrib)
+    if robot_root.find("option") is not None:
+        root.append(robot_root.find("option"))
     for tag in ("asset", "default", "custom"):
         _merge_section(root, robot_root, tag)
         _merge_section(root, world_root, tag)

@@ -1,5 +1,6 @@
 <!-- corridor: converted by models/tools/build_models.py from shared/data/hrse/turtlebot3_modified_corridor2.world (poses from its <state> block) -->
 <mujoco model="corridor">
+  <compiler angle="radian"/>
   <asset>
     <material name="obstacle" rgba="0.75 0.72 0.65 1"/>
     <material name="floor" rgba="0.55 0.57 0.6 1"/>
