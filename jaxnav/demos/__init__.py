@@ -16,10 +16,15 @@ from typing import Iterable, NamedTuple
 
 import numpy as np
 
-from .mcap_io import DemoFileError, DemoWriter, Recording, read_recording
+from .mcap_io import (CMD_TOPIC, EPISODE_TOPIC, GOAL_TOPIC, ODOM_TOPIC, SCAN_TOPIC,
+                      DemoFileError, DemoWriter, Recording, read_recording)
 
 __all__ = ["DemoFileError", "DemoWriter", "Recording", "Transitions", "load",
            "read_recording"]
+
+
+# what load() decodes; the rest of a bag (images, tf, ...) is skipped undecoded
+_TOPICS = (SCAN_TOPIC, ODOM_TOPIC, CMD_TOPIC, GOAL_TOPIC, EPISODE_TOPIC)
 
 
 class Transitions(NamedTuple):
@@ -60,25 +65,37 @@ def _expand(paths) -> list[Path]:
     return out
 
 
-def _segment_transitions(seg, idx, spec) -> Transitions:
+def _segment_arrays(seg, idx, range_max: float) -> dict:
+    """The raw per-step arrays of one segment, ready to batch with others."""
     from .convert import clean_ranges
 
-    ranges = clean_ranges(seg.scans[:, idx], spec.range_max)
-    action = spec.action_from_cmd(seg.cmd[:, 0], seg.cmd[:, 1])
+    ranges = clean_ranges(seg.scans[:, idx], range_max)
+    last = np.zeros(seg.steps, bool)
+    last[-1] = True
+    return {
+        "r0": ranges[:-1], "r1": ranges[1:], "pose0": seg.pose[:-1], "pose1": seg.pose[1:],
+        "target0": seg.target[:-1], "target1": seg.target[1:], "cmd": seg.cmd,
+        "cmd_prev": np.concatenate([seg.cmd_before[None], seg.cmd[:-1]]), "last": last,
+    }
+
+
+def _relabel(a: dict, spec) -> Transitions:
+    """Every step at once through the env's functions (one batch: the JAX ops
+    compile once instead of once per segment length)."""
+    action = spec.action_from_cmd(a["cmd"][:, 0], a["cmd"][:, 1])
     lin, ang, sig = spec.commands(action)
-    dist, angle = spec.geometry(seg.pose, seg.target)
-    # the reward's progress is measured to the target the step was driven toward,
-    # even where the next tick shows a newly drawn one
-    dist_same, _ = spec.geometry(seg.pose[1:], seg.target[:-1])
-    lin0, ang0, _ = spec.commands(spec.action_from_cmd(seg.cmd_before[:1], seg.cmd_before[1:]))
-    last_lin, last_ang = np.concatenate([lin0, lin[:-1]]), np.concatenate([ang0, ang[:-1]])
-    obs = spec.observation(ranges[:-1], dist[:-1], angle[:-1], last_lin, last_ang)
-    next_obs = spec.observation(ranges[1:], dist[1:], angle[1:], lin, ang)
-    reward, crash, arrive = spec.reward(ranges[1:], dist[:-1], dist_same, ang, sig)
+    prev_lin, prev_ang, _ = spec.commands(spec.action_from_cmd(a["cmd_prev"][:, 0],
+                                                               a["cmd_prev"][:, 1]))
+    d0, ang0 = spec.geometry(a["pose0"], a["target0"])
+    d1, ang1 = spec.geometry(a["pose1"], a["target1"])
+    # progress is measured to the target the step was driven toward, even where
+    # the next tick shows a newly drawn one
+    d1_same, _ = spec.geometry(a["pose1"], a["target0"])
+    obs = spec.observation(a["r0"], d0, ang0, prev_lin, prev_ang)
+    next_obs = spec.observation(a["r1"], d1, ang1, lin, ang)
+    reward, crash, arrive = spec.reward(a["r1"], d0, d1_same, ang, sig)
     terminated = (crash | arrive).astype(np.float32)
-    truncated = np.zeros_like(terminated)
-    if not terminated[-1]:
-        truncated[-1] = 1.0
+    truncated = (a["last"] & ~(crash | arrive)).astype(np.float32)
     return Transitions(obs, action, reward, next_obs, terminated, truncated)
 
 
@@ -106,10 +123,11 @@ def load(paths, env, target=None) -> Transitions:
             layout = mat.LAYOUT
             part = mat.transitions(path, spec)
         else:
-            rec = read_recording(path)
+            rec = read_recording(path, topics=_TOPICS)
             segs, layout = segments(rec, spec.dt, target)
             idx = beam_indices(layout, spec.angles, spec.range_max, str(path))
-            part = Transitions.concatenate(_segment_transitions(s, idx, spec) for s in segs)
+            arrays = [_segment_arrays(s, idx, spec.range_max) for s in segs]
+            part = _relabel({k: np.concatenate([a[k] for a in arrays]) for k in arrays[0]}, spec)
         if first_layout is None:
             first_layout = (layout, path)
         elif not layout.same_as(first_layout[0]):

@@ -24,12 +24,21 @@ class GapFollower:
     range_max: float = 3.5
     max_linear: float = 0.26      # m/s at action[1] = 1
     max_angular: float = 1.0      # rad/s at action[0] = 1
-    window: int = 2               # beams either side a heading must be clear over
+    half_width: float = 0.25      # m: half the swept corridor a heading must keep free
     want_clear: float = 1.2       # m of free space wanted along a heading
     gap_weight: float = 1.5       # rad of detour worth 1 m of missing clearance
     turn_gain: float = 1.8
     stop_range: float = 0.32      # m: closer than this, turn in place
     slow_over: float = 0.5        # m beyond stop_range over which speed ramps up
+
+    def clearance(self, r, headings) -> np.ndarray:
+        """Free distance along each heading for a robot ``half_width`` wide: the
+        nearest lidar hit inside that swept corridor (range_max if none)."""
+        rel = self.angles[None, :] - np.asarray(headings)[:, None]
+        along = r[None, :] * np.cos(rel)
+        lateral = np.abs(r[None, :] * np.sin(rel))
+        blocking = (along > 0) & (lateral < self.half_width) & (r[None, :] < self.range_max - 1e-3)
+        return np.min(np.where(blocking, along, self.range_max), axis=1)
 
     def __call__(self, obs) -> np.ndarray:
         """Observation (ranges / range_max, distance, bearing, ...) -> env action."""
@@ -37,23 +46,23 @@ class GapFollower:
         n = len(self.angles)
         r = obs[:n] * self.range_max
         bearing = float(obs[n + 1])
-        pad = np.pad(r, self.window, mode="edge")
-        clear = np.min(np.lib.stride_tricks.sliding_window_view(pad, 2 * self.window + 1), axis=1)
         covers = self.angles.min() - 0.2 <= bearing <= self.angles.max() + 0.2
         if not covers:
-            # target behind the scan: turn toward it on the spot where free ahead
+            # target behind the scan: turn toward it, creeping only where free ahead
             heading = float(np.sign(bearing)) * np.pi / 2
         else:
-            cost = np.abs(self.angles - bearing) + self.gap_weight * np.maximum(
+            # candidate headings: every beam, plus the exact bearing (no zig-zag
+            # between beams 7.8 deg apart when the way is clear)
+            cand = np.append(self.angles, np.clip(bearing, self.angles.min(), self.angles.max()))
+            clear = self.clearance(r, cand)
+            cost = np.abs(cand - bearing) + self.gap_weight * np.maximum(
                 0.0, self.want_clear - clear)
-            heading = float(self.angles[int(np.argmin(cost))])
-            # the exact bearing when the beams around it are clear: no 7.8 deg zig-zag
-            near = np.abs(self.angles - bearing) <= (self.window + 0.5) * np.abs(
-                self.angles[1] - self.angles[0])
-            if near.any() and clear[near].min() >= self.want_clear:
-                heading = bearing
-        front = np.abs(self.angles) < 0.5
-        front_min = float(r[front].min()) if front.any() else float(r.min())
+            # never head into a run too short to brake in, if any heading is longer
+            blocked = clear < self.stop_range + self.slow_over * 0.6
+            if not blocked.all():
+                cost = np.where(blocked, np.inf, cost)
+            heading = float(cand[int(np.argmin(cost))])
+        front_min = float(self.clearance(r, [0.0])[0])
         side_min = float(r.min())
         angular = self.turn_gain * heading
         # push away from a close obstacle on one side
