@@ -239,3 +239,13 @@ def test_dynamic_mode_tracks_commanded_velocity():
     x, y, yaw = (float(v) for v in env.base_pose(s.pipeline_state))
     assert abs(float(s.pipeline_state.qpos[2])) < 0.01   # stays on the floor
     np.testing.assert_allclose(s.obs[24], np.hypot(*(np.asarray(s.info["target"]) - [x, y])), rtol=1e-4)
+
+
+def test_per_step_draws_are_standard_normal_and_uniform():
+    keys = jax.random.split(jax.random.PRNGKey(7), 5000)
+    _, noise, uniform = jax.vmap(lambda k: nav._draws(k, 24))(keys)
+    noise, uniform = np.asarray(noise), np.asarray(uniform)
+    assert abs(noise.mean()) < 0.01 and abs(noise.std() - 1) < 0.01
+    assert abs(np.mean(np.abs(noise) > 1.96) - 0.05) < 0.005          # Gaussian tails
+    assert abs(np.corrcoef(noise[:, 0], noise[:, 1])[0, 1]) < 0.05       # beams independent
+    assert uniform.min() > 0 and uniform.max() < 1 and abs(uniform.mean() - 0.5) < 0.01

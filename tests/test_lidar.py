@@ -109,7 +109,7 @@ def test_presets_and_finalize():
     assert lidar.LidarConfig(reverse=True).angles[0] == pytest.approx(1.5707)
     out = lidar.HRSE.finalize(jnp.array([np.inf, 5.0, 0.05, 1.0]))
     np.testing.assert_allclose(out, [3.5, 3.5, 0.12, 1.0])
-    noisy = lidar.HRSE.finalize(jnp.full(10000, 2.0), jax.random.PRNGKey(0))
+    noisy = lidar.HRSE.finalize(jnp.full(10000, 2.0), jax.random.normal(jax.random.PRNGKey(0), (10000,)))
     assert abs(float(jnp.std(noisy)) - 0.01) < 1e-3 and abs(float(jnp.mean(noisy)) - 2.0) < 1e-3
     for bad in (dict(num_beams=0), dict(range_min=4.0), dict(noise_sigma=-1.0)):
         with pytest.raises(ValueError):

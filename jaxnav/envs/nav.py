@@ -151,15 +151,42 @@ def reward_terms(ranges, prev_distance, distance, angular_cmd, linear_sigmoid, c
     return terms, crash, arrive
 
 
-def sample_target(rng, rule: str):
-    """Targets drawn as in the study (hrse_corridor.md, 'Episode')."""
-    k_u, k_v, k_i, k_j = jax.random.split(rng, 4)
-    u, v = jax.random.uniform(k_u), jax.random.uniform(k_v)
-    i = jnp.where(jax.random.bernoulli(k_i), 1.0, -1.0)
+def target_from_uniform(u, rule: str):
+    """Targets drawn as in the study (hrse_corridor.md, 'Episode') from 4 U[0, 1) numbers."""
+    i = jnp.where(u[2] < 0.5, 1.0, -1.0)
     if rule == "corridor":
-        return jnp.stack([(u - 0.5) * 5 + 14 * i, (v - 0.5) * 3])
-    j = jnp.where(jax.random.bernoulli(k_j), 1.0, -1.0)
-    return jnp.stack([(u - 0.5) * 5 + 12 * i, (v - 0.5) * 5 + 12 * j])
+        return jnp.stack([(u[0] - 0.5) * 5 + 14 * i, (u[1] - 0.5) * 3])
+    j = jnp.where(u[3] < 0.5, 1.0, -1.0)
+    return jnp.stack([(u[0] - 0.5) * 5 + 12 * i, (u[1] - 0.5) * 5 + 12 * j])
+
+
+def sample_target(rng, rule: str):
+    return target_from_uniform(jax.random.uniform(rng, (4,)), rule)
+
+
+def _hash32(x):
+    """A 32-bit integer mixer (Wellons' lowbias32): full avalanche, a handful of ops."""
+    x = x ^ (x >> 16)
+    x = x * jnp.uint32(0x7FEB352D)
+    x = x ^ (x >> 15)
+    x = x * jnp.uint32(0x846CA68B)
+    return x ^ (x >> 16)
+
+
+def _draws(rng, num_beams: int):
+    """One key -> (next key, N(0, 1) noise per beam, 4 uniforms for a target).
+
+    The key is split once per step (threefry); the per-beam numbers come from hashing
+    the fresh key's words with the beam index. In a batch of thousands of envs, drawing
+    them through threefry cost about a third of the whole step.
+    """
+    k_draw, k_next = jax.random.split(rng)
+    words = jax.random.key_data(k_draw) if jnp.issubdtype(k_draw.dtype, jax.dtypes.prng_key) else k_draw
+    counter = jnp.arange(num_beams + 4, dtype=jnp.uint32) * jnp.uint32(0x9E3779B9)
+    bits = _hash32(_hash32(words[0].astype(jnp.uint32) ^ counter) ^ words[1].astype(jnp.uint32))
+    # 24 high bits -> a uniform in the open interval (0, 1), so the inverse normal CDF stays finite
+    u = ((bits >> 8).astype(jnp.float32) + 0.5) * np.float32(2.0 ** -24)
+    return k_next, jax.scipy.special.ndtri(u[:num_beams]), u[num_beams:]
 
 
 def _yaw_quat(yaw):
@@ -216,11 +243,11 @@ class NavEnv(Env):
 
     def reset(self, rng: jax.Array) -> State:
         cfg = self.config
-        k_target, k_noise, k_next = jax.random.split(rng, 3)
-        target = sample_target(k_target, cfg.target_rule)
+        k_next, noise, uniform = _draws(rng, self.lidar_config.num_beams)
+        target = target_from_uniform(uniform, cfg.target_rule)
         data = self._data0.replace(mocap_pos=self._data0.mocap_pos.at[self._target_mocap, :2].set(target))
         x, y, yaw = (jnp.float32(v) for v in cfg.start_pose)
-        ranges = self.lidar_config.finalize(jnp.asarray(self._start_raw), k_noise)
+        ranges = self.lidar_config.finalize(jnp.asarray(self._start_raw), noise)
         distance, angle = target_geometry(x, y, yaw, target)
         zero = jnp.zeros(())
         obs = observation(ranges, distance, angle, zero, zero, self.lidar_config.range_max)
@@ -237,7 +264,7 @@ class NavEnv(Env):
         if jnp.shape(action)[-1:] != (2,):
             raise ValueError(f"action must have shape (2,) = (angular, linear) in [-1, 1], got {jnp.shape(action)}")
         info = state.info
-        k_noise, k_target, k_next = jax.random.split(info["rng"], 3)
+        k_next, noise, uniform = _draws(info["rng"], self.lidar_config.num_beams)
         linear, angular, sigmoid = action_to_command(action, cfg)
         linear = jnp.clip(linear, -self.robot.max_linear, self.robot.max_linear)
         angular = jnp.clip(angular, -self.robot.max_angular, self.robot.max_angular)
@@ -249,7 +276,7 @@ class NavEnv(Env):
             data = self._move_dynamic(data, velocity)
         x, y, yaw = self.base_pose(data)
         raw = self._raw_scan(data, x, y, yaw)
-        ranges = self.lidar_config.finalize(raw, k_noise)
+        ranges = self.lidar_config.finalize(raw, noise)
         target = info["target"]
         distance, angle = target_geometry(x, y, yaw, target)
         terms, crash_lidar, arrive = reward_terms(ranges, info["prev_distance"], distance, angular, sigmoid, cfg,
@@ -265,13 +292,13 @@ class NavEnv(Env):
         obs = observation(ranges, distance, angle, velocity[0], velocity[1], self.lidar_config.range_max)
         if cfg.semantics == "trial":
             # the original loop: a crash puts the robot back at the start, an arrival moves the target
-            new_target = jnp.where(arrive, sample_target(k_target, cfg.target_rule), target)
+            new_target = jnp.where(arrive, target_from_uniform(uniform, cfg.target_rule), target)
             start = self._data0
             data = jax.tree.map(lambda s, d: jnp.where(crash, s, d), start, data)
             data = data.replace(mocap_pos=data.mocap_pos.at[self._target_mocap, :2].set(new_target))
             velocity = jnp.where(crash, jnp.zeros(2), velocity)
             x, y, yaw = self.base_pose(data)
-            start_ranges = self.lidar_config.finalize(jnp.asarray(self._start_raw), k_noise)
+            start_ranges = self.lidar_config.finalize(jnp.asarray(self._start_raw), noise)
             ranges = jnp.where(crash, start_ranges, ranges)
             target = new_target
             distance, angle = target_geometry(x, y, yaw, target)

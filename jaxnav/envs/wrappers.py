@@ -28,7 +28,7 @@ from brax.envs.wrappers.training import EpisodeWrapper, VmapWrapper
 # info entries that describe the transition just taken, or belong to a wrapper: an
 # auto-reset keeps them instead of taking the fresh episode's values
 _TRANSITION_KEYS = ("terminated", "truncated", "truncation", "episode_done", "episode_metrics",
-                    "next_obs", "reset_rng")
+                    "next_obs")
 
 
 class TimeLimit(Wrapper):
@@ -69,17 +69,15 @@ class FreshAutoReset(Wrapper):
 
     def reset(self, rng):
         state = self.env.reset(rng)
-        state.info["reset_rng"] = jax.vmap(jax.random.fold_in, in_axes=(0, None))(rng, 1) if rng.ndim > 1 \
-            else jax.random.fold_in(rng, 1)
         state.info["next_obs"] = state.obs
         return state
 
     def step(self, state, action):
         nstate = self.env.step(state, action)
-        split = jax.vmap(jax.random.split) if nstate.info["reset_rng"].ndim > 1 else jax.random.split
-        keys = split(nstate.info["reset_rng"])
-        reset_keys, carry_keys = keys[..., 0, :], keys[..., 1, :]
-        fresh = self.env.reset(reset_keys)
+        # The reset is drawn from the env's own next key. Where the env goes on instead,
+        # that key's draws for the reset are thrown away and its state keeps the key, so
+        # no random number is ever used twice; this saves a second key stream per env.
+        fresh = self.env.reset(nstate.info["rng"])
         done = nstate.done
         fields = getattr(self.unwrapped, "reset_fields", lambda: None)()
         if fields is None:
@@ -92,7 +90,6 @@ class FreshAutoReset(Wrapper):
             if key not in _TRANSITION_KEYS and key in info:
                 info[key] = _select(done, value, info[key])
         info["next_obs"] = nstate.obs
-        info["reset_rng"] = carry_keys
         return nstate.replace(pipeline_state=pipeline_state, obs=_select(done, fresh.obs, nstate.obs), info=info)
 
 

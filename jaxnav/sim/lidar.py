@@ -62,11 +62,14 @@ class LidarConfig:
             a = np.linspace(self.angle_min, self.angle_max, self.num_beams)
         return a[::-1].copy() if self.reverse else a
 
-    def finalize(self, raw: jax.Array, rng: jax.Array | None = None) -> jax.Array:
-        """Raw distances (inf = no return) -> the filtered ranges a driver publishes."""
+    def finalize(self, raw: jax.Array, standard_normal: jax.Array | None = None) -> jax.Array:
+        """Raw distances (inf = no return) -> the filtered ranges a driver publishes.
+
+        `standard_normal` (same shape, N(0, 1) draws) adds the Gaussian range noise.
+        """
         ranges = jnp.where(raw <= self.range_max, raw, self.range_max)
-        if rng is not None and self.noise_sigma > 0:
-            ranges = ranges + self.noise_sigma * jax.random.normal(rng, ranges.shape, ranges.dtype)
+        if standard_normal is not None and self.noise_sigma > 0:
+            ranges = ranges + self.noise_sigma * standard_normal
         # the study's range filter clamps into [range_min, range_max]
         return jnp.clip(ranges, self.range_min, self.range_max)
 
