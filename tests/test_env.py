@@ -249,3 +249,16 @@ def test_per_step_draws_are_standard_normal_and_uniform():
     assert abs(np.mean(np.abs(noise) > 1.96) - 0.05) < 0.005          # Gaussian tails
     assert abs(np.corrcoef(noise[:, 0], noise[:, 1])[0, 1]) < 0.05       # beams independent
     assert uniform.min() > 0 and uniform.max() < 1 and abs(uniform.mean() - 0.5) < 0.01
+
+
+def test_forward_matches_cpu_mujoco(corridor):
+    env, reset, step = corridor
+    s = step(set_pose(reset(jax.random.PRNGKey(0)), 1.0, -0.5, 0.3), FORWARD)
+    assert int(s.info["step_count"]) == 1
+    data = jax.jit(env.forward)(s.pipeline_state)
+    import mujoco
+    d = mujoco.MjData(env.mj_model)
+    d.qpos[:] = np.asarray(s.pipeline_state.qpos)
+    mujoco.mj_kinematics(env.mj_model, d)
+    sid = env.mj_model.site("base_scan").id
+    np.testing.assert_allclose(np.asarray(data.site_xpos[sid]), d.site_xpos[sid], atol=1e-5)

@@ -16,6 +16,12 @@ Action: 2 values in [-1, 1] (the range brax's trainers assume)::
 
 Both commands are then clipped to the robot model's velocity limits.
 
+`state.pipeline_state` is the MJX data of `mj_model`. In kinematic mode a step writes only
+qpos (x, y, yaw), qvel, time and mocap_pos (the target marker); `env.forward(data)` runs
+MJX kinematics when body or site poses are wanted. `state.info` holds `target`,
+`step_count` (steps since reset), `velocity` (the applied (v, w)), `ranges` (metres),
+`terminated` and `truncated`.
+
 Semantics (`semantics=`):
 * ``"episodic"`` (default, the one to learn with): a crash or an arrival ends the episode
   (`terminated`); the time limit (500 steps) comes from the training wrapper and is a
@@ -253,7 +259,7 @@ class NavEnv(Env):
         obs = observation(ranges, distance, angle, zero, zero, self.lidar_config.range_max)
         info = {
             "target": target, "prev_distance": distance, "velocity": jnp.zeros(2), "rng": k_next,
-            "terminated": zero, "truncated": zero, "ranges": ranges,
+            "step_count": jnp.zeros((), jnp.int32), "terminated": zero, "truncated": zero, "ranges": ranges,
         }
         metrics = {"crash": zero, "crash_lidar": zero, "crash_overlap": zero, "arrive": zero,
                    "distance": distance, "min_range": jnp.min(ranges)}
@@ -307,13 +313,18 @@ class NavEnv(Env):
         else:
             done = terminated
         new_info = dict(info, target=target, prev_distance=distance, velocity=velocity, rng=k_next,
-                        terminated=terminated, truncated=jnp.zeros(()), ranges=ranges)
+                        step_count=info["step_count"] + 1, terminated=terminated, truncated=jnp.zeros(()), ranges=ranges)
         metrics = dict(state.metrics, crash=crash.astype(jnp.float32), crash_lidar=crash_lidar.astype(jnp.float32),
                        crash_overlap=crash_overlap.astype(jnp.float32), arrive=arrive.astype(jnp.float32),
                        distance=distance, min_range=jnp.min(ranges))
         return state.replace(pipeline_state=data, obs=obs, reward=reward, done=done, metrics=metrics, info=new_info)
 
     # ------------------------------------------------------------------ helpers
+    def forward(self, data):
+        """MJX kinematics for `data`: in kinematic mode `step` writes only qpos, qvel, time and
+        mocap_pos (what the task needs), so body and site poses are brought up to date on request."""
+        return mjx.kinematics(self._mjx_model, data)
+
     def reset_fields(self):
         """Names of pipeline_state fields that `step` changes (all of them in dynamic mode)."""
         if self.config.mode == "kinematic":
