@@ -184,6 +184,13 @@ def test_bag_with_front_only_lidar_cannot_fit_a_360_env(tmp_path):
         demos.load(bag, env360)
 
 
+def test_coarse_lidar_cannot_fit(env):
+    # the ROBOTIS 24-beam full circle (15 deg apart) for the study's 7.8 deg fan
+    robotis = convert.ScanLayout(24, 0.0, 2 * math.pi / 24, 3.5)
+    with pytest.raises(DemoFileError, match="no beam within 1.0 deg"):
+        convert.beam_indices(robotis, env.lidar_config.angles, 3.5, "x.mcap")
+
+
 def test_short_range_lidar_cannot_fit(env, tmp_path):
     layout = convert.ScanLayout(360, 0.0, 2 * math.pi / 360, 2.0)
     with pytest.raises(DemoFileError, match="reaches only 2 m"):

@@ -77,11 +77,13 @@ def scan_layout(path: str, msgs) -> ScanLayout:
     return next(iter(layouts.values()))
 
 
-def beam_indices(layout: ScanLayout, env_angles, env_range_max: float, path: str = "") -> np.ndarray:
+def beam_indices(layout: ScanLayout, env_angles, env_range_max: float, path: str = "",
+                 max_error: float = math.radians(1.0)) -> np.ndarray:
     """Index of the recorded beam nearest to each env beam angle.
 
     Raises if the recorded scan does not cover an env angle (e.g. a front-only
-    scan for a 360 degree env) or cannot see as far as the env's lidar.
+    scan for a 360 degree env), has no beam within ``max_error`` rad of one (the
+    LDS-01's 1 degree by default), or cannot see as far as the env's lidar.
     """
     env_angles = np.asarray(env_angles, dtype=np.float64)
     n, a0, inc = layout.num_beams, layout.angle_min, layout.angle_increment
@@ -113,7 +115,17 @@ def beam_indices(layout: ScanLayout, env_angles, env_range_max: float, path: str
         raise DemoFileError(
             f"{path}: the recorded lidar ({layout.describe()}) does not cover the env's "
             f"beam angles {np.round(bad, 1).tolist()} deg")
-    return np.clip(idx, 0, n - 1)
+    idx = np.clip(idx, 0, n - 1)
+    # a coarser scan would hand the env readings from the wrong direction
+    err = np.abs(np.angle(np.exp(1j * (a0 + idx * inc - env_angles))))
+    if err.max() > max_error:
+        k = int(np.argmax(err))
+        raise DemoFileError(
+            f"{path}: the recorded lidar ({layout.describe()}) has no beam within "
+            f"{math.degrees(max_error):.1f} deg of the env's beam at "
+            f"{math.degrees(env_angles[k]):.1f} deg (nearest is "
+            f"{math.degrees(err[k]):.1f} deg away); record with a finer lidar")
+    return idx
 
 
 def clean_ranges(ranges: np.ndarray, range_max: float) -> np.ndarray:

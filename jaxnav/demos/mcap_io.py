@@ -28,7 +28,7 @@ from typing import Any, Iterable, Mapping
 
 from mcap.exceptions import EndOfFile, McapError
 from mcap.reader import make_reader
-from mcap.records import Channel, Message, Metadata, Schema
+from mcap.records import Channel, Header, Message, Metadata, Schema
 from mcap.stream_reader import StreamReader
 from mcap.well_known import SchemaEncoding
 from mcap.writer import CompressionType
@@ -302,7 +302,9 @@ def read_recording(path: str | os.PathLike, topics: Iterable[str] | None = None)
     try:
         with open(path, "rb") as f:
             reader = make_reader(f, validate_crcs=True)
-            for schema, channel, message in reader.iter_messages(log_time_order=True):
+            wanted = list(topics) if topics is not None else None
+            for schema, channel, message in reader.iter_messages(topics=wanted,
+                                                                 log_time_order=True):
                 col.add(schema, channel, message)
             col.rec.metadata = {m.name: dict(m.metadata) for m in reader.iter_metadata()}
             profile = reader.get_header().profile
@@ -339,7 +341,7 @@ def _recover(path: str, topics) -> Recording:
                     col.add(schemas.get(channel.schema_id), channel, record)
                 elif isinstance(record, Metadata):
                     col.rec.metadata[record.name] = dict(record.metadata)
-                elif type(record).__name__ == "Header":
+                elif isinstance(record, Header):
                     profile = record.profile
     except DemoFileError:
         raise
