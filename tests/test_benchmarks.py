@@ -1,0 +1,56 @@
+"""Smoke test: `python -m benchmarks.throughput --quick` runs end to end and writes its three outputs.
+
+It checks that the script works and its output is well formed, not how fast anything is: the
+numbers depend on the machine and its load.
+"""
+import json
+import pathlib
+import subprocess
+import sys
+
+import pytest
+
+ROOT = pathlib.Path(__file__).resolve().parents[1]
+
+
+@pytest.fixture(scope="module")
+def quick_run(tmp_path_factory):
+    out = tmp_path_factory.mktemp("bench")
+    proc = subprocess.run([sys.executable, "-m", "benchmarks.throughput", "--quick", "--name", "smoke",
+                           "--out", str(out)], cwd=ROOT, capture_output=True, text=True, timeout=300)
+    return proc, out
+
+
+def test_quick_exits_cleanly(quick_run):
+    proc, _ = quick_run
+    assert proc.returncode == 0, proc.stdout[-3000:] + proc.stderr[-3000:]
+
+
+def test_quick_writes_json_md_png(quick_run):
+    _, out = quick_run
+    doc = json.loads((out / "smoke.json").read_text())
+    assert doc["quick"] is True
+    assert doc["machine"]["logical_cores"] >= 1 and doc["machine"]["cpu_model"]
+    assert len(doc["load_average_start"]) == 3
+    kinds = {r["kind"] for r in doc["results"]}
+    assert {"jax", "native", "pyloop"} <= kinds
+    for r in doc["results"]:
+        assert "error" not in r, r
+        s = r["steps_per_s"]
+        assert 0 < s["min"] <= s["median"] <= s["max"]
+    jax_rows = [r for r in doc["results"] if r["kind"] == "jax"]
+    assert all(r["compile_s"] > 0 and r["peak_rss_mb"] > 0 for r in jax_rows)
+    assert doc["analysis"]["ratios"] and doc["analysis"]["memory"]
+    md = (out / "smoke.md").read_text()
+    assert "| corridor | kinematic |" in md
+    assert (out / "smoke.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+
+
+def test_native_peer_sees_the_same_scan(quick_run):
+    """The rangefinder model used by the native baseline reproduces jaxnav's lidar at the start pose."""
+    _, out = quick_run
+    doc = json.loads((out / "smoke.json").read_text())
+    native = [r for r in doc["results"] if r["kind"] == "native"]
+    assert native
+    for r in native:
+        assert r["start_scan_max_abs_diff_vs_jaxnav"] < 1e-3, r
