@@ -115,15 +115,13 @@ def test_program_in_a_pty_records_what_was_driven(tmp_path, quit_with):
     master, slave = pty.openpty()
     fcntl.ioctl(slave, termios.TIOCSWINSZ, struct.pack("HHHH", 30, 100, 0, 0))
     env = dict(os.environ, TERM="xterm")
-
-    def controlling_tty():
-        # a session of its own with the pty as its terminal, so ^C raises SIGINT
-        os.setsid()
-        fcntl.ioctl(0, termios.TIOCSCTTY, 0)
-
-    proc = subprocess.Popen([sys.executable, "-m", "jaxnav.teleop", "--env", "corridor",
-                             "--out", str(out)], stdin=slave, stdout=slave, stderr=slave,
-                            env=env, close_fds=True, preexec_fn=controlling_tty)
+    # the child takes the pty as its controlling terminal (so ^C raises SIGINT in it)
+    # and then becomes the program; no preexec_fn: forking a JAX process runs no Python
+    boot = ("import fcntl, os, sys, termios; fcntl.ioctl(0, termios.TIOCSCTTY, 0); "
+            "os.execv(sys.executable, [sys.executable, '-m', 'jaxnav.teleop'] + sys.argv[1:])")
+    proc = subprocess.Popen([sys.executable, "-c", boot, "--env", "corridor", "--out", str(out)],
+                            stdin=slave, stdout=slave, stderr=slave, env=env, close_fds=True,
+                            start_new_session=True)
     os.close(slave)
     try:
         screen = _read_until(master, b"episode 1 step", 90)
