@@ -221,14 +221,32 @@ def test_study_mat_loads_and_relabels(env):
     data = loadmat(MAT)["data"]
     tr = demos.load(MAT, env)
     assert len(tr) == 1040 and tr.obs.shape == (1040, 28)
-    np.testing.assert_allclose(tr.obs, data[:, :28], atol=1e-5)
-    np.testing.assert_allclose(tr.next_obs, data[:, 31:59], atol=1e-5)
+    for got, state in ((tr.obs, data[:, :28]), (tr.next_obs, data[:, 31:59])):
+        np.testing.assert_allclose(got[:, :27], state[:, :27], atol=1e-5)
+        # the last angular command as the env can show it (the human turned at 1.6 rad/s)
+        np.testing.assert_allclose(got[:, 27], np.clip(state[:, 27], -1, 1), atol=1e-6)
+    assert np.abs(data[:, 27]).max() > 1.5
     np.testing.assert_allclose(tr.action[:, 1], np.clip(2 * data[:, 29] / 0.26 - 1, -1, 1), atol=1e-6)
     np.testing.assert_allclose(tr.action[:, 0], np.clip(data[:, 28], -1, 1), atol=1e-6)
     # the env's reward reproduces the study's own reward on most rows (88 % measured;
     # the rest differ by the original's stale-sensor timing, not by the formula)
     assert np.mean(np.isclose(tr.reward, data[:, 30], atol=1e-2)) > 0.85
     assert tr.terminated.sum() == np.sum((data[:, 31 + 24] < 1.0) | (data[:, 31:55].min(1) * 3.5 < 0.25))
+
+
+@pytest.mark.skipif(not MAT.exists(), reason="study data not present")
+def test_mat_converted_to_mcap_loads_the_same(env, tmp_path):
+    from jaxnav.demos.mat import main
+
+    out = tmp_path / "human.mcap"
+    assert main([str(MAT), str(out)]) == 0
+    direct, via = demos.load(MAT, env), demos.load(out, env)
+    np.testing.assert_allclose(via.obs, direct.obs, atol=1e-4)
+    np.testing.assert_allclose(via.next_obs, direct.next_obs, atol=1e-4)
+    np.testing.assert_allclose(via.action, direct.action, atol=1e-6)
+    np.testing.assert_allclose(via.reward, direct.reward, atol=1e-2)  # float32 poses
+    np.testing.assert_array_equal(via.terminated, direct.terminated)
+    np.testing.assert_array_equal(via.truncated, direct.truncated)
 
 
 def test_mat_errors(env, tmp_path):

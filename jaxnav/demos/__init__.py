@@ -70,8 +70,10 @@ def _segment_arrays(seg, idx, range_max: float) -> dict:
     from .convert import clean_ranges
 
     ranges = clean_ranges(seg.scans[:, idx], range_max)
+    # the last step is a truncation unless the recording closed the episode
+    # saying it was not cut short (one-step episodes converted from .mat rows)
     last = np.zeros(seg.steps, bool)
-    last[-1] = True
+    last[-1] = seg.truncated or not seg.ended
     return {
         "r0": ranges[:-1], "r1": ranges[1:], "pose0": seg.pose[:-1], "pose1": seg.pose[1:],
         "target0": seg.target[:-1], "target1": seg.target[1:], "cmd": seg.cmd,

@@ -57,6 +57,7 @@ class Segment:
     cmd_before: np.ndarray  # (2,) the command in effect before tick 0 (0 at a reset)
     ended: bool             # True if the recording closed the episode itself
     terminated: bool        # ... and said it terminated (crash/arrival)
+    truncated: bool = True  # ... or said it was cut short (time limit, stop)
 
     @property
     def steps(self) -> int:
@@ -187,7 +188,8 @@ def segments(rec: Recording, dt: float, target=None) -> tuple[list[Segment], Sca
             raise ValueError(f"target must be (x, y), got shape {fixed.shape}")
     dt_ns = int(round(dt * 1e9))
 
-    def build(ticks: np.ndarray, lo: int, ended: bool, terminated: bool) -> Segment | None:
+    def build(ticks: np.ndarray, lo: int, ended: bool, terminated: bool,
+              truncated: bool = True) -> Segment | None:
         """ticks: step times; lo: segment start (commands before it do not count)."""
         if len(ticks) < 2:
             return None
@@ -205,7 +207,8 @@ def segments(rec: Recording, dt: float, target=None) -> tuple[list[Segment], Sca
             tgt = goal_p[gi]
         else:
             tgt = np.broadcast_to(fixed, (len(ticks), 2)).copy()
-        return Segment(path, ticks, scan_r[si], odom_p[oi], tgt, cmd[1:], cmd[0], ended, terminated)
+        return Segment(path, ticks, scan_r[si], odom_p[oi], tgt, cmd[1:], cmd[0], ended,
+                       terminated, truncated)
 
     out: list[Segment] = []
     episodes = rec.messages.get(EPISODE_TOPIC, [])
@@ -227,7 +230,8 @@ def segments(rec: Recording, dt: float, target=None) -> tuple[list[Segment], Sca
             sel = (scan_t >= t0) & (scan_t <= t1)
             ticks = scan_t[sel]
             seg = build(ticks, t0, end is not None,
-                        bool(end and end[1].get("terminated", False)))
+                        bool(end and end[1].get("terminated", False)),
+                        bool(end[1].get("truncated", True)) if end else True)
             if seg is not None:
                 out.append(seg)
     else:

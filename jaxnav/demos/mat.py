@@ -1,15 +1,20 @@
 """The collision-avoidance study's human data (``human_data_1000.mat``).
 
+    python -m jaxnav.demos.mat human_data_1000.mat demos/human.mcap   # to MCAP
+
+
 Each row is one transition of the study's 28-D state: ``state 0-27, action
 28-29 = (angular z rad/s, linear x m/s), reward 30, next state 31-58, done 59``.
 Rows are independent (the file is not in time order), and the study's state
-holds the action of the same row in its "last command" slots; both states are
-kept as recorded, so this is the study's data, relabelled only in reward.
+holds the action of the same row in its "last command" slots. Both states are
+kept as recorded except that those slots are clipped to the env's command
+range; rewards and terminations are relabelled by the env.
 """
 
 from __future__ import annotations
 
 import os
+import sys
 
 import numpy as np
 
@@ -66,11 +71,82 @@ def transitions(path: str | os.PathLike, spec):
     s, s2 = data[:, 0:28], data[:, 31:59]
     angular, linear = data[:, 28], data[:, 29]
     rmax = spec.range_max
-    obs = spec.observation(s[:, :BEAMS] * rmax, s[:, 24], s[:, 25], s[:, 26], s[:, 27])
-    next_obs = spec.observation(s2[:, :BEAMS] * rmax, s2[:, 24], s2[:, 25], s2[:, 26], s2[:, 27])
     action = spec.action_from_cmd(linear, angular)
-    _, ang, sig = spec.commands(action)
+    lin, ang, sig = spec.commands(action)
+    # the "last command" slots hold what the env would show: the command after
+    # its action range (the study's human turned at up to 1.6 rad/s; the env's
+    # actions reach 1 rad/s)
+    cmd_s = spec.commands(spec.action_from_cmd(s[:, 26], s[:, 27]))
+    cmd_s2 = spec.commands(spec.action_from_cmd(s2[:, 26], s2[:, 27]))
+    obs = spec.observation(s[:, :BEAMS] * rmax, s[:, 24], s[:, 25], cmd_s[0], cmd_s[1])
+    next_obs = spec.observation(s2[:, :BEAMS] * rmax, s2[:, 24], s2[:, 25], cmd_s2[0], cmd_s2[1])
     reward, crash, arrive = spec.reward(s2[:, :BEAMS] * rmax, s[:, 24], s2[:, 24], ang, sig)
     terminated = (crash | arrive).astype(np.float32)
     n = len(data)
     return Transitions(obs, action, reward, next_obs, terminated, np.zeros(n, np.float32))
+
+
+def mat_to_mcap(src: str | os.PathLike, dst: str | os.PathLike, env_name: str = "corridor") -> int:
+    """Write the table as a jaxnav MCAP recording: one one-step episode per row.
+
+    The rows hold no poses, so each is placed in a frame of its own: the robot
+    at the origin facing +x with the target at the recorded distance and
+    bearing, and the next pose where the next distance and bearing hold for the
+    same target. The row's action is also published just before its state,
+    because the study's state already holds it as the "last command".
+    ``load`` of the result equals ``load`` of the .mat. Returns the row count.
+    """
+    import math
+    import types
+
+    from .mcap_io import DemoWriter
+
+    src = os.fspath(src)
+    data = read_mat(src)
+    lidar = types.SimpleNamespace(
+        angles=LAYOUT.angle_min + LAYOUT.angle_increment * np.arange(BEAMS),
+        range_min=0.12, range_max=RANGE_MAX)
+    settings = {"source": os.path.basename(src), "note": "rows of the study's human data; "
+                "poses are synthetic, one frame per row"}
+    with DemoWriter(dst, env_name, settings) as w:
+        t = 0.0
+        for row in data:
+            s, s2 = row[0:28], row[31:59]
+            angular, linear, reward, done = row[28], row[29], row[30], row[59]
+            d0, b0, d1, b1 = s[24], s[25], s2[24], s2[25]
+            target = (d0 * math.cos(b0), d0 * math.sin(b0))
+            pose1 = (target[0] - d1 * math.cos(b1), target[1] - d1 * math.sin(b1), 0.0)
+            w.begin_episode(t)
+            w.command(t, linear, angular)  # in effect before the state (see above)
+            t += 0.1
+            w.goal(t, target)
+            w.observation(t, s[:BEAMS] * RANGE_MAX, lidar, (0.0, 0.0, 0.0))
+            w.command(t, linear, angular)
+            t += 0.1
+            w.reward(t, reward)
+            w.observation(t, s2[:BEAMS] * RANGE_MAX, lidar, pose1)
+            w.end_episode(t, bool(done), False, "done" if done else "row")
+            t += 1.0
+    return len(data)
+
+
+def main(argv=None) -> int:
+    import argparse
+
+    p = argparse.ArgumentParser(prog="python -m jaxnav.demos.mat",
+                                description="Convert the study's human data (.mat) to MCAP.")
+    p.add_argument("src")
+    p.add_argument("dst")
+    p.add_argument("--env", default="corridor", help="env name stored in the metadata")
+    a = p.parse_args(argv)
+    try:
+        n = mat_to_mcap(a.src, a.dst, a.env)
+    except DemoFileError as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 1
+    print(f"wrote {n} transitions to {a.dst}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
