@@ -54,3 +54,15 @@ def test_native_peer_sees_the_same_scan(quick_run):
     assert native
     for r in native:
         assert r["start_scan_max_abs_diff_vs_jaxnav"] < 1e-3, r
+
+
+def test_training_quick(tmp_path):
+    """`python -m benchmarks.training --quick` (one small TD3 row) runs and writes its outputs."""
+    proc = subprocess.run([sys.executable, "-m", "benchmarks.training", "--quick", "--algos", "td3",
+                           "--name", "tsmoke", "--out", str(tmp_path)], cwd=ROOT, capture_output=True,
+                          text=True, timeout=300)
+    assert proc.returncode == 0, proc.stdout[-3000:] + proc.stderr[-3000:]
+    doc = json.loads((tmp_path / "tsmoke.json").read_text())
+    (row,) = doc["results"]
+    assert row["algo"] == "td3" and row["steps_per_s"]["median"] > 0 and row["updates"] > 0
+    assert (tmp_path / "tsmoke.md").exists() and (tmp_path / "tsmoke.png").exists()
