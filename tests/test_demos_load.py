@@ -203,6 +203,21 @@ def test_files_with_different_lidars_do_not_mix(env, rollout, tmp_path):
         demos.load([rollout[0], bag], env, target=(1.0, 0.0))
 
 
+def test_recording_at_another_control_period_is_refused(env, tmp_path):
+    import types
+
+    p = tmp_path / "fast.mcap"
+    lid = types.SimpleNamespace(angles=env.lidar_config.angles, range_min=0.12, range_max=3.5)
+    with DemoWriter(p, "corridor") as w:
+        w.begin_episode(0.0)
+        for k in range(5):
+            w.observation(0.05 * k, np.ones(24), lid, (0, 0, 0))
+            w.command(0.05 * k, 0.1, 0.0)
+        w.end_episode(0.2, False, True)
+    with pytest.raises(DemoFileError, match=r"fast\.mcap.*0\.05 s per step, the env steps 0\.1 s"):
+        demos.load(p, env)
+
+
 def test_missing_cmd_vel_is_explained(env, tmp_path):
     with pytest.raises(DemoFileError, match=r"no /cmd_vel"):
         demos.load(_real_bag(tmp_path / "nocmd", with_cmd=False), env)

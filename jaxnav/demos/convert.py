@@ -229,6 +229,13 @@ def segments(rec: Recording, dt: float, target=None) -> tuple[list[Segment], Sca
             t1 = end[0] if end else t_next
             sel = (scan_t >= t0) & (scan_t <= t1)
             ticks = scan_t[sel]
+            steps = np.diff(ticks)
+            if len(steps) and np.abs(steps - dt_ns).max() > 0.01 * dt_ns:
+                # one step per scan: a recording at another control period would
+                # pass for this env's steps
+                raise DemoFileError(
+                    f"{path}: episode {ev.get('episode', i)} was recorded at "
+                    f"{np.median(steps) / 1e9:g} s per step, the env steps {dt:g} s")
             seg = build(ticks, t0, end is not None,
                         bool(end and end[1].get("terminated", False)),
                         bool(end[1].get("truncated", True)) if end else True)
@@ -240,6 +247,7 @@ def segments(rec: Recording, dt: float, target=None) -> tuple[list[Segment], Sca
         grid = np.arange(t_start, scan_t[-1] + 1, dt_ns, dtype=np.int64)
         stale = int(MAX_STALE_S * 1e9)
         si, oi = _latest(scan_t, grid), _latest(odom_t, grid)
+
         def inside(times, i):
             # a tick counts only inside a stream: a recent message before it and,
             # unless it falls on the last one, another soon after it
