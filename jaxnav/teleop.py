@@ -134,6 +134,15 @@ def render(rows: int, cols: int, pose, target, ranges, angles, rects, circles,
 HELP = "w/x: +-0.01 m/s   a/d: +-0.1 rad/s   s/space: stop   q/Ctrl-C: quit"
 
 
+def _put(scr, row, text):
+    import curses
+
+    try:
+        scr.addstr(row, 0, text)
+    except curses.error:
+        pass  # a terminal shrunk below the text: draw what fits, never crash the recording
+
+
 def _loop(scr, env, out, env_name, seed):
     import curses
 
@@ -175,8 +184,8 @@ def _loop(scr, env, out, env_name, seed):
                               np.asarray(info["target"]), np.asarray(info["ranges"]), angles,
                               rects, circles)
                 scr.erase()
-                for i, line in enumerate(view):
-                    scr.addstr(i, 0, line)
+                for i, line in enumerate(view[: max(rows - 4, 0)]):
+                    _put(scr, i, line)
                 lines = [
                     f"episode {episodes} step {steps}  arrivals {arrivals} crashes {crashes}"
                     f"  reward {float(state.reward):+.2f} return {ep_return:+.1f}  {status}",
@@ -190,7 +199,7 @@ def _loop(scr, env, out, env_name, seed):
                 for i, line in enumerate(lines):
                     r = rows - 4 + i
                     if 0 <= r < rows:
-                        scr.addstr(r, 0, line[: max(cols - 1, 1)])
+                        _put(scr, r, line[: max(cols - 1, 1)])
                 scr.refresh()
                 # one key per tick, as turtlebot3_teleop_key reads with a 0.1 s timeout
                 next_tick += TICK_S
