@@ -201,3 +201,47 @@ def test_message_definitions_parse_and_roundtrip():
         q = types.SimpleNamespace(**rosmsg.quaternion_from_yaw(yaw))
         assert math.isclose(math.remainder(rosmsg.yaw_from_quaternion(q) - yaw, 2 * math.pi), 0,
                             abs_tol=1e-12)
+
+
+@pytest.mark.parametrize("frame", ["", "a", "ab", "abc", "base_scan", "odom_frame_x"])
+def test_fast_decoders_equal_the_generic_ones(frame):
+    from mcap_ros2._dynamic import generate_dynamic
+
+    from jaxnav.demos import fastcdr
+
+    def codec(t):
+        return (serialize_dynamic(t, rosmsg.MSGDEFS[t])[t], generate_dynamic(t, rosmsg.MSGDEFS[t])[t])
+
+    enc, dec = codec(rosmsg.LASER_SCAN)
+    scan = rosmsg.laser_scan(1_234_567_890_123, [0.5, float("inf"), float("nan"), 3.25], -1.0,
+                             0.01, 0.12, 3.5, frame_id=frame)
+    scan["intensities"] = [1.0, 2.0]
+    raw = enc(scan)
+    fast = fastcdr.decode_laser_scan(raw)
+    assert fastcdr.same_scan(fast, dec(raw)) and fast.header.frame_id == frame
+    assert fast.ranges[0] == 0.5 and np.isinf(fast.ranges[1]) and np.isnan(fast.ranges[2])
+    enc, dec = codec(rosmsg.ODOMETRY)
+    odom = rosmsg.odometry(5, 1.5, -2.25, 0.7, 0.2, -0.3)
+    odom["header"]["frame_id"], odom["child_frame_id"] = frame, frame + "child"
+    odom["pose"]["covariance"] = [float(i) for i in range(36)]
+    raw = enc(odom)
+    fast = fastcdr.decode_odometry(raw)
+    assert fastcdr.same_odometry(fast, dec(raw))
+    assert fast.pose.pose.position.y == -2.25 and fast.twist.twist.angular.z == -0.3
+    assert fast.pose.covariance[35] == 35.0
+
+
+def test_a_fast_decoder_that_disagrees_is_not_used(tmp_path, monkeypatch):
+    from jaxnav.demos import fastcdr, mcap_io
+
+    p = tmp_path / "d.mcap"
+    write_demo(p, episodes=1, steps=3)
+
+    def wrong(data):
+        m = fastcdr.decode_laser_scan(data)
+        m.range_max = 99.0
+        return m
+
+    monkeypatch.setitem(mcap_io.FAST, rosmsg.LASER_SCAN, (wrong, fastcdr.same_scan))
+    rec = read_recording(p)
+    assert all(m.range_max == 3.5 for _, _, m in rec.messages[SCAN_TOPIC])

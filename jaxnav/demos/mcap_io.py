@@ -38,6 +38,7 @@ from mcap_ros2._dynamic import generate_dynamic, serialize_dynamic
 from mcap_ros2.decoder import DecoderFactory
 
 from . import rosmsg
+from .fastcdr import FAST
 
 SCAN_TOPIC = "/scan"
 CMD_TOPIC = "/cmd_vel"
@@ -202,6 +203,11 @@ class Recording:
     types: dict[str, str] = field(default_factory=dict)
     recovered: bool = False
 
+    def sort(self) -> None:
+        """Each topic in log-time order (stable: equal times keep file order)."""
+        for msgs in self.messages.values():
+            msgs.sort(key=lambda m: m[0])
+
     @property
     def message_count(self) -> int:
         return sum(len(v) for v in self.messages.values())
@@ -248,6 +254,18 @@ class _Collector:
         self.topics = set(topics) if topics is not None else None
         self.factory = BuiltinFallbackDecoderFactory()
         self.decoders: dict[int, Any] = {}
+        self.fast: dict[int, Any] = {}
+
+    @staticmethod
+    def _fast_for(type_name, decoder, data):
+        # a fast decoder, once it agrees with the generic one on this channel's data
+        if type_name not in FAST:
+            return None
+        fast, same = FAST[type_name]
+        try:
+            return fast if same(fast(data), decoder(data)) else None
+        except Exception:
+            return None
 
     def add(self, schema, channel, message) -> None:
         if self.topics is not None and channel.topic not in self.topics:
@@ -269,8 +287,10 @@ class _Collector:
                     f"file carries no usable ros2msg definition")
             self.decoders[channel.id] = decoder
             self.rec.types[channel.topic] = type_name
+        if channel.id not in self.fast:
+            self.fast[channel.id] = self._fast_for(type_name, decoder, message.data)
         try:
-            msg = decoder(message.data)
+            msg = (self.fast[channel.id] or decoder)(message.data)
         except Exception as exc:
             raise DemoFileError(
                 f"{self.rec.path}: message on {channel.topic} does not decode as "
@@ -303,8 +323,10 @@ def read_recording(path: str | os.PathLike, topics: Iterable[str] | None = None)
         with open(path, "rb") as f:
             reader = make_reader(f, validate_crcs=True)
             wanted = list(topics) if topics is not None else None
+            # file order, sorted per topic below: the reader's global log-time heap
+            # costs more than all the decoding
             for schema, channel, message in reader.iter_messages(topics=wanted,
-                                                                 log_time_order=True):
+                                                                 log_time_order=False):
                 col.add(schema, channel, message)
             col.rec.metadata = {m.name: dict(m.metadata) for m in reader.iter_metadata()}
             profile = reader.get_header().profile
@@ -313,6 +335,7 @@ def read_recording(path: str | os.PathLike, topics: Iterable[str] | None = None)
     except Exception:
         return _recover(path, topics)  # no usable summary/footer: stream it
     _check_profile(col.rec, profile)
+    col.rec.sort()
     return col.rec
 
 
@@ -362,9 +385,7 @@ def _recover(path: str, topics) -> Recording:
     if truncated and n == 0:
         raise DemoFileError(f"{path}: truncated MCAP file with no complete chunk; "
                             f"nothing to recover")
-    # messages of one chunk are in order; chunks are too, but sort to be safe
-    for msgs in col.rec.messages.values():
-        msgs.sort(key=lambda m: m[0])
+    col.rec.sort()
     warnings.warn(f"{path}: file is truncated or was not finished; recovered {n} "
                   f"messages from its complete chunks", RuntimeWarning, stacklevel=3)
     return col.rec
