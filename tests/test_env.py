@@ -221,10 +221,16 @@ def test_custom_lidar_and_maze():
     assert abs(abs(float(s.info["target"][0])) - 12) <= 2.5
 
 
-def test_dynamic_mode_tracks_commanded_velocity():
-    """MJX physics, wheel-floor contacts: after 1 s the base moves at the commanded (v, w) within 5 % / 8 %."""
-    env = jaxnav.make("corridor", mode="dynamic")
-    reset, step = jax.jit(env.reset), jax.jit(env.step)
+@pytest.fixture(scope="module")
+def dynamic_envs():
+    envs = {p: jaxnav.make("corridor", mode="dynamic", physics=p) for p in ("mjx", "native")}
+    return {p: (e, jax.jit(e.reset), jax.jit(e.step)) for p, e in envs.items()}
+
+
+@pytest.mark.parametrize("physics", ["mjx", "native"])
+def test_dynamic_mode_tracks_commanded_velocity(physics, dynamic_envs):
+    """Wheel-floor contact physics: after 1-2 s the base moves at the commanded (v, w) within 5 % / 8 %."""
+    env, reset, step = dynamic_envs[physics]
     s = reset(jax.random.PRNGKey(0))
     for _ in range(20):
         s = step(s, FORWARD)
@@ -262,3 +268,14 @@ def test_forward_matches_cpu_mujoco(corridor):
     mujoco.mj_kinematics(env.mj_model, d)
     sid = env.mj_model.site("base_scan").id
     np.testing.assert_allclose(np.asarray(data.site_xpos[sid]), d.site_xpos[sid], atol=1e-5)
+
+
+def test_mjx_physics_matches_cpu_mujoco(dynamic_envs):
+    """MJX's dynamic step against MuJoCo's C mj_step (the native backend) on the same model and commands."""
+    states = {p: reset(jax.random.PRNGKey(0)) for p, (_, reset, _) in dynamic_envs.items()}
+    steps = {p: step for p, (_, _, step) in dynamic_envs.items()}
+    actions = [jnp.array([0.0, 1.0])] * 5 + [jnp.array([0.8, 0.2])] * 5
+    for a in actions:
+        states = {p: steps[p](states[p], a) for p in states}
+        np.testing.assert_allclose(states["mjx"].pipeline_state.qpos, states["native"].pipeline_state.qpos, atol=1e-4)
+    np.testing.assert_allclose(states["mjx"].obs, states["native"].obs, atol=1e-3)

@@ -44,11 +44,12 @@ import numpy as np
 from brax.envs.base import Env, State
 from mujoco import mjx
 
-from jaxnav.sim import footprint, lidar, world
+from jaxnav.sim import footprint, lidar, native, world
 
 SEMANTICS = ("episodic", "trial")
 TARGET_RULES = ("corridor", "maze")
 CRASH_SOURCES = ("lidar", "overlap", "either")
+PHYSICS = ("mjx", "native")
 
 
 @dataclasses.dataclass(frozen=True)
@@ -79,6 +80,7 @@ class NavConfig:
     linear_punish: float = -2.0
     linear_punish_below: float = 0.2      # on the sigmoid output, not m/s
     substeps: int = 20                    # dynamic mode: physics steps per control step (5 ms)
+    physics: str = "mjx"                  # dynamic mode: "mjx" (pure JAX) or "native" (MuJoCo C via mujoco.rollout)
 
     def __post_init__(self):
         def choice(name, value, options):
@@ -89,6 +91,7 @@ class NavConfig:
         choice("semantics", self.semantics, SEMANTICS)
         choice("target_rule", self.target_rule, TARGET_RULES)
         choice("crash_source", self.crash_source, CRASH_SOURCES)
+        choice("physics", self.physics, PHYSICS)
         if isinstance(self.lidar, str):
             choice("lidar", self.lidar, lidar.PRESETS)
         elif not isinstance(self.lidar, lidar.LidarConfig):
@@ -222,8 +225,8 @@ class NavEnv(Env):
         self._rects, self._circles = jnp.asarray(rects, jnp.float32), jnp.asarray(circles, jnp.float32)
         self._mjx_model = mjx.put_model(self.mj_model)
         self._target_mocap = int(self.mj_model.body("target").mocapid[0])
-        if cfg.mode == "dynamic":
-            self._wheel_qvel = np.array([self.mj_model.joint(f"wheel_{s}").dofadr[0] for s in ("left", "right")])
+        self._native = native.NativeStepper(self.mj_model, cfg.substeps) \
+            if cfg.mode == "dynamic" and cfg.physics == "native" else None
         # the start pose is fixed, so the scan seen there is too: cast it once, not at every reset
         self._data0 = self._start_data()
         x0, y0, yaw0 = cfg.start_pose
@@ -329,6 +332,8 @@ class NavEnv(Env):
         """Names of pipeline_state fields that `step` changes (all of them in dynamic mode)."""
         if self.config.mode == "kinematic":
             return ("qpos", "qvel", "time", "mocap_pos")
+        if self._native is not None:  # the C engine's own data never reaches the JAX side
+            return ("qpos", "qvel", "act", "time", "ctrl", "mocap_pos")
         return None
 
     def base_pose(self, data):
@@ -375,6 +380,8 @@ class NavEnv(Env):
         r = self.robot.wheel_radius
         ctrl = jnp.stack([velocity[0] - half * velocity[1], velocity[0] + half * velocity[1]]) / r
         data = data.replace(ctrl=ctrl)
+        if self._native is not None:
+            return self._native.unpack(data, self._native.step(self._native.pack(data), ctrl))
         return jax.lax.fori_loop(0, self.config.substeps, lambda _, d: mjx.step(self._mjx_model, d), data)
 
     def _start_data(self):
