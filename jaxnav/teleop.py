@@ -247,7 +247,12 @@ def main(argv=None) -> int:
     p.add_argument("--env", default="corridor")
     p.add_argument("--out", required=True, help="MCAP file to record into")
     p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--force", action="store_true", help="overwrite an existing --out file")
     a = p.parse_args(argv)
+    if os.path.exists(a.out) and not a.force:
+        # a human session cannot be re-run: never overwrite one by accident
+        print(f"{a.out} exists; choose another --out or pass --force", file=sys.stderr)
+        return 2
     if not (sys.stdin.isatty() and sys.stdout.isatty()):
         print("jaxnav.teleop needs an interactive terminal: stdin/stdout is not a TTY. "
               "Run it in a terminal (over SSH use `ssh -t`).", file=sys.stderr)

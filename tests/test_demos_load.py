@@ -63,6 +63,15 @@ def test_rebuilt_transitions_equal_the_env_rollout(env, rollout):
     assert all(x.dtype == np.float32 for x in tr)
 
 
+def test_wrapped_env_loads_the_same(env, rollout):
+    from jaxnav.envs import wrap_for_training
+
+    wrapped = wrap_for_training(env, num_envs=2, episode_length=500)
+    a, b = demos.load(rollout[0], env), demos.load(rollout[0], wrapped)
+    for x, y in zip(a, b):
+        np.testing.assert_array_equal(x, y)
+
+
 def test_loaded_demos_go_into_the_replay_buffer(env, rollout):
     from jaxnav import replay
 

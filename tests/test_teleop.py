@@ -104,6 +104,14 @@ def _drain(fd, seconds):
                 return
 
 
+def test_existing_recording_is_not_overwritten(tmp_path):
+    out = tmp_path / "old.mcap"
+    out.write_bytes(b"precious")
+    r = subprocess.run([sys.executable, "-m", "jaxnav.teleop", "--out", str(out)],
+                       stdin=subprocess.DEVNULL, capture_output=True, text=True, timeout=60)
+    assert r.returncode == 2 and "--force" in r.stderr and out.read_bytes() == b"precious"
+
+
 @pytest.mark.parametrize("quit_with", [b"q", b"\x03"])
 def test_program_in_a_pty_records_what_was_driven(tmp_path, quit_with):
     import fcntl
