@@ -137,7 +137,8 @@ def test_program_in_a_pty_records_what_was_driven(tmp_path, quit_with):
         for k in (b"w", b"w", b"w", b"a"):
             os.write(master, k)
             _drain(master, 0.15)
-        _drain(master, 1.0)  # let the ramp finish: targets 0.03 m/s, 0.1 rad/s
+        # let the ramp finish (6 ticks at 10 Hz; the margin is for a loaded machine)
+        _drain(master, 2.5)
         os.write(master, quit_with)
         tail = _read_until(master, b"recorded to", 30)
         assert proc.wait(timeout=30) == 0
@@ -153,7 +154,7 @@ def test_program_in_a_pty_records_what_was_driven(tmp_path, quit_with):
     assert all_cmds[first] == (0.005, 0.0)  # exactly the ramp's first half step
     cmds = all_cmds[first:]
     lin = [c[0] for c in cmds]
-    assert len(cmds) >= 12  # ~1.6 s at 10 Hz after the first key
+    assert len(cmds) >= 7  # at least the ticks the ramp needs
     assert max(lin) == 0.03
     assert np.all(np.diff(lin) >= -1e-9) and np.all(np.diff(lin) <= 0.005 + 1e-9)
     assert cmds[-1] == pytest.approx((0.03, 0.1))
