@@ -279,3 +279,25 @@ def test_mjx_physics_matches_cpu_mujoco(dynamic_envs):
         states = {p: steps[p](states[p], a) for p in states}
         np.testing.assert_allclose(states["mjx"].pipeline_state.qpos, states["native"].pipeline_state.qpos, atol=1e-4)
     np.testing.assert_allclose(states["mjx"].obs, states["native"].obs, atol=1e-3)
+
+
+def test_auto_reset_of_a_few_envs_in_a_large_batch(batched):
+    """Few envs finish: the gathered reset path resets exactly those, with fresh targets."""
+    benv, reset, step = batched
+    s = reset(jax.random.PRNGKey(5))
+    crashed = np.array([3, 500, 1023])
+    qpos = np.asarray(s.pipeline_state.qpos).copy()
+    qpos[crashed] = [-1.45, -0.6, math.pi]       # facing unit_box_0 from 0.2 m: a lidar crash
+    s = s.replace(pipeline_state=s.pipeline_state.replace(qpos=jnp.asarray(qpos)))
+    before = np.asarray(s.info["target"])
+    s1 = step(s, jnp.tile(STOP, (1024, 1)))
+    done = np.asarray(s1.done) > 0
+    assert set(np.flatnonzero(done)) == set(crashed)
+    np.testing.assert_allclose(np.asarray(s1.pipeline_state.qpos)[crashed], np.tile([0, 0, math.pi], (3, 1)), atol=1e-6)
+    after = np.asarray(s1.info["target"])
+    assert np.all(np.abs(after[crashed] - before[crashed]).sum(-1) > 0)
+    keep = np.setdiff1d(np.arange(1024), crashed)
+    np.testing.assert_array_equal(after[keep], before[keep])
+    np.testing.assert_array_equal(np.asarray(s1.info["step_count"])[crashed], 0)
+    assert np.all(np.asarray(s1.info["step_count"])[keep] == 1)
+    np.testing.assert_allclose(np.asarray(s1.info["next_obs"])[crashed, :24].min(-1) * 3.5, 0.2, atol=0.05)

@@ -65,7 +65,14 @@ def _select(done, fresh, current):
 
 
 class FreshAutoReset(Wrapper):
-    """Resets each finished env of a batch with its own new key (a drop-in for brax's AutoResetWrapper)."""
+    """Resets each finished env of a batch with its own new key (a drop-in for brax's AutoResetWrapper).
+
+    In a batch only a few envs finish at any step, so the reset is computed for at most
+    1/16 of the batch, gathered by index, and scattered back; a step where more envs
+    finish at once (e.g. all hit the time limit together) takes the full-batch path.
+    """
+
+    reset_budget_fraction = 16
 
     def reset(self, rng):
         state = self.env.reset(rng)
@@ -74,23 +81,41 @@ class FreshAutoReset(Wrapper):
 
     def step(self, state, action):
         nstate = self.env.step(state, action)
-        # The reset is drawn from the env's own next key. Where the env goes on instead,
-        # that key's draws for the reset are thrown away and its state keeps the key, so
-        # no random number is ever used twice; this saves a second key stream per env.
-        fresh = self.env.reset(nstate.info["rng"])
-        done = nstate.done
+        done = nstate.done > 0
+        budget = done.shape[0] // self.reset_budget_fraction if done.ndim == 1 else 0
+        if budget < 1:
+            return self._reset_where(nstate, done)
+        return jax.lax.cond(jnp.sum(done) > budget, lambda s: self._reset_where(s, done),
+                            lambda s: self._reset_some(s, done, budget), nstate)
+
+    # The reset is drawn from the env's own next key. Where the env goes on instead,
+    # that key's draws for the reset are thrown away and its state keeps the key, so
+    # no random number is ever used twice; this saves a second key stream per env.
+
+    def _merge(self, nstate, fresh, put):
         fields = getattr(self.unwrapped, "reset_fields", lambda: None)()
         if fields is None:
-            pipeline_state = _select(done, fresh.pipeline_state, nstate.pipeline_state)
+            pipeline_state = put(fresh.pipeline_state, nstate.pipeline_state)
         else:  # only what a step changes needs replacing; the rest is identical in both
             pipeline_state = nstate.pipeline_state.replace(**{
-                f: _select(done, getattr(fresh.pipeline_state, f), getattr(nstate.pipeline_state, f)) for f in fields})
+                f: put(getattr(fresh.pipeline_state, f), getattr(nstate.pipeline_state, f)) for f in fields})
         info = dict(nstate.info)
         for key, value in fresh.info.items():
             if key not in _TRANSITION_KEYS and key in info:
-                info[key] = _select(done, value, info[key])
+                info[key] = put(value, info[key])
         info["next_obs"] = nstate.obs
-        return nstate.replace(pipeline_state=pipeline_state, obs=_select(done, fresh.obs, nstate.obs), info=info)
+        return nstate.replace(pipeline_state=pipeline_state, obs=put(fresh.obs, nstate.obs), info=info)
+
+    def _reset_where(self, nstate, done):
+        fresh = self.env.reset(nstate.info["rng"])
+        return self._merge(nstate, fresh, lambda new, cur: _select(done, new, cur))
+
+    def _reset_some(self, nstate, done, budget):
+        n = done.shape[0]
+        idx = jnp.nonzero(done, size=budget, fill_value=n)[0]   # n: out of range, dropped below
+        fresh = self.env.reset(jnp.take(nstate.info["rng"], idx, axis=0, mode="clip"))
+        scatter = lambda new, cur: jax.tree.map(lambda a, b: b.at[idx].set(a.astype(b.dtype), mode="drop"), new, cur)
+        return self._merge(nstate, fresh, scatter)
 
 
 class SplitReset(Wrapper):
