@@ -101,11 +101,13 @@ def timed(fn: Callable[[], Any]) -> float:
     return time.perf_counter() - t
 
 
-def run_worker(module: str, params: dict, timeout: float) -> dict:
+def run_worker(module: str, params: dict, timeout: float, extra_env: dict | None = None) -> dict:
     """Run `python -m module --worker JSON` in a fresh process; return its result dict (or an error)."""
     cmd = [sys.executable, "-m", module, "--worker", json.dumps(params)]
     env = dict(os.environ)
     env.setdefault("PYTHONWARNINGS", "ignore")
+    for k, v in (extra_env or {}).items():
+        env[k] = v + (os.pathsep + env[k] if env.get(k) else "")
     t = time.perf_counter()
     try:
         proc = subprocess.run(cmd, capture_output=True, text=True, timeout=timeout, env=env,

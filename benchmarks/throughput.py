@@ -262,10 +262,12 @@ def native_worker(p: dict) -> dict:
                     return db
 
         first_s = common.timed(run_once)
+        # cheap rows get more repeats (about 1 s of timed work) so the median means something
+        repeats = max(repeats, min(20, math.ceil(1.0 / max(first_s, 1e-6))))
         times = [common.timed(run_once) for _ in range(repeats)]
         last = run_once()
     rates = [n * T / x for x in times]
-    return {**p, "nthread": nthread, "steps_per_s": common.stats(rates), "times_s": times, "first_call_s": first_s,
+    return {**p, "repeats_run": repeats, "nthread": nthread, "steps_per_s": common.stats(rates), "times_s": times, "first_call_s": first_s,
             "start_scan_max_abs_diff_vs_jaxnav": start_scan_max_abs_diff,
             "finite_beams_last_step": float(np.mean(last[:, -1] >= 0)),
             "peak_rss_mb": common.peak_rss_mb()}

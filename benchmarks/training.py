@@ -10,8 +10,13 @@ trainer's per-chunk rate (env transitions per wall second of a jitted chunk), ov
 iteration already did its update (replay past `learning_starts`), so warm-up chunks without learning are
 left out; the median, min and max over those chunks are reported, and compile time apart.
 
-stable-baselines3 is not compared: it is not installed in this environment (it would need a `bench`
-extra with a pinned CPU torch, see the report).
+stable-baselines3 (``--sb3``): SB3's DDPG / TD3 with the same preset sizes (256-256 nets, batch 2048, one
+gradient step per vector step) on a gymnasium version of the same task stepped by CPU MuJoCo in Python
+(exact planar arc, `mj_kinematics`, 24 `mj_ray` beams, the study's reward; `DummyVecEnv` for N > 1). Rates
+are timed after `learning_starts`. SB3 and torch are not project dependencies: install them somewhere and
+pass ``--sb3-path DIR`` (prepended to PYTHONPATH of the SB3 rows only), e.g.
+``pip install --target DIR --no-deps torch==2.13.0 stable-baselines3 gymnasium cloudpickle
+farama-notifications pandas python-dateutil pytz tzdata six``.
 """
 from __future__ import annotations
 
@@ -26,6 +31,7 @@ import time
 from benchmarks import common
 
 MODULE = "benchmarks.training"
+SB3_SIZES = [1, 16, 64]
 FULL_SIZES = [16, 64, 256, 1024, 4096]
 QUICK_SIZES = [64]
 
@@ -64,6 +70,108 @@ def worker(p: dict) -> dict:
             "peak_rss_mb": common.peak_rss_mb(), "device": str(jax.devices()[0])}
 
 
+def _gym_env(world: str):
+    """The corridor task as a gymnasium env stepped by CPU MuJoCo from Python (one robot)."""
+    import gymnasium as gym
+    import mujoco
+    import numpy as np
+
+    import jaxnav
+    from jaxnav.sim.lidar import mj_ray_scan
+    from jaxnav.sim.world import compose_model
+
+    class MjNav(gym.Env):
+        def __init__(self, seed=0):
+            self.env = jaxnav.make(world, mode="kinematic")
+            self.cfg, self.lc, self.robot = self.env.config, self.env.lidar_config, self.env.robot
+            self.m = compose_model(world, "waffle_pi", "kinematic")
+            self.d = mujoco.MjData(self.m)
+            b = self.lc.num_beams
+            self.observation_space = gym.spaces.Box(-np.inf, np.inf, (b + 4,), np.float32)
+            self.action_space = gym.spaces.Box(-1.0, 1.0, (2,), np.float32)
+            self.rng = np.random.default_rng(seed)
+
+        def _scan(self):
+            mujoco.mj_kinematics(self.m, self.d)
+            raw = mj_ray_scan(self.m, self.d, "base_scan", self.lc)
+            r = np.where(raw <= self.lc.range_max, raw, self.lc.range_max)
+            return np.clip(r + self.lc.noise_sigma * self.rng.standard_normal(r.shape), self.lc.range_min,
+                           self.lc.range_max)
+
+        def _obs(self, ranges, v, w):
+            x, y, yaw = self.d.qpos[:3]
+            dist = np.hypot(*(self.target - [x, y]))
+            ang = (np.arctan2(self.target[1] - y, self.target[0] - x) - yaw + np.pi) % (2 * np.pi) - np.pi
+            return np.concatenate([ranges / self.lc.range_max, [dist, ang, v, w]]).astype(np.float32), dist
+
+        def reset(self, seed=None, options=None):
+            u, v = self.rng.uniform(size=2)
+            i = 1.0 if self.rng.uniform() < 0.5 else -1.0
+            self.target = np.array([(u - 0.5) * 5 + 14 * i, (v - 0.5) * 3])
+            self.d.qpos[:3] = self.cfg.start_pose
+            obs, self.prev = self._obs(self._scan(), 0.0, 0.0)
+            self.t = 0
+            return obs, {}
+
+        def step(self, action):
+            cfg, dt = self.cfg, self.cfg.control_dt
+            a = np.clip(action, -1, 1)
+            sig = 0.5 * (a[1] + 1)
+            v = min(sig * cfg.max_linear_cmd, self.robot.max_linear)
+            w = float(np.clip(a[0] * cfg.max_angular_cmd, -self.robot.max_angular, self.robot.max_angular))
+            x, y, yaw = self.d.qpos[:3]
+            half = 0.5 * w * dt
+            chord = v * dt * np.sinc(half / np.pi)
+            self.d.qpos[:3] = [x + chord * np.cos(yaw + half), y + chord * np.sin(yaw + half),
+                               (yaw + w * dt + np.pi) % (2 * np.pi) - np.pi]
+            ranges = self._scan()
+            obs, dist = self._obs(ranges, v, w)
+            mn = ranges.min()
+            crash, arrive = mn < cfg.crash_range, dist < cfg.arrive_distance
+            reward = (cfg.progress_scale * (self.prev - dist) + ranges.sum() / self.lc.range_max - len(ranges)
+                      + (cfg.crash_reward if crash else cfg.near_reward if mn < cfg.near_range else 0.0)
+                      + (cfg.angular_punish if abs(w) > cfg.angular_punish_above else 0.0)
+                      + (cfg.linear_punish if sig < cfg.linear_punish_below else 0.0)
+                      + (cfg.arrive_reward if arrive else 0.0))
+            self.prev = dist
+            self.t += 1
+            return obs, float(reward), bool(crash or arrive), self.t >= cfg.episode_length, {}
+
+    return MjNav
+
+
+def sb3_worker(p: dict) -> dict:
+    import numpy as np
+    import stable_baselines3 as sb3
+    import torch
+    from stable_baselines3.common.noise import NormalActionNoise
+    from stable_baselines3.common.vec_env import DummyVecEnv
+
+    n, algo = p["n"], p["algo"]
+    # 1 thread: on this loaded 2-core machine torch's 2-thread pool measured ~10x slower per update
+    # (spin contention), so the SB3 rows get their best setting
+    torch.set_num_threads(p.get("torch_threads", 1))
+    MjNav = _gym_env(p["world"])
+    venv = DummyVecEnv([lambda i=i: MjNav(seed=i) for i in range(n)])
+    cls = {"ddpg": sb3.DDPG, "td3": sb3.TD3}[algo]
+    kw = dict(policy_delay=2, target_policy_noise=0.2, target_noise_clip=0.5) if algo == "td3" else {}
+    model = cls("MlpPolicy", venv, learning_rate=3e-4, buffer_size=1_000_000, learning_starts=p["learning_starts"],
+                batch_size=p["batch_size"], tau=0.05, gamma=0.97, train_freq=1, gradient_steps=1,
+                action_noise=NormalActionNoise(np.zeros(2), 0.1 * np.ones(2)),
+                policy_kwargs=dict(net_arch=[256, 256]), device="cpu", seed=0, verbose=0, **kw)
+    t = time.perf_counter()
+    model.learn(total_timesteps=p["learning_starts"] + n)
+    warm_s = time.perf_counter() - t
+    rates = []
+    for _ in range(p["repeats"]):
+        steps = max(n, p["steps"] // n * n)
+        t = time.perf_counter()
+        model.learn(total_timesteps=steps, reset_num_timesteps=False)
+        rates.append(steps / (time.perf_counter() - t))
+    return {**p, "steps_per_s": common.stats(rates), "warmup_s": warm_s, "torch": torch.__version__,
+            "sb3": sb3.__version__, "torch_threads": torch.get_num_threads(), "peak_rss_mb": common.peak_rss_mb()}
+
+
 def markdown(doc: dict) -> str:
     m = doc["machine"]
     lines = [f"# Training throughput: {doc['name']}", "",
@@ -74,7 +182,9 @@ def markdown(doc: dict) -> str:
              "steady-state chunks [min - max].", "",
              "| algo | envs | env steps/s | [min - max] | updates/s | compile s | peak RSS MB |",
              "|---|---:|---:|---:|---:|---:|---:|"]
-    for r in sorted(doc["results"], key=lambda r: (r.get("algo", ""), r.get("n", 0))):
+    for r in sorted(doc["results"], key=lambda r: (r.get("kind", ""), r.get("algo", ""), r.get("n", 0))):
+        if r.get("kind") == "sb3":
+            continue
         if "error" in r:
             lines.append(f"| {r.get('algo')} | {r.get('n')} | error: {r['error'][-200:]} | | | | |")
             continue
@@ -82,7 +192,19 @@ def markdown(doc: dict) -> str:
         ups = s["median"] / r["n"] * r["updates_per_vector_step"]
         lines.append(f"| {r['algo']} | {r['n']} | {common.fmt_rate(s['median'])} | {common.fmt_rate(s['min'])} - "
                      f"{common.fmt_rate(s['max'])} | {ups:.0f} | {r['compile_s']:.1f} | {r['peak_rss_mb']:.0f} |")
-    lines += ["", "stable-baselines3: not measured (not installed here; see benchmarks/training.py)."]
+    sb = [r for r in doc["results"] if r.get("kind") == "sb3"]
+    if sb:
+        lines += ["", "## stable-baselines3 (torch CPU, gymnasium env stepped by CPU MuJoCo in Python)", "",
+                  "| algo | envs | env steps/s | [min - max] | batch | torch threads |", "|---|---:|---:|---:|---:|---:|"]
+        for r in sorted(sb, key=lambda r: (r["algo"], r["n"])):
+            if "error" in r:
+                lines.append(f"| {r['algo']} | {r['n']} | error: {r['error'][-200:]} | | | |")
+                continue
+            s = r["steps_per_s"]
+            lines.append(f"| {r['algo']} | {r['n']} | {common.fmt_rate(s['median'])} | {common.fmt_rate(s['min'])} - "
+                         f"{common.fmt_rate(s['max'])} | {r['batch_size']} | {r['torch_threads']} |")
+    else:
+        lines += ["", "stable-baselines3: not measured in this run (pass --sb3 --sb3-path DIR)."]
     return "\n".join(lines) + "\n"
 
 
@@ -92,9 +214,13 @@ def plot(doc: dict, path: pathlib.Path) -> None:
     import matplotlib.pyplot as plt
 
     fig, ax = plt.subplots(figsize=(7, 5))
-    for algo in sorted({r["algo"] for r in doc["results"] if "error" not in r}):
-        rows = sorted((r for r in doc["results"] if "error" not in r and r["algo"] == algo), key=lambda r: r["n"])
-        ax.plot([r["n"] for r in rows], [r["steps_per_s"]["median"] for r in rows], marker="o", label=algo)
+    for kind in ("jaxnav", "sb3"):
+        for algo in sorted({r["algo"] for r in doc["results"] if "error" not in r}):
+            rows = sorted((r for r in doc["results"] if "error" not in r and r["algo"] == algo
+                           and r.get("kind", "jaxnav") == kind), key=lambda r: r["n"])
+            if rows:
+                ax.plot([r["n"] for r in rows], [r["steps_per_s"]["median"] for r in rows], marker="o",
+                        ls="-" if kind == "jaxnav" else "--", label=f"{kind} {algo}")
     ax.axhline(10, color="tab:red", label="Gazebo real time (10/s, reported)")
     ax.set_xscale("log")
     ax.set_yscale("log")
@@ -116,10 +242,15 @@ def main(argv=None) -> int:
     ap.add_argument("--preset", default="parallel")
     ap.add_argument("--algos", default="ddpg,td3")
     ap.add_argument("--sizes", default=None, help="comma-separated num_envs")
+    ap.add_argument("--sb3", action="store_true", help="add stable-baselines3 rows")
+    ap.add_argument("--sb3-only", action="store_true", help="only the stable-baselines3 rows")
+    ap.add_argument("--torch-threads", type=int, default=1, help="torch threads for the SB3 rows")
+    ap.add_argument("--sb3-path", default=None, help="directory with torch + stable-baselines3 (PYTHONPATH)")
     ap.add_argument("--worker", default=None, help=argparse.SUPPRESS)
     args = ap.parse_args(argv)
     if args.worker is not None:
-        common.emit(worker(json.loads(args.worker)))
+        p = json.loads(args.worker)
+        common.emit(sb3_worker(p) if p.get("kind") == "sb3" else worker(p))
         return 0
     name = args.name or ("training-quick" if args.quick else "training-cpu-2core")
     out = pathlib.Path(args.out)
@@ -129,9 +260,9 @@ def main(argv=None) -> int:
            "timestamp": datetime.datetime.now(datetime.timezone.utc).isoformat(timespec="seconds"),
            "machine": common.machine(), "versions": common.versions(), "load_average_start": common.load_average(),
            "uptime_start": common.uptime_line(), "results": [],
-           "stable_baselines3": "not measured: not installed (needs a bench extra with a pinned CPU torch)"}
+           "stable_baselines3": "measured (kind=sb3 rows)" if (args.sb3 or args.sb3_only) else "not measured"}
     t0 = time.perf_counter()
-    for algo in args.algos.split(","):
+    for algo in ([] if args.sb3_only else args.algos.split(",")):
         for n in sizes:
             job = dict(algo=algo, preset=args.preset, world="corridor", mode="kinematic", n=n,
                        chunk_steps=20 if args.quick else 50, measure_chunks=1 if args.quick else 3)
@@ -146,6 +277,23 @@ def main(argv=None) -> int:
                 print(f"{algo} n={n}: {common.fmt_rate(s['median'])}/s [{common.fmt_rate(s['min'])}-"
                       f"{common.fmt_rate(s['max'])}] compile {res['compile_s']:.1f}s ({time.perf_counter() - t:.0f}s)",
                       flush=True)
+    if args.sb3 or args.sb3_only:
+        extra = {"PYTHONPATH": args.sb3_path} if args.sb3_path else {}
+        for algo in args.algos.split(","):
+            for n in ([1] if args.quick else SB3_SIZES):
+                job = dict(kind="sb3", algo=algo, world="corridor", n=n, batch_size=2048, learning_starts=2048,
+                           torch_threads=args.torch_threads,
+                           steps=60 if args.quick else max(200, 40 * n), repeats=1 if args.quick else 3)
+                t = time.perf_counter()
+                res = common.run_worker(MODULE, job, timeout=900, extra_env=extra)
+                res["load_average_after"] = common.load_average()
+                doc["results"].append(res)
+                if "error" in res:
+                    print(f"sb3 {algo} n={n}: ERROR {res['error'][-500:]}", flush=True)
+                else:
+                    s = res["steps_per_s"]
+                    print(f"sb3 {algo} n={n}: {common.fmt_rate(s['median'])}/s ({time.perf_counter() - t:.0f}s)",
+                          flush=True)
     doc["wall_s"] = time.perf_counter() - t0
     doc["load_average_end"] = common.load_average()
     (out / f"{name}.json").write_text(json.dumps(doc, indent=2, default=float) + "\n")
