@@ -25,7 +25,7 @@ import sys
 import time
 
 # Defaults measured on this project's 2-core CPU (see the README / issue 3 report).
-DEFAULTS = dict(algo="td3", preset="parallel", num_envs=256, steps=1_500_000)
+DEFAULTS = dict(algo="td3", preset="parallel", num_envs=512, steps=1_000_000)
 # --full: the study's run (hrse_corridor.md): plain DDPG, its nets and schedule,
 # one robot, 80k steps (160 trials x 500 steps).
 FULL = dict(algo="ddpg", preset="hrse", num_envs=1, steps=80_000)

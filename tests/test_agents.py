@@ -22,8 +22,9 @@ from jaxnav.replay import Transition
 class PointEnv(Env):
     dt = 0.1
 
-    def __init__(self, nan_after: int = -1):
+    def __init__(self, nan_after: int = -1, goal_radius: float = 0.6):
         self.nan_after = nan_after  # >= 0: reward turns NaN after that many steps
+        self.goal_radius = goal_radius
 
     @property
     def observation_size(self):
@@ -39,7 +40,7 @@ class PointEnv(Env):
 
     def reset(self, rng):
         ang = jax.random.uniform(rng, (), minval=-jnp.pi, maxval=jnp.pi)
-        goal = 0.6 * jnp.array([jnp.cos(ang), jnp.sin(ang)])
+        goal = self.goal_radius * jnp.array([jnp.cos(ang), jnp.sin(ang)])
         pos = jnp.zeros(2)
         z = jnp.zeros(())
         info = {"pos": pos, "target": goal, "t": jnp.zeros((), jnp.int32)}

@@ -77,8 +77,10 @@ def test_metrics_csv_tensorboard_and_checkpoint_written(learned):
     assert meta["chunk"] == 10 and meta["env_steps"] == 64_000
 
 
-def test_replay_keeps_true_next_obs_and_separate_truncation(learned):
-    res, _ = learned
+def test_replay_keeps_true_next_obs_and_separate_truncation():
+    # short episodes and an early policy: both time-outs and arrivals/crashes happen
+    tcfg, acfg = _cfgs(num_envs=64, total=64 * 20 * 2, episode_length=12)
+    res = train.train(PointEnv(goal_radius=0.15), tcfg, acfg, wrap_fn=wrap, progress=False)
     d = jax.device_get(res.carry.buffer.data)
     n = int(res.carry.buffer.size)
     trunc, term = d.truncated[:n], d.terminated[:n]
@@ -115,11 +117,10 @@ def test_interrupted_and_resumed_run_matches_straight_run(algo, tmp_path):
         np.testing.assert_array_equal(np.asarray(x), np.asarray(y))
     with open(tmp_path / "b" / "metrics.csv") as f:
         assert [int(r["chunk"]) for r in csv.DictReader(f)] == [0, 1, 2, 3]
-    # and the run is not trivially constant: a different seed ends elsewhere
-    other = train.train(PointEnv(), train.TrainConfig(**{**tcfg.__dict__, "seed": 4}), acfg,
-                        wrap_fn=wrap, progress=False)
+    # and the run is not trivially constant: training moved the actor off its init
+    init = train.init_carry(wrap(PointEnv(), 32, 30), agents.get(algo), acfg, tcfg)
     assert any(not np.array_equal(np.asarray(x), np.asarray(y)) for x, y in
-               zip(jax.tree.leaves(straight.carry.agent.actor), jax.tree.leaves(other.carry.agent.actor)))
+               zip(jax.tree.leaves(straight.carry.agent.actor), jax.tree.leaves(init.agent.actor)))
 
 
 class _ExplodingEnv(PointEnv):
@@ -171,3 +172,33 @@ def test_nan_loss_stops_run_naming_step_and_keeps_last_good_checkpoint(tmp_path)
     carry, _ = train.load_checkpoint(str(tmp_path / train.CHECKPOINT), template)
     assert all(np.all(np.isfinite(np.asarray(x))) for x in jax.tree.leaves(carry.agent)
                if jnp.issubdtype(x.dtype, jnp.floating))
+
+
+def test_experiment_cli_rejects_bad_input_before_compile():
+    from experiments import corridor
+    with pytest.raises(ValueError, match="unknown TD3 preset"):
+        corridor.main(["--preset", "warp9", "--out", "/nonexistent/never-written"])
+    with pytest.raises(ValueError, match="num_envs"):
+        corridor.main(["--num-envs", "0", "--out", "/nonexistent/never-written"])
+    with pytest.raises(ValueError, match="smaller than one vector step"):
+        corridor.main(["--algo", "ddpg", "--preset", "hrse", "--num-envs", "2000000",
+                       "--out", "/nonexistent/never-written"])
+
+
+def test_experiment_cli_end_to_end_on_the_real_corridor(tmp_path):
+    """Tiny run through the real env: every artefact is written and consistent."""
+    pytest.importorskip("jaxnav.envs")
+    from experiments import corridor
+    out = tmp_path / "run"
+    s = corridor.main(["--algo", "ddpg", "--preset", "keras_rl", "--num-envs", "8", "--steps", "800",
+                       "--chunk-steps", "50", "--eval-missions", "3", "--eval-steps", "40",
+                       "--out", str(out), "--no-progress"])
+    for name in ("metrics.csv", "reward_curve.png", "q_curve.png", "trajectories.png", "summary.json",
+                 "checkpoint.npz"):
+        assert (out / name).exists(), name
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["env_steps"] == 800 and summary["num_envs"] == 8
+    ev = summary["eval"]
+    assert ev["success"] + ev["collision"] + ev["timeout"] == 3
+    assert summary["world_drawn"] is True
+    assert np.isfinite(ev["mean_path_length_m"])

@@ -102,15 +102,14 @@ PRESETS = {
         actor_lr=5e-4, critic_lr=5e-3, gamma=0.9, tau=5e-3, batch_size=32,
         buffer_size=100_000, learning_starts=5000, update_every=1, updates_per_step=1,
         noise="ou", ou_theta=0.15, ou_sigma=0.3, ou_dt=0.01),
-    # Thousands of envs on a 2-core CPU (measured on the corridor, see
-    # experiments/corridor.py): per-env sigma in [0.05, 0.5] mixes careful and
-    # wild explorers; 2048-sample batches with one update per vector step of 1024
-    # envs replay each transition ~2 times; observations normalised because the
-    # distance input is metres (0-20) next to lidar in [0, 1].
+    # Thousands of envs on a 2-core CPU: the same schedule as td3's 'parallel'
+    # preset (see its comment for the measurements): per-env sigma in
+    # [0.05, 0.5] redrawn per episode, batch 1024, 2 updates per vector step
+    # (replay ratio 2048 / num_envs), gamma 0.9, LayerNorm, normalised inputs.
     "parallel": DDPGConfig(
         actor_hidden=(256, 256), critic_hidden=(256, 256), layer_norm=True,
-        actor_lr=3e-4, critic_lr=3e-4, gamma=0.97, tau=0.05, batch_size=2048,
-        buffer_size=1_000_000, learning_starts=8192, update_every=1, updates_per_step=1,
+        actor_lr=3e-4, critic_lr=3e-4, gamma=0.9, tau=0.05, batch_size=1024,
+        buffer_size=1_000_000, learning_starts=8192, update_every=1, updates_per_step=2,
         normalize_obs=True, max_grad_norm=10.0, reward_scale=0.1,
         noise="gaussian", sigma_min=0.05, sigma_max=0.5),
 }

@@ -59,15 +59,20 @@ PRESETS = {
         buffer_size=100_000, learning_starts=5000, update_every=1, updates_per_step=1,
         noise="ou", ou_theta=0.15, ou_sigma=0.3, ou_dt=0.01),
     # Thousands of envs on a 2-core CPU, after FastTD3 (algorithms.md) shrunk to
-    # what 2 cores update quickly: per-env sigma redrawn per episode, batch 2048,
-    # one update per vector step (replay ratio 2048 / num_envs samples per new
-    # transition, 2 at the default 1024 envs), clipped double Q, smoothing 0.2 /
-    # 0.5, policy delay 2, LayerNorm critic, normalised inputs, reward x 0.1 so
-    # Q stays O(10) under the corridor's +-100/200 events.
+    # what 2 cores update quickly. Measured on the corridor (issue 3 report):
+    # the env step (~50 us per robot) dominates, so data is cheap relative to
+    # updates only up to a point. Per-env sigma in [0.05, 0.5] redrawn per
+    # episode; batch 1024 and 2 updates per vector step, i.e. a replay ratio of
+    # 2048 / num_envs samples per new transition (4 at the default 512 envs);
+    # clipped double Q, smoothing 0.2 / 0.5, policy delay 2. gamma 0.9 as in the
+    # study: with its always-negative laser term, gamma 0.97 made crashing (-200,
+    # terminal) worth more than living and the agent learned to crash or stop.
+    # LayerNorm critic and normalised inputs (distance is in metres, lidar in
+    # [0, 1]); reward x 0.1 keeps Q near O(1-10) under +100 / -200 events.
     "parallel": TD3Config(
         actor_hidden=(256, 256), critic_hidden=(256, 256), layer_norm=True,
-        actor_lr=3e-4, critic_lr=3e-4, gamma=0.97, tau=0.05, batch_size=2048,
-        buffer_size=1_000_000, learning_starts=8192, update_every=1, updates_per_step=1,
+        actor_lr=3e-4, critic_lr=3e-4, gamma=0.9, tau=0.05, batch_size=1024,
+        buffer_size=1_000_000, learning_starts=8192, update_every=1, updates_per_step=2,
         normalize_obs=True, max_grad_norm=10.0, reward_scale=0.1,
         noise="gaussian", sigma_min=0.05, sigma_max=0.5,
         policy_delay=2, target_noise=0.2, target_noise_clip=0.5),
