@@ -28,6 +28,7 @@ import numpy as np
 LIN_STEP = 0.01   # m/s per key press (turtlebot3_teleop_key)
 ANG_STEP = 0.1    # rad/s per key press
 TICK_S = 0.1
+_STOP = 0  # the signal that asked the loop to stop (Ctrl-C, kill, hang-up)
 
 
 class Limits(NamedTuple):
@@ -204,7 +205,7 @@ def _loop(scr, env, out, env_name, seed):
                 # one key per tick, as turtlebot3_teleop_key reads with a 0.1 s timeout
                 next_tick += TICK_S
                 ch = None
-                while ch is None and time.monotonic() < next_tick:
+                while ch is None and time.monotonic() < next_tick and not _STOP:
                     c = scr.getch()
                     if c == -1:
                         time.sleep(0.005)
@@ -216,7 +217,7 @@ def _loop(scr, env, out, env_name, seed):
                 elif now - next_tick > 1.0:
                     next_tick = now  # fell far behind (suspended): do not race to catch up
                 kc = chr(ch) if ch is not None and 0 <= ch < 256 else None
-                if kc in ("q", "Q", "\x03"):
+                if kc in ("q", "Q", "\x03") or _STOP:
                     return episodes, arrivals, crashes
                 tl, ta, cl, ca = key_update(kc, tl, ta, cl, ca, limits)
                 action = np.asarray(nav.command_to_action(cl, ca, env.config), np.float32)
@@ -265,14 +266,19 @@ def main(argv=None) -> int:
 
     from jaxnav.demos.record import make_env
 
+    def on_signal(signum, frame):
+        # only a flag: an exception thrown into the middle of a JAX call can leave
+        # the process hanging at exit; the loop stops at its next tick like 'q'
+        global _STOP
+        _STOP = signum
+
+    for sig in (signal.SIGINT, signal.SIGTERM, signal.SIGHUP):
+        signal.signal(sig, on_signal)
     print(f"building env {a.env!r} ...", flush=True)
     env = make_env(a.env)
-
-    def on_term(signum, frame):  # stop like Ctrl-C so the MCAP gets finished
-        raise KeyboardInterrupt
-
-    signal.signal(signal.SIGTERM, on_term)
-    signal.signal(signal.SIGHUP, on_term)
+    if _STOP:
+        print("interrupted before recording started; nothing written", file=sys.stderr)
+        return 1
     try:
         result = curses.wrapper(_loop, env, a.out, a.env, a.seed)
     except KeyboardInterrupt:

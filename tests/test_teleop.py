@@ -4,6 +4,7 @@ import math
 import os
 import pty
 import select
+import signal
 import struct
 import subprocess
 import sys
@@ -112,7 +113,7 @@ def test_existing_recording_is_not_overwritten(tmp_path):
     assert r.returncode == 2 and "--force" in r.stderr and out.read_bytes() == b"precious"
 
 
-@pytest.mark.parametrize("quit_with", [b"q", b"\x03"])
+@pytest.mark.parametrize("quit_with", [b"q", b"\x03", "SIGTERM"])
 def test_program_in_a_pty_records_what_was_driven(tmp_path, quit_with):
     import fcntl
     import termios
@@ -139,7 +140,10 @@ def test_program_in_a_pty_records_what_was_driven(tmp_path, quit_with):
             _drain(master, 0.15)
         # let the ramp finish (6 ticks at 10 Hz; the margin is for a loaded machine)
         _drain(master, 2.5)
-        os.write(master, quit_with)
+        if quit_with == "SIGTERM":
+            proc.send_signal(signal.SIGTERM)
+        else:
+            os.write(master, quit_with)
         tail = _read_until(master, b"recorded to", 30)
         assert proc.wait(timeout=30) == 0
         assert b"Traceback" not in tail
