@@ -4,19 +4,21 @@
 
 Each row runs `train(jaxnav.make('corridor', mode='kinematic'), TrainConfig(algo, preset, num_envs=N, ...))`
 in a fresh subprocess (no output dir, no TensorBoard, no progress bar). The loop is the trainer's own: per
-vector step, act (policy + exploration), step N envs with auto-reset, insert N transitions into replay, and
-(with the preset's update_every = 1, updates_per_step = 1) one gradient update. Steps/s is taken from the
-trainer's per-chunk rate (env transitions per wall second of a jitted chunk), over the chunks in which every
-iteration already did its update (replay past `learning_starts`), so warm-up chunks without learning are
-left out; the median, min and max over those chunks are reported, and compile time apart.
+vector step, act (policy + exploration), step N envs with auto-reset, insert N transitions into replay,
+and the preset's gradient updates (`updates_per_step` every `update_every` vector steps; both recorded).
+Steps/s is the trainer's per-chunk rate (env transitions per wall second of a jitted chunk) over the
+chunks in which every iteration already did its updates (replay past `learning_starts`): warm-up chunks
+without learning are left out. Median, min and max over those chunks; compile time apart.
 
-stable-baselines3 (``--sb3``): SB3's DDPG / TD3 with the same preset sizes (256-256 nets, batch 2048, one
-gradient step per vector step) on a gymnasium version of the same task stepped by CPU MuJoCo in Python
-(exact planar arc, `mj_kinematics`, 24 `mj_ray` beams, the study's reward; `DummyVecEnv` for N > 1). Rates
-are timed after `learning_starts`. SB3 and torch are not project dependencies: install them somewhere and
-pass ``--sb3-path DIR`` (prepended to PYTHONPATH of the SB3 rows only), e.g.
-``pip install --target DIR --no-deps torch==2.13.0 stable-baselines3 gymnasium cloudpickle
-farama-notifications pandas python-dateutil pytz tzdata six``.
+stable-baselines3 (``--sb3``): SB3's DDPG / TD3 with the jaxnav preset's net sizes, batch size, gamma,
+tau, learning rate and updates per vector step (`train_freq`, `gradient_steps`), on a gymnasium version
+of the same task stepped by CPU MuJoCo in Python (exact planar arc, `mj_kinematics`, 24 `mj_ray` beams,
+the study's reward; `DummyVecEnv` for N > 1), timed after `learning_starts`, torch on 1 thread (2 threads
+measured ~10x slower per update on this loaded 2-core machine). SB3 and torch are not project
+dependencies: install them outside the venv and pass ``--sb3-path DIR`` (prepended to PYTHONPATH of the
+SB3 rows only), e.g. ``pip install --target DIR --no-deps torch==2.13.0 stable-baselines3 gymnasium
+cloudpickle farama-notifications pandas python-dateutil pytz tzdata six sympy mpmath networkx jinja2
+markupsafe filelock fsspec typing-extensions``.
 """
 from __future__ import annotations
 
@@ -155,10 +157,18 @@ def sb3_worker(p: dict) -> dict:
     venv = DummyVecEnv([lambda i=i: MjNav(seed=i) for i in range(n)])
     cls = {"ddpg": sb3.DDPG, "td3": sb3.TD3}[algo]
     kw = dict(policy_delay=2, target_policy_noise=0.2, target_noise_clip=0.5) if algo == "td3" else {}
-    model = cls("MlpPolicy", venv, learning_rate=3e-4, buffer_size=1_000_000, learning_starts=p["learning_starts"],
-                batch_size=p["batch_size"], tau=0.05, gamma=0.97, train_freq=1, gradient_steps=1,
+    # mirror the jaxnav preset's sizes and schedule (no LayerNorm / obs normalisation / per-env sigma in SB3)
+    from jaxnav import agents
+    a = agents.make_config(algo, p["preset"])
+    if algo == "td3":
+        kw = dict(policy_delay=a.policy_delay, target_policy_noise=a.target_noise, target_noise_clip=a.target_noise_clip)
+    model = cls("MlpPolicy", venv, learning_rate=a.critic_lr, buffer_size=a.buffer_size,
+                learning_starts=p["learning_starts"], batch_size=a.batch_size, tau=a.tau, gamma=a.gamma,
+                train_freq=a.update_every, gradient_steps=a.updates_per_step,
                 action_noise=NormalActionNoise(np.zeros(2), 0.1 * np.ones(2)),
-                policy_kwargs=dict(net_arch=[256, 256]), device="cpu", seed=0, verbose=0, **kw)
+                policy_kwargs=dict(net_arch=dict(pi=list(a.actor_hidden), qf=list(a.critic_hidden))),
+                device="cpu", seed=0, verbose=0, **kw)
+    p = {**p, "batch_size": a.batch_size, "updates_per_vector_step": a.updates_per_step / a.update_every}
     t = time.perf_counter()
     model.learn(total_timesteps=p["learning_starts"] + n)
     warm_s = time.perf_counter() - t
@@ -177,32 +187,40 @@ def markdown(doc: dict) -> str:
     lines = [f"# Training throughput: {doc['name']}", "",
              f"{doc['timestamp']} | {m['cpu_model']} | {m['logical_cores']} logical cores | load average "
              f"{doc['load_average_start']} (start) -> {doc['load_average_end']} (end)", "",
-             "Whole training loop of `jaxnav.train.train` (act, env step with auto-reset, replay insert, one "
-             f"gradient update per vector step), preset `{doc['preset']}`, corridor kinematic. Median over "
+             *([f"Earlier run(s) merged here (--append): " + "; ".join(
+                 f"{e['timestamp']} load {e['load_average_start']} -> {e['load_average_end']}"
+                 for e in doc["earlier_runs"]) + ". Each row has its own load_average_after.", ""]
+               if doc.get("earlier_runs") else []),
+             "Whole training loop of `jaxnav.train.train` (act, env step with auto-reset, replay insert, the "
+             f"preset's gradient updates), preset `{doc['preset']}`, corridor kinematic. Median over "
              "steady-state chunks [min - max].", "",
-             "| algo | envs | env steps/s | [min - max] | updates/s | compile s | peak RSS MB |",
-             "|---|---:|---:|---:|---:|---:|---:|"]
+             "| algo | envs | env steps/s | [min - max] | updates/s | batch | updates per vector step | compile s "
+             "| peak RSS MB |",
+             "|---|---:|---:|---:|---:|---:|---:|---:|---:|"]
     for r in sorted(doc["results"], key=lambda r: (r.get("kind", ""), r.get("algo", ""), r.get("n", 0))):
         if r.get("kind") == "sb3":
             continue
         if "error" in r:
-            lines.append(f"| {r.get('algo')} | {r.get('n')} | error: {r['error'][-200:]} | | | | |")
+            lines.append(f"| {r.get('algo')} | {r.get('n')} | error: {r['error'][-200:]} | | | | | | |")
             continue
         s = r["steps_per_s"]
         ups = s["median"] / r["n"] * r["updates_per_vector_step"]
         lines.append(f"| {r['algo']} | {r['n']} | {common.fmt_rate(s['median'])} | {common.fmt_rate(s['min'])} - "
-                     f"{common.fmt_rate(s['max'])} | {ups:.0f} | {r['compile_s']:.1f} | {r['peak_rss_mb']:.0f} |")
+                     f"{common.fmt_rate(s['max'])} | {ups:.0f} | {r['batch_size']} | {r['updates_per_vector_step']:g} | "
+                     f"{r['compile_s']:.1f} | {r['peak_rss_mb']:.0f} |")
     sb = [r for r in doc["results"] if r.get("kind") == "sb3"]
     if sb:
         lines += ["", "## stable-baselines3 (torch CPU, gymnasium env stepped by CPU MuJoCo in Python)", "",
-                  "| algo | envs | env steps/s | [min - max] | batch | torch threads |", "|---|---:|---:|---:|---:|---:|"]
+                  "| algo | envs | env steps/s | [min - max] | batch | updates per vector step | torch threads |",
+                  "|---|---:|---:|---:|---:|---:|---:|"]
         for r in sorted(sb, key=lambda r: (r["algo"], r["n"])):
             if "error" in r:
-                lines.append(f"| {r['algo']} | {r['n']} | error: {r['error'][-200:]} | | | |")
+                lines.append(f"| {r['algo']} | {r['n']} | error: {r['error'][-200:]} | | | | |")
                 continue
             s = r["steps_per_s"]
             lines.append(f"| {r['algo']} | {r['n']} | {common.fmt_rate(s['median'])} | {common.fmt_rate(s['min'])} - "
-                         f"{common.fmt_rate(s['max'])} | {r['batch_size']} | {r['torch_threads']} |")
+                         f"{common.fmt_rate(s['max'])} | {r['batch_size']} | {r['updates_per_vector_step']:g} | "
+                         f"{r['torch_threads']} |")
     else:
         lines += ["", "stable-baselines3: not measured in this run (pass --sb3 --sb3-path DIR)."]
     return "\n".join(lines) + "\n"
@@ -246,6 +264,8 @@ def main(argv=None) -> int:
     ap.add_argument("--sb3-only", action="store_true", help="only the stable-baselines3 rows")
     ap.add_argument("--torch-threads", type=int, default=1, help="torch threads for the SB3 rows")
     ap.add_argument("--sb3-path", default=None, help="directory with torch + stable-baselines3 (PYTHONPATH)")
+    ap.add_argument("--append", action="store_true",
+                    help="keep the other kind's rows of an existing NAME.json (e.g. add --sb3-only rows)")
     ap.add_argument("--worker", default=None, help=argparse.SUPPRESS)
     args = ap.parse_args(argv)
     if args.worker is not None:
@@ -281,7 +301,7 @@ def main(argv=None) -> int:
         extra = {"PYTHONPATH": args.sb3_path} if args.sb3_path else {}
         for algo in args.algos.split(","):
             for n in ([1] if args.quick else SB3_SIZES):
-                job = dict(kind="sb3", algo=algo, world="corridor", n=n, batch_size=2048, learning_starts=2048,
+                job = dict(kind="sb3", algo=algo, preset=args.preset, world="corridor", n=n, learning_starts=2048,
                            torch_threads=args.torch_threads,
                            steps=60 if args.quick else max(200, 40 * n), repeats=1 if args.quick else 3)
                 t = time.perf_counter()
@@ -296,6 +316,15 @@ def main(argv=None) -> int:
                           flush=True)
     doc["wall_s"] = time.perf_counter() - t0
     doc["load_average_end"] = common.load_average()
+    old_path = out / f"{name}.json"
+    if args.append and old_path.exists():
+        old = json.loads(old_path.read_text())
+        kinds = {r.get("kind", "jaxnav") for r in doc["results"]}
+        kept = [r for r in old["results"] if r.get("kind", "jaxnav") not in kinds]
+        doc["results"] = kept + doc["results"]
+        doc["earlier_runs"] = old.get("earlier_runs", []) + [
+            {k: old.get(k) for k in ("timestamp", "load_average_start", "load_average_end", "wall_s")}]
+        doc["note"] = "rows of different kinds come from different runs: see each row's load_average_after"
     (out / f"{name}.json").write_text(json.dumps(doc, indent=2, default=float) + "\n")
     (out / f"{name}.md").write_text(markdown(doc))
     plot(doc, out / f"{name}.png")
