@@ -87,7 +87,12 @@ def jax_worker(p: dict) -> dict:
 
     n, T, repeats = p["n"], p["T"], p["repeats"]
     t = time.perf_counter()
-    env = jaxnav.make(p["world"], mode=p["mode"], robot=ROBOT)
+    overrides = {}
+    if "noise_sigma" in p:  # what-if row: the same env with another lidar noise level
+        import dataclasses
+        from jaxnav.sim import lidar as L
+        overrides["lidar"] = dataclasses.replace(L.PRESETS["hrse"], noise_sigma=float(p["noise_sigma"]))
+    env = jaxnav.make(p["world"], mode=p["mode"], robot=ROBOT, **overrides)
     make_s = time.perf_counter() - t
     rss_env = common.current_rss_mb()
     peak_env = common.peak_rss_mb()
@@ -370,6 +375,11 @@ def mjx_physics_worker(p: dict) -> dict:
     n, S, repeats = p["n"], p["physics_steps"], p["repeats"]
     env = jaxnav.make(p["world"], mode="dynamic", robot=ROBOT)
     model = env._mjx_model
+    if p.get("opt"):  # what-if row: solver settings other than the env's
+        for k, v in p["opt"].items():
+            setattr(env.mj_model.opt, k, v)
+        model = mjx.put_model(env.mj_model)
+    opt = {k: getattr(env.mj_model.opt, k) for k in ("iterations", "ls_iterations", "tolerance")}
     data = jax.vmap(lambda _: env._data0)(np.arange(n))
     ctrl = np.full((n, 2), 3.0, np.float32)
     data = data.replace(ctrl=ctrl)
@@ -389,7 +399,8 @@ def mjx_physics_worker(p: dict) -> dict:
         jax.block_until_ready(data)
         times.append(time.perf_counter() - t)
     rates = [n * S / x for x in times]
-    return {**p, "physics_steps_per_s": common.stats(rates), "compile_s": compile_s,
+    return {**p, "physics_steps_per_s": common.stats(rates), "compile_s": compile_s, "solver_opt": opt,
+            "mean_base_height_m": float(np.mean(np.asarray(data.qpos)[:, 2])),
             "finite": bool(np.all(np.isfinite(np.asarray(data.qpos)))), "peak_rss_mb": common.peak_rss_mb()}
 
 
@@ -428,6 +439,11 @@ def plan(quick: bool, repeats: int | None):
                          repeats=2 if quick else 3))
     if not quick:
         jobs.append(dict(kind="mjx_physics", world="corridor", n=256, physics_steps=40, repeats=3))
+        # what-if rows (not the env as shipped): cheaper MJX solver caps; no lidar noise
+        jobs.append(dict(kind="mjx_physics", world="corridor", n=256, physics_steps=40, repeats=3,
+                         opt={"iterations": 4, "ls_iterations": 8}, what_if="MJX solver iterations 4, ls_iterations 8"))
+        jobs.append(dict(kind="jax", world="corridor", mode="kinematic", n=4096, T=rollout_length("kinematic", 4096, False),
+                         repeats=rep_k, noise_sigma=0.0, what_if="lidar noise_sigma = 0"))
     return jobs
 
 
@@ -436,7 +452,7 @@ def _key(r):
 
 
 def analyse(results: list[dict]) -> dict:
-    ok = [r for r in results if "error" not in r]
+    ok = [r for r in results if "error" not in r and "what_if" not in r]
     jax_rows = [r for r in ok if r["kind"] == "jax"]
     native = [r for r in ok if r["kind"] == "native"]
     pyloop = {_key(r): r for r in ok if r["kind"] == "pyloop"}
@@ -506,11 +522,14 @@ def analyse(results: list[dict]) -> dict:
                  "best_native_steps_per_s": nb, "ahead_of_native": (best["steps_per_s"]["median"] > nb) if nb else None,
                  "best_native_physics_only_steps_per_s": native_best("corridor", "dynamic", "physics_only")}
         mp = [r for r in ok if r["kind"] == "mjx_physics"]
+        wi = [r for r in results if "error" not in r and r["kind"] == "mjx_physics" and "what_if" in r]
         if mp:
             po = native_at("corridor", "dynamic", mp[0]["n"], "physics_only")
             entry["explanation"] = {
                 "mjx_physics_steps_per_s_at_n": mp[0]["physics_steps_per_s"]["median"], "n": mp[0]["n"],
+                "mjx_solver_opt": mp[0].get("solver_opt"),
                 "native_physics_steps_per_s_at_n": po * 20 if po else None,
+                "mjx_physics_steps_per_s_what_if": {r["what_if"]: r["physics_steps_per_s"]["median"] for r in wi},
                 "note": "one 5 ms physics step (mjx.step vs mj_step, no lidar/reward/reset) of the same model at the "
                         "same batch size; a control step is 20 of them"}
         targets["corridor_dynamic"] = entry
@@ -536,7 +555,7 @@ def markdown(doc: dict) -> str:
     def x(v):
         return "-" if v is None else (f"{v:,.0f}x" if v >= 100 else f"{v:.2f}x")
 
-    for r in sorted((r for r in res if r["kind"] == "jax"), key=lambda r: (r["mode"], r["world"], r["n"])):
+    for r in sorted((r for r in res if r["kind"] == "jax" and "what_if" not in r), key=lambda r: (r["mode"], r["world"], r["n"])):
         s, q = r["steps_per_s"], ratio[(r["world"], r["mode"], r["n"])]
         lines.append(f"| {r['world']} | {r['mode']} | {r['n']} | {r['T']} | {common.fmt_rate(s['median'])} | "
                      f"{common.fmt_rate(s['min'])} - {common.fmt_rate(s['max'])} | {r['compile_s']:.1f} | "
@@ -564,6 +583,21 @@ def markdown(doc: dict) -> str:
         lines.append(f"- {key}: marginal {marg} MB per 1000 envs (slope of peak RSS between N = "
                      f"{e.get('marginal_between')}); peak RSS by N: "
                      + ", ".join(f"{b['n']}: {b['peak_rss_mb']:.0f} MB" for b in e["per_batch"]))
+    wi = [r for r in res if "what_if" in r]
+    if wi:
+        lines += ["", "## What-if rows (settings other than the shipped env's; not used in the ratios)", "",
+                  "| what | row | rate/s | [min - max] |", "|---|---|---:|---:|"]
+        for r in wi:
+            s = r.get("steps_per_s") or r["physics_steps_per_s"]
+            unit = "env steps" if "steps_per_s" in r else "5 ms physics steps"
+            lines.append(f"| {r['what_if']} | {r['kind']} {r['world']} N={r['n']} ({unit}) | "
+                         f"{common.fmt_rate(s['median'])} | {common.fmt_rate(s['min'])} - {common.fmt_rate(s['max'])} |")
+    mp = [r for r in res if r["kind"] == "mjx_physics" and "what_if" not in r]
+    for r in mp:
+        s = r["physics_steps_per_s"]
+        lines += ["", f"MJX physics alone (dynamic model, N = {r['n']}, solver {r.get('solver_opt')}): "
+                      f"{common.fmt_rate(s['median'])} physics steps/s [{common.fmt_rate(s['min'])} - "
+                      f"{common.fmt_rate(s['max'])}], compile {r['compile_s']:.1f} s."]
     lines += ["", "## Targets", "", "```json", json.dumps(doc["analysis"]["targets"], indent=2), "```"]
     errs = [r for r in doc["results"] if "error" in r]
     if errs:
@@ -577,7 +611,7 @@ def plot(doc: dict, path: pathlib.Path) -> None:
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    res = [r for r in doc["results"] if "error" not in r]
+    res = [r for r in doc["results"] if "error" not in r and "what_if" not in r]
     fig, ax = plt.subplots(figsize=(9, 6))
     groups = {}
     for r in res:
