@@ -43,7 +43,7 @@ HUMAN_MAT = os.path.join(os.path.dirname(__file__), "..", "..", "shared", "data"
 # one gradient update per 5 env transitions) on narrower nets (64 instead of
 # 500 wide), batch 128 instead of 512, Adam 1e-3 instead of 1e-4, 4 robots.
 AGENT = dict(actor_hidden=(64, 64, 64), critic_hidden=(64, 64), critic_branch=64, batch_size=128)
-DEFAULTS = dict(num_envs=4, steps=80_000, chunk_steps=500, seeds=(0, 1, 2), lr=1e-3)
+DEFAULTS = dict(num_envs=4, steps=80_000, chunk_steps=125, seeds=(0, 1, 2), lr=1e-3)
 
 
 def default_demo_path() -> str:
@@ -72,7 +72,7 @@ def parse_args(argv=None):
     p.add_argument("--updates-per-step", type=int, default=None,
                    help="updates per 5 vector steps (default --num-envs: the study's one update per "
                         "5 transitions)")
-    p.add_argument("--smooth", type=int, default=5, help="chunks in the moving average")
+    p.add_argument("--smooth", type=int, default=10, help="chunks in the moving average")
     p.add_argument("--final-frac", type=float, default=0.2,
                    help="share of the last chunks that defines plain DDPG's final reward")
     p.add_argument("--metric", choices=["step_reward", "ep_return"], default="step_reward")
@@ -158,13 +158,21 @@ def first_reach(steps, curve, target):
 
 def steps_to_reward(steps, plain, human, final_frac):
     """Per-seed target (plain DDPG's final smoothed reward) and each method's
-    first step reaching it; ratio human / plain."""
+    first step reaching it; ratio human / plain. Also: human's steps over plain
+    DDPG's whole budget (the study's wording), and the same ratio for plain
+    DDPG's peak smoothed reward (a target that does not reward a late collapse)."""
     import numpy as np
     k = max(1, int(round(final_frac * len(plain))))
     target = float(np.nanmean(plain[-k:]))
     sp, sh = first_reach(steps, plain, target), first_reach(steps, human, target)
     ratio = (sh / sp) if (sp and sh is not None) else None
-    return {"target": target, "steps_plain": sp, "steps_human": sh, "ratio": ratio}
+    peak = float(np.nanmax(plain))
+    pp, ph = first_reach(steps, plain, peak), first_reach(steps, human, peak)
+    return {"target": target, "steps_plain": sp, "steps_human": sh, "ratio": ratio,
+            "ratio_of_budget": (sh / float(steps[-1])) if sh is not None else None,
+            "peak_target": peak, "peak_steps_plain": pp, "peak_steps_human": ph,
+            "peak_ratio": (ph / pp) if (pp and ph is not None) else None,
+            "resolution_steps": int(steps[0])}
 
 
 def plot(path, steps, curves, metric, title, ratio_text):
@@ -267,6 +275,12 @@ def main(argv=None):
         "max": float(np.max(ratios)) if ratios else None,
         "std": float(np.std(ratios, ddof=1)) if len(ratios) > 1 else None,
     }
+    peaks = [p["peak_ratio"] for p in per_seed if p["peak_ratio"] is not None]
+    summary_ratio["peak"] = {"per_seed": [p["peak_ratio"] for p in per_seed],
+                             "median": float(np.median(peaks)) if peaks else None,
+                             "min": float(np.min(peaks)) if peaks else None,
+                             "max": float(np.max(peaks)) if peaks else None,
+                             "n_not_reached": sum(p["peak_steps_human"] is None for p in per_seed)}
     if ratios:
         rt = (f"steps to plain DDPG's final reward, human / plain: median {100 * summary_ratio['median']:.0f} % "
               f"(range {100 * summary_ratio['min']:.0f}-{100 * summary_ratio['max']:.0f} %, "
@@ -275,6 +289,12 @@ def main(argv=None):
         rt = "DDPG + human experience never reached plain DDPG's final reward"
     if unreached and ratios:
         rt += f"; {unreached} seed(s) not reached"
+    pk = summary_ratio["peak"]
+    rt += (f"\nto plain DDPG's peak reward: " + (
+        f"median {100 * pk['median']:.0f} % (range {100 * pk['min']:.0f}-{100 * pk['max']:.0f} %)"
+        if peaks else "never reached") + (f", {pk['n_not_reached']} seed(s) not reached"
+                                          if pk["n_not_reached"] and peaks else "")
+           + f"; resolution {int(steps[0]):,d} steps")
     title = (f"{args.env}: DDPG vs DDPG + {len(demos)} demo transitions ({args.demo_replay} replay), "
              f"{len(args.seeds)} seeds x {n} envs")
     fig_path = os.path.join(out, "compare.png")

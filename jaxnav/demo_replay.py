@@ -38,7 +38,9 @@ that already holds the human data). `update_step` calls the agent's
 ``update(..., weights=, demo_mask=, per_sample=)``: importance weights on the
 critic loss (prioritized mode), the demo mask for the agent's optional
 Q-filtered behaviour cloning (``bc_weight`` in the agent's config), and the
-per-sample TD errors and Q(s, pi(s)) for the priorities.
+per-sample TD errors and Q(s, pi(s)) for the priorities. In prioritized mode
+its `q_mean` is importance-weighted (sum w Q / sum w, w at the configured
+beta), so with beta = 1 it estimates the buffer's mean Q like uniform replay's.
 """
 from __future__ import annotations
 
@@ -130,10 +132,12 @@ class MixedState(NamedTuple):
 class PrioritizedState(NamedTuple):
     data: PyTree  # leading dim n_demo + agent capacity; [0, n_demo) are the demonstrations
     priority: jax.Array  # [capacity] float32 raw priority p_i (0 for empty slots)
+    powered: jax.Array  # [capacity] float32 p_i^alpha, kept in step with `priority` (0 for empty)
     pos: jax.Array  # int32: next agent write offset in [0, agent capacity)
     size: jax.Array  # int32: valid transitions, demonstrations included
     n_demo: jax.Array  # int32
     max_priority: jax.Array  # float32: largest priority set so far (new entries get it)
+    max_powered: jax.Array  # float32: max_priority^alpha
 
 
 class Sampled(NamedTuple):
@@ -182,8 +186,9 @@ def init(cfg: DemoConfig, example: Transition, agent_capacity: int, demos) -> Py
     data = jax.tree.map(lambda e: jnp.zeros((cap, *jnp.shape(e)), jnp.asarray(e).dtype), example)
     data = jax.tree.map(lambda d, b: d.at[:n].set(b), data, demos)
     priority = jnp.zeros((cap,), jnp.float32).at[:n].set(1.0 + cfg.demo_bonus)
-    return PrioritizedState(data, priority, jnp.zeros((), jnp.int32), jnp.asarray(n, jnp.int32),
-                            jnp.asarray(n, jnp.int32), jnp.ones((), jnp.float32))
+    powered = jnp.where(priority > 0, jnp.power(priority, cfg.alpha), 0.0)
+    return PrioritizedState(data, priority, powered, jnp.zeros((), jnp.int32), jnp.asarray(n, jnp.int32),
+                            jnp.asarray(n, jnp.int32), jnp.ones((), jnp.float32), jnp.ones((), jnp.float32))
 
 
 def capacity_of(state) -> int:
@@ -213,8 +218,10 @@ def add_batch(state, batch: Transition):
     idx = state.n_demo + off
     data = jax.tree.map(lambda d, b: d.at[idx].set(b.astype(d.dtype)), state.data, batch)
     priority = state.priority.at[idx].set(state.max_priority)
+    powered = state.powered.at[idx].set(state.max_powered)
     size = jnp.minimum(state.size + n, cap)
-    return state._replace(data=data, priority=priority, pos=(state.pos + n) % agent_cap, size=size)
+    return state._replace(data=data, priority=priority, powered=powered,
+                          pos=(state.pos + n) % agent_cap, size=size)
 
 
 def demo_fraction(cfg: DemoConfig, step) -> jax.Array:
@@ -233,8 +240,18 @@ def probabilities(cfg: DemoConfig, state: PrioritizedState) -> jax.Array:
 
 
 def _powered(cfg, state):
+    # kept up to date on every write: no power over the whole buffer per sample
+    return state.powered
+
+
+def with_priorities(cfg: DemoConfig, state: PrioritizedState, priority) -> PrioritizedState:
+    """Set every valid slot's raw priority (empty slots stay 0); for tests and tools."""
     valid = jnp.arange(state.priority.shape[0]) < state.size
-    return jnp.where(valid, jnp.power(jnp.maximum(state.priority, 1e-12), cfg.alpha), 0.0)
+    p = jnp.where(valid, jnp.asarray(priority, jnp.float32), 0.0)
+    powered = jnp.where(p > 0, jnp.power(jnp.maximum(p, 1e-12), cfg.alpha), 0.0)
+    mx = jnp.maximum(state.max_priority, jnp.max(p))
+    return state._replace(priority=p, powered=powered, max_priority=mx,
+                          max_powered=jnp.power(mx, cfg.alpha))
 
 
 def _sample_index(key, weights, batch_size):
@@ -305,7 +322,10 @@ def update_priorities(cfg: DemoConfig, state, sampled: Sampled, td_error, q_pi):
     p = priority_of(cfg, td_error, q_pi, sampled.is_demo).astype(jnp.float32)
     p = jnp.where(jnp.isfinite(p), p, state.max_priority)
     priority = state.priority.at[sampled.index].set(p)
-    return state._replace(priority=priority, max_priority=jnp.maximum(state.max_priority, jnp.max(p)))
+    powered = state.powered.at[sampled.index].set(jnp.power(p, cfg.alpha))
+    mx = jnp.maximum(state.max_priority, jnp.max(p))
+    return state._replace(priority=priority, powered=powered, max_priority=mx,
+                          max_powered=jnp.power(mx, cfg.alpha))
 
 
 def update_step(cfg: DemoConfig, algo, acfg, agent, state, key):
@@ -322,6 +342,11 @@ def update_step(cfg: DemoConfig, algo, acfg, agent, state, key):
     info = dict(info)
     if prioritized:
         state = update_priorities(cfg, state, smp, info.pop("td_error"), info.pop("q_pi"))
+        # prioritized batches over-sample large |Q|: report the self-normalised
+        # importance-weighted mean, an estimate of the buffer's mean Q as uniform
+        # replay reports it (exactly so in expectation at beta = 1)
+        w = smp.weight
+        info["q_mean"] = jnp.sum(w * info.pop("q_sa")) / jnp.sum(w) / acfg.reward_scale
     info["demo_frac"] = jnp.mean(smp.is_demo)
     return agent, state, info
 

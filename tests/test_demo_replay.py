@@ -137,7 +137,7 @@ def _with_priorities(cfg, prio, n_demo):
     n = len(prio)
     st = dr.init(cfg, _example(), n - n_demo, _batch(n_demo, 1))
     st = dr.add_batch(st, _batch(n - n_demo, 0))
-    return st._replace(priority=jnp.asarray(prio, jnp.float32))
+    return dr.with_priorities(cfg, st, prio)
 
 
 def test_prioritized_sampling_frequencies_follow_p_to_the_alpha():
@@ -194,9 +194,11 @@ def test_priority_update_uses_the_study_formula_and_new_entries_get_the_max():
     want = [4 + 0.2 + 0.2 + 0.4, 1.0, 1.0, 1 + 1.8 + 0.2, 1.0, 0 + 20 + 0.2]
     np.testing.assert_allclose(np.asarray(st.priority), want, rtol=1e-6)
     assert abs(float(st.max_priority) - 20.2) < 1e-5
+    np.testing.assert_allclose(np.asarray(st.powered), np.asarray(want) ** 0.3, rtol=1e-5)
     st = dr.add_batch(st, _batch(1, 0))  # overwrites the oldest agent slot (2)
     assert abs(float(st.priority[2]) - 20.2) < 1e-5
     np.testing.assert_allclose(np.asarray(st.priority[:2]), want[:2], rtol=1e-6)  # demos untouched
+    assert abs(float(st.powered[2]) - 20.2 ** 0.3) < 1e-5
 
 
 # ---------------------------------------------------------------------------
@@ -264,6 +266,7 @@ def test_weighted_critic_loss_and_per_sample_outputs(name):
         c1 = jax.tree.map(lambda x: x[0], new.critic)
     np.testing.assert_allclose(float(info["critic_loss"]), float(loss), rtol=1e-5)
     np.testing.assert_allclose(np.asarray(info["td_error"]), np.asarray(q - y), rtol=1e-5, atol=1e-5)
+    np.testing.assert_allclose(np.asarray(info["q_sa"]), np.asarray(q), rtol=1e-5, atol=1e-5)
     q_pi = critic.apply(c1, b.obs, actor.apply(st.actor, b.obs))  # updated critic, pre-update actor
     np.testing.assert_allclose(np.asarray(info["q_pi"]), np.asarray(q_pi), rtol=1e-5, atol=1e-5)
     # zero weight on half the batch: that half does not move the critic
@@ -354,7 +357,7 @@ def test_update_step_runs_under_jit_and_sets_priorities(preset):
     (agent2, st2), info = run(agent, st, jax.random.PRNGKey(1))
     assert int(agent2.updates) == 20
     assert all(np.all(np.isfinite(np.asarray(v))) for v in info.values())
-    assert "td_error" not in info and "demo_frac" in info
+    assert "td_error" not in info and "q_sa" not in info and "demo_frac" in info
     if preset == "mixed":
         np.testing.assert_allclose(np.asarray(info["demo_frac"]), 0.5)
         assert "bc_loss" in info
