@@ -493,7 +493,9 @@ def evaluate(env, algo_name: str, acfg, agent_state, key, missions: int = 20,
     res = {"missions": missions,
            "success": int(np.sum(outcome == 1)), "collision": int(np.sum(outcome == 2)),
            "timeout": int(np.sum((outcome == 0) | (outcome == 3))),
-           "mean_time_s": float(np.mean(steps) * dt), "dt": dt}
+           "mean_time_s": float(np.mean(steps) * dt), "dt": dt,
+           "mean_success_time_s": float(np.mean(steps[outcome == 1]) * dt) if np.any(outcome == 1)
+           else float("nan")}
     trajs = None
     if xy0 is not None:
         xys = np.concatenate([np.asarray(xy0)[None], np.asarray(xys)], 0)  # [T+1, M, 2]
@@ -506,6 +508,8 @@ def evaluate(env, algo_name: str, acfg, agent_state, key, missions: int = 20,
             path.append(float(np.sum(np.linalg.norm(np.diff(tr, axis=0), axis=1))))
         res["mean_path_length_m"] = float(np.mean(path))
         res["path_length_m"] = path
+        ok = outcome == 1
+        res["mean_success_path_m"] = float(np.mean(np.asarray(path)[ok])) if ok.any() else float("nan")
     else:
         res["mean_path_length_m"] = float("nan")
     res["outcomes"] = [["running", "success", "collision", "timeout"][int(o)] for o in outcome]

@@ -98,7 +98,7 @@ def test_replay_keeps_true_next_obs_and_separate_truncation():
     np.testing.assert_array_equal(same, done[:-N] == 0)
 
 
-@pytest.mark.parametrize("algo", ["td3", "ddpg"])
+@pytest.mark.parametrize("algo", ["td3", pytest.param("ddpg", marks=pytest.mark.slow)])
 def test_interrupted_and_resumed_run_matches_straight_run(algo, tmp_path):
     tcfg, acfg = _cfgs(algo)
     straight = train.train(PointEnv(), tcfg, acfg, out_dir=str(tmp_path / "a"), wrap_fn=wrap,
