@@ -30,7 +30,7 @@ Rows (every measured row runs in a fresh subprocess, so each one's peak RSS is i
 * reference: Gazebo at real time with 0.1 s steps = 10 steps/s; CoppeliaSim 17-22 steps/s (the studies'
   reported rates).  Not measured here.
 
-Memory: each worker reports ru_maxrss (peak RSS of its whole process: Python, jax, XLA compilation and
+Memory: each worker (one per row, except under --quick, where all rows share one process) reports ru_maxrss (peak RSS of its whole process: Python, jax, XLA compilation and
 the batch) and the RSS after building the env but before batching; the marginal memory per 1000 envs is
 the slope of peak RSS between the two largest batch sizes of a sweep.
 """
@@ -408,7 +408,20 @@ def native_physics_rate(row: dict) -> float:
     return row["steps_per_s"]["median"] * 20
 
 
-WORKERS = {"jax": jax_worker, "native": native_worker, "pyloop": pyloop_worker, "mjx_physics": mjx_physics_worker}
+def batch_worker(p: dict) -> dict:
+    """Several rows in one process (--quick: one interpreter start-up instead of one per row; peak RSS is
+    then cumulative over the rows run so far, and each row says so)."""
+    out = []
+    for job in p["jobs"]:
+        try:
+            out.append({**WORKERS[job["kind"]](job), "rss_note": "cumulative: rows shared one process (--quick)"})
+        except Exception as e:  # noqa: BLE001 - report the row as failed, go on with the others
+            out.append({**job, "error": f"{type(e).__name__}: {e}"})
+    return {"kind": "batch", "results": out}
+
+
+WORKERS = {"jax": jax_worker, "native": native_worker, "pyloop": pyloop_worker, "mjx_physics": mjx_physics_worker,
+           "batch": batch_worker}
 
 
 # ============================================================== orchestration
@@ -677,9 +690,16 @@ def main(argv=None) -> int:
                               "for jaxnav rows)",
            "reference_rates": {"gazebo_real_time_0.1s": GAZEBO, "coppeliasim": list(COPPELIA)},
            "results": []}
+    if args.quick:  # one process for all rows: start-up dominates such short rows
+        t = time.perf_counter()
+        batch = common.run_worker(MODULE, {"kind": "batch", "jobs": jobs}, timeout=600)
+        outs = batch.get("results") or [{**j, "error": batch.get("error", "no result")} for j in jobs]
+        print(f"quick rows in one process: {time.perf_counter() - t:.1f}s", flush=True)
+    else:
+        outs = None
     for i, job in enumerate(jobs):
         t = time.perf_counter()
-        res = common.run_worker(MODULE, job, timeout=600)
+        res = outs[i] if outs is not None else common.run_worker(MODULE, job, timeout=600)
         res["load_average_after"] = common.load_average()
         doc["results"].append(res)
         desc = " ".join(f"{k}={v}" for k, v in job.items() if k not in ("repeats",))
