@@ -94,6 +94,17 @@ def _plot_curves(rows, out_dir, title):
     plt.close(fig)
 
 
+def _finite(x):
+    """NaN / inf -> None, so summary.json is strict JSON."""
+    if isinstance(x, float):
+        return x if x == x and abs(x) != float("inf") else None
+    if isinstance(x, dict):
+        return {k: _finite(v) for k, v in x.items()}
+    if isinstance(x, (list, tuple)):
+        return [_finite(v) for v in x]
+    return x
+
+
 def main(argv=None):
     args = parse_args(argv)
     import jax
@@ -164,7 +175,7 @@ def main(argv=None):
         "train_config": dataclasses.asdict(res.tcfg), "agent_config": dataclasses.asdict(res.acfg),
     }
     with open(os.path.join(out, "summary.json"), "w") as f:
-        json.dump(summary, f, indent=1)
+        json.dump(_finite(summary), f, indent=1)
     print(f"{title}: {res.env_steps:,d} env steps in {t_train:.0f} s (compile {res.compile_s:.0f} s), "
           f"eval {ev['success']}/{ev['missions']} success, {ev['collision']} collision, "
           f"{ev['timeout']} timeout, mean path {ev['mean_path_length_m']:.1f} m; wrote {out}")

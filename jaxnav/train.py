@@ -512,7 +512,7 @@ def evaluate(env, algo_name: str, acfg, agent_state, key, missions: int = 20,
         res["mean_success_path_m"] = float(np.mean(np.asarray(path)[ok])) if ok.any() else float("nan")
     else:
         res["mean_path_length_m"] = float("nan")
-    res["outcomes"] = [["running", "success", "collision", "timeout"][int(o)] for o in outcome]
+    res["outcomes"] = [["timeout", "success", "collision", "timeout"][int(o)] for o in outcome]
     res["_trajectories"] = trajs
     res["_targets"] = None if tgt0 is None else np.asarray(tgt0)
     return res
@@ -558,7 +558,7 @@ def plot_trajectories(env, result: dict, path: str, title: str = "") -> bool:
 
     fig, ax = plt.subplots(figsize=(8, 7))
     drew_world = draw_world(_ensure_env(env), ax)
-    colors = {"success": "tab:green", "collision": "tab:red", "timeout": "0.5", "running": "0.5"}
+    colors = {"success": "tab:green", "collision": "tab:red", "timeout": "0.5"}
     trajs = result.get("_trajectories") or []
     for tr, oc in zip(trajs, result["outcomes"]):
         ax.plot(tr[:, 0], tr[:, 1], color=colors[oc], lw=1.2, alpha=0.9)
