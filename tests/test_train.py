@@ -77,10 +77,14 @@ def test_metrics_csv_tensorboard_and_checkpoint_written(learned):
     assert meta["chunk"] == 10 and meta["env_steps"] == 64_000
 
 
-def test_replay_keeps_true_next_obs_and_separate_truncation():
+def test_replay_keeps_true_next_obs_and_separate_truncation(capsys):
     # short episodes and an early policy: both time-outs and arrivals/crashes happen
     tcfg, acfg = _cfgs(num_envs=64, total=64 * 20 * 2, episode_length=12)
-    res = train.train(PointEnv(goal_radius=0.15), tcfg, acfg, wrap_fn=wrap, progress=False)
+    res = train.train(PointEnv(goal_radius=0.15), tcfg, acfg, wrap_fn=wrap, progress=True)
+    bar = capsys.readouterr().out
+    assert bar.count("\r[") == 2 and "2,560/2,560 steps" in bar
+    for field in ("st/s", "ret", "succ", "crash"):
+        assert field in bar
     d = jax.device_get(res.carry.buffer.data)
     n = int(res.carry.buffer.size)
     trunc, term = d.truncated[:n], d.terminated[:n]
