@@ -43,7 +43,7 @@ HUMAN_MAT = os.path.join(os.path.dirname(__file__), "..", "..", "shared", "data"
 # one gradient update per 5 env transitions) on narrower nets (64 instead of
 # 500 wide), batch 128 instead of 512, Adam 1e-3 instead of 1e-4, 4 robots.
 AGENT = dict(actor_hidden=(64, 64, 64), critic_hidden=(64, 64), critic_branch=64, batch_size=128)
-DEFAULTS = dict(num_envs=4, steps=80_000, chunk_steps=125, seeds=(0, 1, 2), lr=1e-3)
+DEFAULTS = dict(num_envs=4, steps=80_000, chunk_steps=125, seeds=(0, 1, 2, 3, 4), lr=1e-3)
 
 
 def default_demo_path() -> str:
@@ -192,7 +192,7 @@ def plot(path, steps, curves, metric, title, ratio_text):
                                lw=0)
     ax[0].set_ylabel(("mean reward per step" if metric == "step_reward" else "episode return")
                      + " (smoothed)")
-    ax[1].set_ylabel("mean Q of sampled batches (smoothed)")
+    ax[1].set_ylabel("mean Q of sampled batches (smoothed;\nprioritized: importance-weighted)")
     for a in ax:
         a.set_xlabel("training env steps")
         a.grid(alpha=0.3)
@@ -274,6 +274,9 @@ def main(argv=None):
         "min": float(np.min(ratios)) if ratios else None,
         "max": float(np.max(ratios)) if ratios else None,
         "std": float(np.std(ratios, ddof=1)) if len(ratios) > 1 else None,
+        # a seed that never reached the target counts as an infinitely large ratio
+        "median_all_seeds": float(np.median([p["ratio"] if p["ratio"] is not None else np.inf
+                                             for p in per_seed])),
     }
     peaks = [p["peak_ratio"] for p in per_seed if p["peak_ratio"] is not None]
     summary_ratio["peak"] = {"per_seed": [p["peak_ratio"] for p in per_seed],
@@ -288,7 +291,8 @@ def main(argv=None):
     else:
         rt = "DDPG + human experience never reached plain DDPG's final reward"
     if unreached and ratios:
-        rt += f"; {unreached} seed(s) not reached"
+        rt += (f"; {unreached} seed(s) not reached (median over all seeds, those as inf: "
+               f"{100 * summary_ratio['median_all_seeds']:.0f} %)")
     pk = summary_ratio["peak"]
     rt += (f"\nto plain DDPG's peak reward: " + (
         f"median {100 * pk['median']:.0f} % (range {100 * pk['min']:.0f}-{100 * pk['max']:.0f} %)"
@@ -323,6 +327,13 @@ def main(argv=None):
         "demo_replay": dataclasses.asdict(dcfg), "bc_weight": args.bc_weight,
         "agent_config": dataclasses.asdict(acfg),
         "steps_to_reward": {"per_seed": per_seed, "ratio": summary_ratio},
+        # area under the learning curve: mean reward per step over the whole run, per seed
+        "run_mean_step_reward": {name: [float(np.mean([r["step_reward"] for r in seed_rows]))
+                                        for seed_rows in rs] for name, rs in rows.items()},
+        "run_crashes": {name: [int(sum(r["crashes"] for r in seed_rows)) for seed_rows in rs]
+                        for name, rs in rows.items()},
+        "run_arrivals": {name: [int(sum(r["arrivals"] for r in seed_rows)) for seed_rows in rs]
+                         for name, rs in rows.items()},
         "final": {name: {"step_reward": final(name, "step_reward"), "ep_return": final(name, "ep_return"),
                          "success_rate": final(name, "success_rate"),
                          "crash_rate": final(name, "crash_rate"), "q_mean": final(name, "q_mean")}

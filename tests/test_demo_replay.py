@@ -419,3 +419,49 @@ def test_trainer_runs_with_demonstrations(preset, tmp_path):
     with pytest.raises(ValueError, match="demonstrations"):
         train.train(PointEnv(), tcfg, acfg, resume=str(tmp_path), wrap_fn=wrap, progress=False,
                     tensorboard=False)
+
+
+HUMAN_MAT = "/work/shared/data/hrse/human_data_1000.mat"
+
+
+def _human_mat():
+    import os
+    from experiments import compare
+    path = compare.default_demo_path()
+    for p in (path, HUMAN_MAT):
+        if os.path.exists(p):
+            return p
+    pytest.skip("the study's human_data_1000.mat is not on this machine")
+
+
+@needs_lfd_agents
+def test_corridor_cli_trains_with_the_human_data(tmp_path):
+    """`python -m experiments.corridor --demos <the study's .mat>`: a tiny run
+    with the study's prioritized buffer on the real corridor."""
+    import json
+    from experiments import corridor
+    out = tmp_path / "run"
+    s = corridor.main(["--algo", "ddpg", "--preset", "hrse", "--num-envs", "2", "--steps", "100",
+                       "--chunk-steps", "50", "--eval-missions", "1", "--eval-steps", "10",
+                       "--demos", _human_mat(), "--demo-replay", "hrse", "--out", str(out),
+                       "--no-progress"])
+    assert s["demos"]["transitions"] == 1040
+    assert s["demos"]["demo_replay"]["mode"] == "prioritized"
+    assert s["updates"] > 0  # 1040 demos >= learning_starts 512: updates from the start
+    assert json.loads((out / "demos.json").read_text())["transitions"] == 1040
+    import csv
+    rows = list(csv.DictReader(open(out / "metrics.csv")))
+    assert all(0.0 < float(r["demo_frac"]) <= 1.0 for r in rows)
+
+
+@pytest.mark.slow
+@needs_lfd_agents
+def test_compare_cli_smoke(tmp_path):
+    import json
+    from experiments import corridor
+    s = corridor.main(["--compare", "--steps", "400", "--chunk-steps", "25", "--num-envs", "2",
+                       "--seeds", "0", "1", "--demos", _human_mat(), "--out", str(tmp_path)])
+    assert (tmp_path / "compare.png").read_bytes()[:4] == b"\x89PNG"
+    js = json.loads((tmp_path / "compare.json").read_text())
+    assert len(js["steps_to_reward"]["per_seed"]) == 2 and js["env_steps_per_run"] == 400
+    assert s["demos"]["transitions"] == 1040
