@@ -593,9 +593,15 @@ def markdown(doc: dict) -> str:
               "", "## Memory (peak RSS, fresh process per row)", ""]
     for key, e in doc["analysis"]["memory"].items():
         marg = e.get("marginal_mb_per_1000_envs")
-        lines.append(f"- {key}: marginal {marg} MB per 1000 envs (slope of peak RSS between N = "
-                     f"{e.get('marginal_between')}); peak RSS by N: "
+        if marg is None or marg <= 0:
+            desc = (f"marginal not resolvable (slope between N = {e.get('marginal_between')} is {marg} MB per 1000 "
+                    f"envs: the batch is smaller than the run-to-run spread of the compile-time peak)")
+        else:
+            desc = f"marginal {marg} MB per 1000 envs (slope of peak RSS between N = {e.get('marginal_between')})"
+        lines.append(f"- {key}: {desc}; peak RSS by N: "
                      + ", ".join(f"{b['n']}: {b['peak_rss_mb']:.0f} MB" for b in e["per_batch"]))
+    lines += ["", "Peak RSS is the whole worker process (Python, jax, XLA compilation, the batch): at small N it "
+                  "is almost all fixed cost."]
     wi = [r for r in res if "what_if" in r]
     if wi:
         lines += ["", "## What-if rows (settings other than the shipped env's; not used in the ratios)", "",
