@@ -4,6 +4,17 @@
     python -m experiments.corridor --algo ddpg --preset hrse --num-envs 64
     python -m experiments.corridor --full               # the study's own run (see --full)
     python -m experiments.corridor --resume runs/corridor-td3-parallel-s0
+    python -m experiments.corridor --demos demos/*.mcap     # learn from demonstrations too
+    python -m experiments.corridor --demos ../shared/data/hrse/human_data_1000.mat --demo-replay hrse
+    python -m experiments.corridor --compare                # DDPG vs DDPG + human data (experiments.compare)
+
+--demos loads MCAP / rosbag2 / .mat files with `jaxnav.demos.load` and trains
+in the same jitted trainer through `jaxnav.demo_replay`: --demo-replay mixed
+(default; --demo-fraction of every batch from the demonstrations, optionally
+annealed to --demo-fraction-end over --anneal-updates), nair (1/8 of every
+batch) or hrse (the study's prioritized buffer). --bc-weight adds the
+Q-filtered behaviour-cloning loss on demonstration samples. --compare runs
+`experiments.compare` with the remaining arguments (see its --help).
 
 Writes into --out (default runs/<env>-<algo>-<preset>-s<seed>): metrics.csv,
 tb/ (TensorBoard), checkpoint.npz, reward_curve.png, q_curve.png,
@@ -52,6 +63,18 @@ def parse_args(argv=None):
     p.add_argument("--eval-missions", type=int, default=20)
     p.add_argument("--eval-steps", type=int, default=1000)
     p.add_argument("--no-progress", action="store_true")
+    p.add_argument("--demos", nargs="+", default=None, metavar="FILE",
+                   help="demonstrations: MCAP / rosbag2 / .mat files (jaxnav.demos.load)")
+    p.add_argument("--demo-replay", default="mixed", help="jaxnav.demo_replay preset: mixed | nair | hrse")
+    p.add_argument("--demo-fraction", type=float, default=None,
+                   help="mixed replay: share of every batch from the demonstrations (default 0.5)")
+    p.add_argument("--demo-fraction-end", type=float, default=None,
+                   help="mixed replay: anneal the share linearly to this value ...")
+    p.add_argument("--anneal-updates", type=int, default=0, help="... over this many gradient updates")
+    p.add_argument("--bc-weight", type=float, default=None,
+                   help="Q-filtered behaviour cloning on demonstration samples (default 0: off)")
+    p.add_argument("--compare", action="store_true",
+                   help="run experiments.compare (plain DDPG vs DDPG + human data) instead")
     return p.parse_args(argv)
 
 
@@ -105,7 +128,21 @@ def _finite(x):
     return x
 
 
+def _demo_config(args):
+    from jaxnav import demo_replay
+    kw = {}
+    if args.demo_fraction is not None:
+        kw["demo_fraction"] = args.demo_fraction
+    if args.demo_fraction_end is not None:
+        kw.update(demo_fraction_end=args.demo_fraction_end, anneal_updates=args.anneal_updates)
+    return demo_replay.make_config(args.demo_replay, **kw)
+
+
 def main(argv=None):
+    argv = list(sys.argv[1:] if argv is None else argv)
+    if "--compare" in argv:
+        from experiments import compare
+        return compare.main([a for a in argv if a != "--compare"])
     args = parse_args(argv)
     import jax
 
@@ -132,17 +169,31 @@ def main(argv=None):
                                  episode_length=args.episode_length, chunk_steps=chunk, seed=args.seed,
                                  checkpoint_every=args.checkpoint_every,
                                  eval_missions=args.eval_missions)
-        acfg = agents.make_config(algo, preset)  # ValueError on a bad preset, before any compile
+        over = {} if args.bc_weight is None else {"bc_weight": args.bc_weight}
+        acfg = agents.make_config(algo, preset, **over)  # ValueError on a bad preset, before any compile
         train.check_configs(tcfg, acfg)
         env_name = args.env
-        out = args.out or os.path.join("runs", f"{env_name}-{algo}-{preset}-s{args.seed}")
+        tag = f"-demos-{args.demo_replay}" if args.demos else ""
+        out = args.out or os.path.join("runs", f"{env_name}-{algo}-{preset}{tag}-s{args.seed}")
+    demo_cfg = _demo_config(args) if args.demos else None  # ValueError before any compile
+    if args.resume and not args.demos and os.path.exists(os.path.join(args.resume, "demos.json")):
+        with open(os.path.join(args.resume, "demos.json")) as f:
+            args.demos = json.load(f)["paths"]  # the run's own demonstrations
     if args.eval_missions < 1 or args.eval_steps < 1:
         raise ValueError("--eval-missions and --eval-steps must be >= 1")
 
     env = jaxnav.make(env_name)
+    demos = None
+    if args.demos:
+        from jaxnav.demos import load
+        demos = load(args.demos, env)
+        os.makedirs(out, exist_ok=True)
+        with open(os.path.join(out, "demos.json"), "w") as f:
+            json.dump({"paths": [os.path.abspath(p) for p in args.demos], "transitions": len(demos)}, f)
+        print(f"{len(demos)} demonstration transitions from {len(args.demos)} file(s)")
     t0 = time.perf_counter()
     res = train.train(env, tcfg, acfg, out_dir=out, resume=args.resume, progress=not args.no_progress,
-                      env_name=env_name)
+                      env_name=env_name, demos=demos, demo_cfg=demo_cfg)
     t_train = time.perf_counter() - t0
 
     t1 = time.perf_counter()
@@ -172,6 +223,9 @@ def main(argv=None):
         if hist else None,
         "eval": {k: v for k, v in ev.items() if not k.startswith("_")},
         "eval_steps": args.eval_steps, "world_drawn": world,
+        "demos": {"paths": args.demos, "transitions": len(demos),
+                  "demo_replay": train.read_meta(os.path.join(out, train.CHECKPOINT)).get("demo_config")}
+        if demos is not None else None,
         "train_config": dataclasses.asdict(res.tcfg), "agent_config": dataclasses.asdict(res.acfg),
     }
     with open(os.path.join(out, "summary.json"), "w") as f:

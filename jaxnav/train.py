@@ -13,6 +13,11 @@ before reset), `info['terminated']`, `info['truncated']` and
 `metrics['arrive']`, `metrics['crash']` (default `wrap_fn`:
 `jaxnav.envs.wrappers.wrap_for_training`).
 
+Demonstrations (`train(..., demos=, demo_cfg=)`): the replay becomes a
+`jaxnav.demo_replay` buffer (mixed demo/agent sampling, or the study's one
+prioritized buffer) inside the same jitted chunks; demonstrations count
+toward `learning_starts`, so with enough of them updates start at once.
+
 Checkpoints hold every array of the training carry (params, optimiser
 states, replay, normaliser, env states, RNG key, counters) as an .npz of
 numpy leaves plus a JSON header; a resumed run replays the same compiled
@@ -40,7 +45,7 @@ PyTree = Any
 CHECKPOINT = "checkpoint.npz"
 CSV_FIELDS = ["chunk", "env_steps", "updates", "wall_s", "steps_per_s", "episodes",
               "ep_return", "success_rate", "crash_rate", "step_reward", "arrivals", "crashes",
-              "critic_loss", "actor_loss", "q_mean", "eps", "buffer_size"]
+              "critic_loss", "actor_loss", "q_mean", "eps", "buffer_size", "demo_frac"]
 
 
 @dataclass(frozen=True)
@@ -102,7 +107,7 @@ def _default_wrap(env, num_envs, episode_length):
     return wrap_for_training(env, num_envs=num_envs, episode_length=episode_length)
 
 
-def init_carry(benv, algo, acfg, tcfg: TrainConfig) -> Carry:
+def init_carry(benv, algo, acfg, tcfg: TrainConfig, demos=None, demo_cfg=None) -> Carry:
     key = jax.random.PRNGKey(tcfg.seed)
     key, k_env, k_agent = jax.random.split(key, 3)
     env_state = benv.reset(k_env)
@@ -112,14 +117,23 @@ def init_carry(benv, algo, acfg, tcfg: TrainConfig) -> Carry:
     example = replay.Transition(obs=jnp.zeros((obs_size,)), action=jnp.zeros((action_size,)),
                                 reward=jnp.zeros(()), next_obs=jnp.zeros((obs_size,)),
                                 terminated=jnp.zeros(()), truncated=jnp.zeros(()))
-    buffer = replay.init(example, acfg.buffer_size)
+    if demos is None:
+        buffer = replay.init(example, acfg.buffer_size)
+    else:
+        from jaxnav import demo_replay
+        buffer = demo_replay.init(demo_cfg or demo_replay.DemoConfig(), example, acfg.buffer_size,
+                                  demos)
     z = jnp.zeros((n,), jnp.float32)
     return Carry(agent, buffer, env_state, jnp.ones((n,), bool), z, z, z, key,
                  jnp.zeros((), jnp.int32))
 
 
-def make_chunk_fn(benv, algo, acfg, num_envs: int, chunk_iters: int) -> Callable:
-    """Returns chunk(carry) -> (carry, per-iteration stats), not yet jitted."""
+def make_chunk_fn(benv, algo, acfg, num_envs: int, chunk_iters: int, demo_cfg=None) -> Callable:
+    """Returns chunk(carry) -> (carry, per-iteration stats), not yet jitted.
+    demo_cfg: the carry's buffer is a `jaxnav.demo_replay` state of that config."""
+    if demo_cfg is not None:
+        from jaxnav import demo_replay
+    add_batch = replay.add_batch if demo_cfg is None else demo_replay.add_batch
 
     def env_step(c: Carry, _):
         key, k_act, k_rand = jax.random.split(c.key, 3)
@@ -131,7 +145,7 @@ def make_chunk_fn(benv, algo, acfg, num_envs: int, chunk_iters: int) -> Callable
             action = jnp.where(c.vsteps * num_envs < acfg.random_steps, uniform, action)
         ns = benv.step(c.env_state, action)
         info = ns.info
-        buffer = replay.add_batch(c.buffer, replay.Transition(
+        buffer = add_batch(c.buffer, replay.Transition(
             obs=obs, action=action, reward=ns.reward, next_obs=info["next_obs"],
             terminated=info["terminated"], truncated=info["truncated"]))
         arrive = ns.metrics["arrive"].astype(jnp.float32)
@@ -165,13 +179,18 @@ def make_chunk_fn(benv, algo, acfg, num_envs: int, chunk_iters: int) -> Callable
         stats = jax.tree.map(jnp.sum, stats)
         key, k_upd = jax.random.split(c.key)
         ready = c.buffer.size >= max(acfg.learning_starts, acfg.batch_size)
-        agent, info = jax.lax.cond(
-            ready, lambda a: do_updates(a, c.buffer, k_upd),
-            lambda a: (a, jax.tree.map(lambda v: jnp.asarray(v, jnp.float32), info_zero)),
-            c.agent)
+        if demo_cfg is None:
+            agent, info = jax.lax.cond(
+                ready, lambda a: do_updates(a, c.buffer, k_upd),
+                lambda a: (a, jax.tree.map(lambda v: jnp.asarray(v, jnp.float32), info_zero)),
+                c.agent)
+            buffer = c.buffer
+        else:  # sample with demos, update priorities
+            agent, buffer, info = demo_replay.updates(demo_cfg, algo, acfg, c.agent, c.buffer,
+                                                      k_upd, ready)
         info["updated"] = ready.astype(jnp.float32)
         info["eps"] = agent.explore.eps
-        return c._replace(agent=agent, key=key), {**stats, **info}
+        return c._replace(agent=agent, buffer=buffer, key=key), {**stats, **info}
 
     def chunk(c: Carry):
         return jax.lax.scan(iteration, c, None, length=chunk_iters)
@@ -288,13 +307,18 @@ def _ensure_env(env):
 def train(env, tcfg: TrainConfig, acfg=None, out_dir: Optional[str] = None,
           resume: Optional[str] = None, wrap_fn: Optional[Callable] = None,
           progress: bool = True, tensorboard: bool = True,
-          stop_after_chunks: Optional[int] = None, env_name: str = "") -> TrainResult:
+          stop_after_chunks: Optional[int] = None, env_name: str = "", demos=None,
+          demo_cfg=None) -> TrainResult:
     """Train `tcfg.algo` on `env` (an Env or a name for `jaxnav.make`).
 
     resume: a run directory holding checkpoint.npz; its saved configurations
     are used (the ones passed here are ignored) and output goes to `out_dir`
     or, if None, back into that directory. stop_after_chunks simulates an
     interruption (checkpoint, then return) for tests.
+    demos: demonstration transitions (`jaxnav.demos.load`'s, or a replay
+    `Transition` batch) learned from through `jaxnav.demo_replay` with
+    `demo_cfg` (default `DemoConfig()`: 50/50 mixed sampling). A run with
+    demonstrations resumes only when given the same demonstrations again.
     """
     if resume is not None:
         ckpt = os.path.join(resume, CHECKPOINT)
@@ -304,6 +328,19 @@ def train(env, tcfg: TrainConfig, acfg=None, out_dir: Optional[str] = None,
         tcfg = TrainConfig(**meta["train_config"])
         acfg = type(agents.make_config(tcfg.algo, tcfg.preset))(**_tuplify(meta["agent_config"]))
         out_dir = out_dir or resume
+        if meta.get("demo_config") is not None:
+            if demos is None:
+                raise ValueError(f"--resume {resume}: that run learned from demonstrations; "
+                                 "pass the same demonstrations to resume it")
+            from jaxnav import demo_replay
+            demo_cfg = demo_replay.DemoConfig(**meta["demo_config"])
+        elif demos is not None:
+            raise ValueError(f"--resume {resume}: that run had no demonstrations")
+    if demos is not None and demo_cfg is None:
+        from jaxnav import demo_replay
+        demo_cfg = demo_replay.DemoConfig()
+    if demo_cfg is not None:
+        demo_cfg.validate()
     if acfg is None:
         acfg = agents.make_config(tcfg.algo, tcfg.preset)
     check_configs(tcfg, acfg)
@@ -316,19 +353,22 @@ def train(env, tcfg: TrainConfig, acfg=None, out_dir: Optional[str] = None,
     steps_per_chunk = chunk_iters * acfg.update_every * n
     num_chunks = max(1, math.ceil(tcfg.total_steps / steps_per_chunk))
 
-    carry = init_carry(benv, algo, acfg, tcfg)
+    carry = init_carry(benv, algo, acfg, tcfg, demos, demo_cfg if demos is not None else None)
+    if demos is None:
+        demo_cfg = None
     start_chunk, prev_wall = 0, 0.0
     if resume is not None:
         carry, meta = load_checkpoint(os.path.join(resume, CHECKPOINT), carry)
         start_chunk, prev_wall = meta["chunk"], meta.get("wall_s", 0.0)
 
     t0 = time.perf_counter()
-    chunk_fn = jax.jit(make_chunk_fn(benv, algo, acfg, n, chunk_iters)).lower(carry).compile()
+    chunk_fn = jax.jit(make_chunk_fn(benv, algo, acfg, n, chunk_iters, demo_cfg)).lower(carry).compile()
     compile_s = time.perf_counter() - t0
 
     meta_base = {"train_config": dataclasses.asdict(tcfg), "agent_config": dataclasses.asdict(acfg),
                  "algo": tcfg.algo, "env": env_name, "num_chunks": num_chunks,
-                 "steps_per_chunk": steps_per_chunk}
+                 "steps_per_chunk": steps_per_chunk,
+                 "demo_config": dataclasses.asdict(demo_cfg) if demo_cfg is not None else None}
     ckpt_path = os.path.join(out_dir, CHECKPOINT) if out_dir else None
     logger = _Logger(out_dir, start_chunk, tensorboard)
     history, train_s = [], 0.0
@@ -409,6 +449,7 @@ def _summarise(out, ci, steps_per_chunk, dt, wall, updates, buffer_size) -> dict
         "critic_loss": upd_mean("critic_loss"), "actor_loss": upd_mean("actor_loss", act_w),
         "q_mean": upd_mean("q_mean"), "eps": float(np.asarray(out["eps"])[-1]),
         "buffer_size": buffer_size,
+        "demo_frac": upd_mean("demo_frac") if "demo_frac" in out else "",
     }
 
 

@@ -8,7 +8,6 @@ Agents: importance-weighted critic loss, per-sample TD errors / Q(s, pi(s)),
 Q-filtered behaviour cloning. Trainer: a short run with demonstrations.
 """
 import dataclasses
-import inspect
 
 import numpy as np
 import jax
@@ -20,10 +19,6 @@ from jaxnav.agents import ddpg, td3
 from jaxnav.replay import Transition
 
 OBS, ACT = 3, 2
-# until the agents / trainer gain their optional LfD arguments (integration pending)
-needs_lfd_agents = pytest.mark.skipif(
-    "per_sample" not in inspect.signature(ddpg.update).parameters,
-    reason="agents without weights/demo_mask/per_sample yet")
 
 
 def _example():
@@ -227,7 +222,6 @@ def _update(m, cfg, st, b, k, **kw):
     return f(cfg, st, b, k, **kw)
 
 
-@needs_lfd_agents
 @pytest.mark.parametrize("name", ["ddpg", "td3"])
 def test_agent_defaults_unchanged_and_unit_weights_are_a_no_op(name):
     m = MODULES[name]
@@ -243,7 +237,6 @@ def test_agent_defaults_unchanged_and_unit_weights_are_a_no_op(name):
         np.testing.assert_allclose(np.asarray(x), np.asarray(y), rtol=1e-6, atol=1e-7)
 
 
-@needs_lfd_agents
 @pytest.mark.parametrize("name", ["ddpg", "td3"])
 def test_weighted_critic_loss_and_per_sample_outputs(name):
     m = MODULES[name]
@@ -278,7 +271,6 @@ def test_weighted_critic_loss_and_per_sample_outputs(name):
         np.testing.assert_allclose(np.asarray(x), np.asarray(z), rtol=1e-5, atol=1e-6)
 
 
-@needs_lfd_agents
 @pytest.mark.parametrize("name", ["ddpg", "td3"])
 def test_q_filtered_behaviour_cloning(name):
     m = MODULES[name]
@@ -303,7 +295,6 @@ def test_q_filtered_behaviour_cloning(name):
         np.testing.assert_allclose(np.asarray(x), np.asarray(z), rtol=1e-6, atol=1e-7)
 
 
-@needs_lfd_agents
 def test_unfiltered_behaviour_cloning_imitates_the_demonstrator():
     cfg = _small(ddpg, bc_weight=100.0, bc_q_filter=False, actor_lr=1e-3)
     st = ddpg.init(cfg, jax.random.PRNGKey(0), 4, 2, 8)
@@ -327,7 +318,6 @@ def test_unfiltered_behaviour_cloning_imitates_the_demonstrator():
     assert err < 0.1 * err0, (err0, err)
 
 
-@needs_lfd_agents
 def test_negative_bc_weight_rejected():
     with pytest.raises(ValueError, match="bc_weight"):
         ddpg.make_config("parallel", bc_weight=-1.0)
@@ -336,7 +326,6 @@ def test_negative_bc_weight_rejected():
 # ---------------------------------------------------------------------------
 # One jitted trainer update, and the trainer itself
 
-@needs_lfd_agents
 @pytest.mark.parametrize("preset", ["mixed", "hrse"])
 def test_update_step_runs_under_jit_and_sets_priorities(preset):
     cfg = dr.make_config(preset)
@@ -390,7 +379,6 @@ def _point_demos(n_episodes=40, T=12):
     return Transition(f(obs), f(act), f(rew), f(nxt), f(term), np.zeros(len(rew), np.float32))
 
 
-@needs_lfd_agents
 @pytest.mark.parametrize("preset", ["hrse", "mixed"])
 def test_trainer_runs_with_demonstrations(preset, tmp_path):
     from jaxnav import train
@@ -434,7 +422,6 @@ def _human_mat():
     pytest.skip("the study's human_data_1000.mat is not on this machine")
 
 
-@needs_lfd_agents
 def test_corridor_cli_trains_with_the_human_data(tmp_path):
     """`python -m experiments.corridor --demos <the study's .mat>`: a tiny run
     with the study's prioritized buffer on the real corridor."""
@@ -455,7 +442,6 @@ def test_corridor_cli_trains_with_the_human_data(tmp_path):
 
 
 @pytest.mark.slow
-@needs_lfd_agents
 def test_compare_cli_smoke(tmp_path):
     import json
     from experiments import corridor

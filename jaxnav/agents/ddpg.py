@@ -6,6 +6,14 @@
     observe(cfg, state, obs)                       -> state (normaliser statistics)
     update(cfg, state, batch, key)                 -> (state, info)   one gradient step
 
+`update` also takes, for learning from demonstrations (`jaxnav.demo_replay`),
+`weights` ([B] importance weights on the critic loss), `demo_mask` ([B] 0/1,
+demonstration samples: the Q-filtered behaviour cloning term of Nair et al.
+2018 when `bc_weight > 0`) and `per_sample=True` (info gains `td_error` =
+Q(s, a) - y, `q_sa` = Q(s, a) and `q_pi` = Q(s, pi(s)), per sample, for
+priorities). Their
+defaults keep plain DDPG.
+
 `cfg` is a frozen dataclass (hashable: pass it as a static jit argument).
 The exploration noise lives here too and is shared with TD3.
 """
@@ -62,6 +70,9 @@ class DDPGConfig:
     ou_dt: float = 0.01
     sigma_min: float = 0.1  # 'gaussian': per-env sigma ~ U[sigma_min, sigma_max],
     sigma_max: float = 0.1  # redrawn when that env's episode ends
+    # learning from demonstrations (used only when update() gets a demo_mask)
+    bc_weight: float = 0.0  # actor loss += bc_weight * mean over demos of |pi(s) - a|^2
+    bc_q_filter: bool = True  # only where Q(s, a_demo) > Q(s, pi(s)) (Nair et al. 2018)
 
     def validate(self):
         if self.noise not in NOISE_KINDS:
@@ -81,6 +92,8 @@ class DDPGConfig:
             raise ValueError("update_every and updates_per_step must be >= 1")
         if not 0 <= self.sigma_min <= self.sigma_max:
             raise ValueError(f"need 0 <= sigma_min <= sigma_max, got {self.sigma_min}, {self.sigma_max}")
+        if self.bc_weight < 0:
+            raise ValueError(f"bc_weight must be >= 0, got {self.bc_weight}")
         return self
 
 
@@ -253,24 +266,50 @@ def td_target(cfg: DDPGConfig, st: AgentState, batch: Transition, key=None):
     return jax.lax.stop_gradient(y)
 
 
-def update(cfg: DDPGConfig, st: AgentState, batch: Transition, key):
+def weighted_mean(x, weights=None):
+    return jnp.mean(x) if weights is None else jnp.mean(weights * x)
+
+
+def bc_loss(cfg, q_fn, pi, obs, batch: Transition, demo_mask):
+    """Q-filtered behaviour cloning (Nair et al. 2018): mean over the batch's
+    demonstrations of |pi(s) - a|^2, counted only where Q(s, a) > Q(s, pi(s))
+    when `cfg.bc_q_filter`. Returns (loss, share of demos that passed the filter)."""
+    m = demo_mask.astype(jnp.float32)
+    if cfg.bc_q_filter:
+        better = q_fn(obs, batch.action) > q_fn(obs, pi)
+        m = m * jax.lax.stop_gradient(better.astype(jnp.float32))
+    n_demo = jnp.maximum(jnp.sum(demo_mask), 1.0)
+    err = jnp.sum(jnp.square(pi - batch.action), axis=-1)
+    return jnp.sum(m * err) / n_demo, jnp.sum(m) / n_demo
+
+
+def update(cfg: DDPGConfig, st: AgentState, batch: Transition, key, weights=None,
+           demo_mask=None, per_sample: bool = False):
     actor, critic = networks(cfg, batch.obs.shape[-1], batch.action.shape[-1])
     opt_a, opt_c = optimisers(cfg)
     obs = _obs(cfg, st, batch.obs)
     y = td_target(cfg, st, batch, key)
+    use_bc = cfg.bc_weight > 0 and demo_mask is not None
 
     def critic_loss(pc):
         q = critic.apply(pc, obs, batch.action)
-        return jnp.mean(jnp.square(q - y)), q
+        return weighted_mean(jnp.square(q - y), weights), q
 
     (c_loss, q), gc = jax.value_and_grad(critic_loss, has_aux=True)(st.critic)
     uc, critic_opt = opt_c.update(gc, st.critic_opt, st.critic)
     pc = optim.apply_updates(st.critic, uc)
 
     def actor_loss(pa):
-        return -jnp.mean(critic.apply(pc, obs, actor.apply(pa, obs)))
+        pi = actor.apply(pa, obs)
+        q_pi = critic.apply(pc, obs, pi)
+        loss, aux = -jnp.mean(q_pi), {"q_pi": q_pi}
+        if use_bc:
+            bc, passed = bc_loss(cfg, lambda o, a: critic.apply(pc, o, a), pi, obs, batch, demo_mask)
+            loss = loss + cfg.bc_weight * bc
+            aux.update(bc_loss=bc, bc_filter_pass=passed)
+        return loss, aux
 
-    a_loss, ga = jax.value_and_grad(actor_loss)(st.actor)
+    (a_loss, a_aux), ga = jax.value_and_grad(actor_loss, has_aux=True)(st.actor)
     ua, actor_opt = opt_a.update(ga, st.actor_opt, st.actor)
     pa = optim.apply_updates(st.actor, ua)
 
@@ -281,4 +320,9 @@ def update(cfg: DDPGConfig, st: AgentState, batch: Transition, key):
     # Q is reported in reward units (undoing reward_scale) so curves compare across presets.
     info = {"critic_loss": c_loss, "actor_loss": a_loss, "q_mean": jnp.mean(q) / cfg.reward_scale,
             "actor_updated": jnp.ones((), jnp.float32)}
+    if use_bc:
+        info.update(bc_loss=a_aux["bc_loss"], bc_filter_pass=a_aux["bc_filter_pass"])
+    if per_sample:  # in the critic's units (reward_scale); q_pi: updated critic, pre-update actor
+        info.update(td_error=jax.lax.stop_gradient(q - y), q_sa=jax.lax.stop_gradient(q),
+                    q_pi=jax.lax.stop_gradient(a_aux["q_pi"]))
     return st, info

@@ -9,6 +9,8 @@ double Q), target policy smoothing, and actor + target updates only every
 
 The two critics are one pytree with a leading axis of 2, evaluated with vmap,
 so both run as one batched matmul. Exploration noise comes from `ddpg`.
+`update`'s optional `weights`, `demo_mask` and `per_sample` are those of
+`ddpg.update` (TD errors, Q(s, pi(s)) and the Q filter use the first critic).
 """
 from __future__ import annotations
 
@@ -119,41 +121,58 @@ def td_target(cfg: TD3Config, st: AgentState, batch: Transition, key):
     return jax.lax.stop_gradient(y)
 
 
-def update(cfg: TD3Config, st: AgentState, batch: Transition, key):
+def update(cfg: TD3Config, st: AgentState, batch: Transition, key, weights=None,
+           demo_mask=None, per_sample: bool = False):
     actor, critic = ddpg.networks(cfg, batch.obs.shape[-1], batch.action.shape[-1])
     opt_a, opt_c = ddpg.optimisers(cfg)
     obs = ddpg._obs(cfg, st, batch.obs)
     y = td_target(cfg, st, batch, key)
+    use_bc = cfg.bc_weight > 0 and demo_mask is not None
+    zero = jnp.zeros((), jnp.float32)
 
     def critic_loss(pc):
         q = _q_both(critic, pc, obs, batch.action)
-        return jnp.sum(jnp.mean(jnp.square(q - y[None]), axis=1)), q
+        w = 1.0 if weights is None else weights[None]
+        return jnp.sum(jnp.mean(w * jnp.square(q - y[None]), axis=1)), q
 
     (c_loss, q), gc = jax.value_and_grad(critic_loss, has_aux=True)(st.critic)
     uc, critic_opt = opt_c.update(gc, st.critic_opt, st.critic)
     pc = optim.apply_updates(st.critic, uc)
     updates = st.updates + 1
 
+    pc1 = jax.tree.map(lambda x: x[0], pc)
+
     def actor_step(_):
         def actor_loss(pa):
-            q1 = critic.apply(jax.tree.map(lambda x: x[0], pc), obs, actor.apply(pa, obs))
-            return -jnp.mean(q1)
+            pi = actor.apply(pa, obs)
+            loss = -jnp.mean(critic.apply(pc1, obs, pi))
+            bc = passed = zero
+            if use_bc:
+                bc, passed = ddpg.bc_loss(cfg, lambda o, a: critic.apply(pc1, o, a), pi, obs,
+                                          batch, demo_mask)
+                loss = loss + cfg.bc_weight * bc
+            return loss, (bc, passed)
 
-        a_loss, ga = jax.value_and_grad(actor_loss)(st.actor)
+        (a_loss, bc_aux), ga = jax.value_and_grad(actor_loss, has_aux=True)(st.actor)
         ua, actor_opt = opt_a.update(ga, st.actor_opt, st.actor)
         pa = optim.apply_updates(st.actor, ua)
         return (pa, actor_opt, nets.polyak(st.target_actor, pa, cfg.tau),
-                nets.polyak(st.target_critic, pc, cfg.tau), a_loss)
+                nets.polyak(st.target_critic, pc, cfg.tau), a_loss, bc_aux)
 
     def skip(_):
-        return (st.actor, st.actor_opt, st.target_actor, st.target_critic,
-                jnp.zeros((), jnp.float32))
+        return (st.actor, st.actor_opt, st.target_actor, st.target_critic, zero, (zero, zero))
 
     # Policy delay: actor and both targets move every `policy_delay` critic updates.
-    pa, actor_opt, ta, tc, a_loss = jax.lax.cond(updates % cfg.policy_delay == 0,
-                                                 actor_step, skip, None)
+    pa, actor_opt, ta, tc, a_loss, (bc, passed) = jax.lax.cond(updates % cfg.policy_delay == 0,
+                                                                actor_step, skip, None)
     st = st._replace(actor=pa, critic=pc, target_actor=ta, target_critic=tc,
                      actor_opt=actor_opt, critic_opt=critic_opt, updates=updates)
     info = {"critic_loss": c_loss, "actor_loss": a_loss, "q_mean": jnp.mean(q) / cfg.reward_scale,
             "actor_updated": (updates % cfg.policy_delay == 0).astype(jnp.float32)}
+    if use_bc:  # 0 on updates where the actor did not move
+        info.update(bc_loss=bc, bc_filter_pass=passed)
+    if per_sample:  # first critic, critic units; q_pi: updated critic, pre-update actor
+        q_pi = critic.apply(pc1, obs, actor.apply(st.actor, obs))
+        info.update(td_error=jax.lax.stop_gradient(q[0] - y), q_sa=jax.lax.stop_gradient(q[0]),
+                    q_pi=jax.lax.stop_gradient(q_pi))
     return st, info
