@@ -2,7 +2,9 @@
 <mujoco model="turtlebot3_waffle_pi">
   <compiler autolimits="true"/>
   <!-- 5 ms steps: at 10 ms MuJoCo's soft friction lets the sphere wheels creep and the base bounce -->
-  <option timestep="0.005" integrator="implicitfast" cone="elliptic" impratio="10"/>
+  <!-- iterations: under vmap MJX's solver runs until every env converges, and float32 never reaches
+       the default 1e-8 tolerance, so it always ran 100; 10 tracks (v, w) identically and is 2.5x faster -->
+  <option timestep="0.005" integrator="implicitfast" cone="elliptic" impratio="10" iterations="10" ls_iterations="10"/>
   <custom>
     <numeric name="max_linear_velocity" data="0.26"/>
     <numeric name="max_angular_velocity" data="1.82"/>

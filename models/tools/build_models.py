@@ -58,7 +58,9 @@ def robot_xml(name: str) -> str:
 <mujoco model="turtlebot3_{name}">
   <compiler autolimits="true"/>
   <!-- 5 ms steps: at 10 ms MuJoCo's soft friction lets the sphere wheels creep and the base bounce -->
-  <option timestep="0.005" integrator="implicitfast" cone="elliptic" impratio="10"/>
+  <!-- iterations: under vmap MJX's solver runs until every env converges, and float32 never reaches
+       the default 1e-8 tolerance, so it always ran 100; 10 tracks (v, w) identically and is 2.5x faster -->
+  <option timestep="0.005" integrator="implicitfast" cone="elliptic" impratio="10" iterations="10" ls_iterations="10"/>
   <custom>
     <numeric name="max_linear_velocity" data="{r['max_lin']}"/>
     <numeric name="max_angular_velocity" data="{r['max_ang']}"/>
