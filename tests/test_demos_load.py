@@ -12,7 +12,7 @@ from jaxnav.demos import convert, rosmsg
 from jaxnav.demos.mcap_io import DemoFileError, DemoWriter
 from jaxnav.demos.record import EpisodeRecorder, make_env
 
-MAT = Path("/work/shared/data/hrse/human_data_1000.mat")
+from conftest import HUMAN_MAT as MAT, require
 
 
 @pytest.fixture(scope="module")
@@ -238,8 +238,8 @@ def test_clean_ranges_rule():
 
 
 # ---------------------------------------------------------------- the study's .mat data
-@pytest.mark.skipif(not MAT.exists(), reason="study data not present")
 def test_study_mat_loads_and_relabels(env):
+    require(MAT)
     from scipy.io import loadmat
 
     data = loadmat(MAT)["data"]
@@ -258,8 +258,8 @@ def test_study_mat_loads_and_relabels(env):
     assert tr.terminated.sum() == np.sum((data[:, 31 + 24] < 1.0) | (data[:, 31:55].min(1) * 3.5 < 0.25))
 
 
-@pytest.mark.skipif(not MAT.exists(), reason="study data not present")
 def test_mat_converted_to_mcap_loads_the_same(env, tmp_path):
+    require(MAT)
     from jaxnav.demos.mat import main
 
     out = tmp_path / "human.mcap"

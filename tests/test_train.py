@@ -191,7 +191,6 @@ def test_experiment_cli_rejects_bad_input_before_compile():
 
 def test_experiment_cli_end_to_end_on_the_real_corridor(tmp_path):
     """Tiny run through the real env: every artefact is written and consistent."""
-    pytest.importorskip("jaxnav.envs")
     from experiments import corridor
     out = tmp_path / "run"
     s = corridor.main(["--algo", "ddpg", "--preset", "keras_rl", "--num-envs", "8", "--steps", "800",

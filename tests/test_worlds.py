@@ -10,14 +10,11 @@ import pytest
 
 from jaxnav.sim import world
 
-ROOT = pathlib.Path(__file__).resolve().parents[1]
-SHARED = ROOT.parent / "shared"
-HRSE = SHARED / "data" / "hrse"
+from conftest import HRSE, ROOT, SHARED, require
 
 
 def test_build_models_reproduces_committed_files(tmp_path):
-    if not HRSE.is_dir():
-        pytest.fail(f"shared data missing at {HRSE}")
+    require(HRSE)
     subprocess.run([sys.executable, str(ROOT / "models/tools/build_models.py"), "--shared", str(SHARED),
                     "--out", str(tmp_path)], check=True, capture_output=True)
     for rel in ("robots/turtlebot3_burger.xml", "robots/turtlebot3_waffle_pi.xml", "worlds/corridor.xml",
@@ -33,7 +30,7 @@ def _sdf_state(path):
 @pytest.mark.parametrize("name,sdf", [("corridor", "turtlebot3_modified_corridor2.world"),
                                       ("maze", "turtlebot3_modified_maze.world")])
 def test_world_poses_match_sdf_state_block(name, sdf):
-    state = _sdf_state(HRSE / sdf)
+    state = _sdf_state(require(HRSE / sdf))
     m = mujoco.MjModel.from_xml_path(str(ROOT / "models/worlds" / f"{name}.xml"))
     d = mujoco.MjData(m)
     mujoco.mj_forward(m, d)
