@@ -88,7 +88,8 @@ def agent_config(args):
                   critic_branch=args.hidden)
     if args.batch_size is not None:
         kw["batch_size"] = args.batch_size
-    kw["buffer_size"] = max(min(1_000_000, args.steps), kw["batch_size"], args.num_envs)
+    kw["buffer_size"] = max(min(1_000_000, args.steps), kw["batch_size"], args.num_envs,
+                            agents.make_config("ddpg", "hrse").learning_starts)
     kw.update(actor_lr=args.lr, critic_lr=args.lr,
               updates_per_step=args.updates_per_step or args.num_envs)
     return agents.make_config("ddpg", "hrse", **kw)
