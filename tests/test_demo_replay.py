@@ -409,17 +409,9 @@ def test_trainer_runs_with_demonstrations(preset, tmp_path):
                     tensorboard=False)
 
 
-HUMAN_MAT = "/work/shared/data/hrse/human_data_1000.mat"
-
-
 def _human_mat():
-    import os
-    from experiments import compare
-    path = compare.default_demo_path()
-    for p in (path, HUMAN_MAT):
-        if os.path.exists(p):
-            return p
-    pytest.skip("the study's human_data_1000.mat is not on this machine")
+    from conftest import HUMAN_MAT, require
+    return str(require(HUMAN_MAT))
 
 
 def test_corridor_cli_trains_with_the_human_data(tmp_path):
