@@ -35,7 +35,6 @@ from __future__ import annotations
 
 import dataclasses
 import math
-from typing import Any
 
 import jax
 import jax.numpy as jnp
@@ -196,10 +195,6 @@ def _draws(rng, num_beams: int):
     # 24 high bits -> a uniform in the open interval (0, 1), so the inverse normal CDF stays finite
     u = ((bits >> 8).astype(jnp.float32) + 0.5) * np.float32(2.0 ** -24)
     return k_next, jax.scipy.special.ndtri(u[:num_beams]), u[num_beams:]
-
-
-def _yaw_quat(yaw):
-    return jnp.stack([jnp.cos(yaw / 2), jnp.zeros_like(yaw), jnp.zeros_like(yaw), jnp.sin(yaw / 2)])
 
 
 def _quat_to_mat(q):

@@ -22,7 +22,7 @@ from typing import Callable, Optional
 
 import jax
 import jax.numpy as jnp
-from brax.envs.base import Env, State, Wrapper
+from brax.envs.base import Env, Wrapper
 from brax.envs.wrappers.training import EpisodeWrapper, VmapWrapper
 
 # info entries that describe the transition just taken, or belong to a wrapper: an
