@@ -46,15 +46,19 @@ def _align(offset: int, size: int) -> int:
     return offset + (size - rem if rem else 0)
 
 
-def decode_laser_scan(data: bytes) -> LaserScan:
+def _read_header(data: bytes):
+    """CDR encapsulation + std_msgs/Header -> (byte order, Header, offset after it)."""
     if len(data) < 4:
         raise ValueError("CDR data shorter than its 4-byte header")
     end = "<" if data[1] & 1 else ">"
-    o = 4
-    sec, nsec, flen = struct.unpack_from(end + "iII", data, o)
-    o += 12
+    sec, nsec, flen = struct.unpack_from(end + "iII", data, 4)
+    o = 16
     frame_id = data[o:o + flen].rstrip(b"\0").decode("utf-8")
-    o = _align(o + flen, 4)
+    return end, Header(Stamp(sec, nsec), frame_id), _align(o + flen, 4)
+
+
+def decode_laser_scan(data: bytes) -> LaserScan:
+    end, header, o = _read_header(data)
     floats = struct.unpack_from(end + "7f", data, o)
     o += 28
     (n,) = struct.unpack_from(end + "I", data, o)
@@ -64,7 +68,7 @@ def decode_laser_scan(data: bytes) -> LaserScan:
     (m,) = struct.unpack_from(end + "I", data, o)
     o += 4
     intensities = np.frombuffer(data, dtype=end + "f4", count=m, offset=o)
-    return LaserScan(Header(Stamp(sec, nsec), frame_id), *floats, ranges, intensities)
+    return LaserScan(header, *floats, ranges, intensities)
 
 
 def same_scan(a, b) -> bool:
@@ -126,14 +130,7 @@ class Odometry:
 
 
 def decode_odometry(data: bytes) -> Odometry:
-    if len(data) < 4:
-        raise ValueError("CDR data shorter than its 4-byte header")
-    end = "<" if data[1] & 1 else ">"
-    o = 4
-    sec, nsec, flen = struct.unpack_from(end + "iII", data, o)
-    o += 12
-    frame_id = data[o:o + flen].rstrip(b"\0").decode("utf-8")
-    o = _align(o + flen, 4)
+    end, header, o = _read_header(data)
     (clen,) = struct.unpack_from(end + "I", data, o)
     o += 4
     child = data[o:o + clen].rstrip(b"\0").decode("utf-8")
@@ -143,7 +140,7 @@ def decode_odometry(data: bytes) -> Odometry:
     t = [float(x) for x in v[43:49]]
     pose = WithCovariance(Pose(Vec(*p[:3]), Quat(*p[3:7])), None, v[7:43])
     twist = WithCovariance(None, Twist(Vec(*t[:3]), Vec(*t[3:6])), v[49:85])
-    return Odometry(Header(Stamp(sec, nsec), frame_id), child, pose, twist)
+    return Odometry(header, child, pose, twist)
 
 
 def same_odometry(a, b) -> bool:
