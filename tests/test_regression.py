@@ -1,0 +1,121 @@
+"""Guard for refactors: a short seeded corridor run must reproduce pinned numbers bit for bit.
+
+Three tiny runs on the real corridor (start pose facing a box, so episodes end in crashes)
+cover the trainer's paths: TD3 `parallel` with uniform replay and random warm-up actions,
+DDPG `hrse` (epsilon noise, split critic) with the study's prioritized human-data replay,
+and TD3 `keras_rl` (OU noise, tanh nets) with mixed demo replay and Q-filtered BC. Each
+pins every chunk's losses, returns, episode counts, exploration and replay sizes, a hash of
+the final actor and critic parameters, and (runs A and B) an evaluation's outcomes and paths.
+
+The numbers in tests/data/regression_corridor.json were recorded from the code before the
+issue-8 restructure (`python tests/test_regression.py --record`); re-record only for a change
+that is meant to alter behaviour, and say so in the commit.
+"""
+import hashlib
+import json
+import math
+import pathlib
+import sys
+
+import jax
+import numpy as np
+import pytest
+
+FIXTURE = pathlib.Path(__file__).parent / "data" / "regression_corridor.json"
+ROW_KEYS = ("episodes", "ep_return", "success_rate", "crash_rate", "step_reward", "arrivals", "crashes",
+            "critic_loss", "actor_loss", "q_mean", "eps", "buffer_size", "updates", "demo_frac")
+EVAL_KEYS = ("success", "collision", "timeout", "mean_time_s", "mean_path_length_m", "path_length_m",
+             "outcomes")
+SMALL = dict(actor_hidden=(32, 32), critic_hidden=(32, 32), batch_size=32, buffer_size=4096,
+             learning_starts=64)
+RUNS = {
+    "td3_parallel_uniform": dict(algo="td3", preset="parallel", agent=dict(random_steps=160), demos=None,
+                                 eval=True),
+    "ddpg_hrse_prioritized": dict(algo="ddpg", preset="hrse",
+                                  agent=dict(critic_branch=32, actor_hidden=(32, 32, 32)), demos="hrse",
+                                  eval=True),
+    "td3_keras_rl_mixed_bc": dict(algo="td3", preset="keras_rl", agent=dict(bc_weight=0.5), demos="mixed",
+                                  eval=False),
+}
+
+
+def _plain(x):
+    """JSON-exact values: floats by repr (round-trips bit for bit), NaN as a string."""
+    if isinstance(x, (float, np.floating)):
+        return "nan" if math.isnan(x) else float(x)
+    if isinstance(x, (np.integer,)):
+        return int(x)
+    if isinstance(x, (list, tuple)):
+        return [_plain(v) for v in x]
+    return x
+
+
+def _digest(tree) -> str:
+    h = hashlib.sha256()
+    for leaf in jax.tree.leaves(tree):
+        a = np.ascontiguousarray(np.asarray(leaf))
+        h.update(str((a.shape, a.dtype.str)).encode())
+        h.update(a.tobytes())
+    return h.hexdigest()
+
+
+def run_all() -> dict:
+    import jaxnav
+    from jaxnav import agents, demo_replay, train
+    from jaxnav.demos import load
+
+    from conftest import HUMAN_MAT, require
+
+    env = jaxnav.make("corridor", start_pose=(-1.0, -0.6, math.pi))
+    demos = load(str(require(HUMAN_MAT)), env)
+    out = {}
+    for name, spec in RUNS.items():
+        tcfg = train.TrainConfig(algo=spec["algo"], preset=spec["preset"], num_envs=16, total_steps=16 * 20 * 4,
+                                 episode_length=40, chunk_steps=20, seed=5)
+        acfg = agents.make_config(spec["algo"], spec["preset"], **{**SMALL, **spec["agent"]})
+        dcfg = demo_replay.make_config(spec["demos"]) if spec["demos"] else None
+        res = train.train(env, tcfg, acfg, progress=False, tensorboard=False,
+                          demos=demos if dcfg is not None else None, demo_cfg=dcfg)
+        rec = {"rows": [{k: _plain(r[k]) for k in ROW_KEYS} for r in res.history],
+               "actor": _digest(res.carry.agent.actor), "critic": _digest(res.carry.agent.critic)}
+        if spec["eval"]:
+            ev = train.evaluate(env, spec["algo"], res.acfg, res.carry.agent, jax.random.PRNGKey(11),
+                                missions=4, episode_length=60)
+            rec["eval"] = {k: _plain(ev[k]) for k in EVAL_KEYS}
+        out[name] = rec
+    return out
+
+
+@pytest.fixture(scope="module")
+def results():
+    return run_all()
+
+
+@pytest.mark.parametrize("name", list(RUNS))
+def test_corridor_run_matches_pinned_numbers(results, name):
+    pinned = json.loads(FIXTURE.read_text())[name]
+    got = results[name]
+    assert len(got["rows"]) == len(pinned["rows"]) == 4
+    for i, (g, p) in enumerate(zip(got["rows"], pinned["rows"])):
+        assert g == p, f"chunk {i}: {g} != {p}"
+    assert got["actor"] == pinned["actor"] and got["critic"] == pinned["critic"]
+    assert got.get("eval") == pinned.get("eval")
+
+
+def test_pinned_runs_are_not_trivial():
+    """The pinned runs learn, crash and sample demonstrations (the guard checks something)."""
+    pinned = json.loads(FIXTURE.read_text())
+    for name, rec in pinned.items():
+        assert rec["rows"][-1]["updates"] > 0, name
+        assert sum(r["crashes"] for r in rec["rows"]) > 0, name
+        assert len({r["critic_loss"] for r in rec["rows"]}) == 4, name
+    assert all(isinstance(r["demo_frac"], float) for r in pinned["ddpg_hrse_prioritized"]["rows"])
+    assert pinned["td3_parallel_uniform"]["rows"][0]["demo_frac"] == ""
+
+
+if __name__ == "__main__":
+    if sys.argv[1:] != ["--record"]:
+        sys.exit("usage: python tests/test_regression.py --record   (rewrites the pinned numbers)")
+    sys.path.insert(0, str(pathlib.Path(__file__).parent))
+    FIXTURE.write_text(json.dumps(run_all(), indent=1) + "\n")
+    print(f"wrote {FIXTURE}")
