@@ -6,6 +6,7 @@ DDPG `hrse` (epsilon noise, split critic) with the study's prioritized human-dat
 and TD3 `keras_rl` (OU noise, tanh nets) with mixed demo replay and Q-filtered BC. Each
 pins every chunk's losses, returns, episode counts, exploration and replay sizes, a hash of
 the final actor and critic parameters, and (runs A and B) an evaluation's outcomes and paths.
+A fourth run pins experiments.compare's vmapped multi-seed runner (DDPG + human data, 2 seeds).
 
 The numbers in tests/data/regression_corridor.json were recorded from the code before the
 issue-8 restructure (`python tests/test_regression.py --record`); re-record only for a change
@@ -86,9 +87,47 @@ def run_all() -> dict:
     return out
 
 
+COMPARE_SEEDS = (0, 1)
+
+
+def run_compare() -> dict:
+    """experiments.compare's vmapped multi-seed runner: DDPG + the study's human data, two seeds."""
+    import dataclasses
+
+    import jaxnav
+    from experiments import compare
+    from jaxnav import agents, demo_replay, train
+    from jaxnav.demos import load
+
+    from conftest import HUMAN_MAT, require
+
+    env = jaxnav.make("corridor", start_pose=(-1.0, -0.6, math.pi))
+    demos = load(str(require(HUMAN_MAT)), env)
+    acfg = agents.make_config("ddpg", "hrse", actor_hidden=(32, 32, 32), critic_hidden=(32, 32), critic_branch=32,
+                              batch_size=32, buffer_size=4096, actor_lr=1e-3, critic_lr=1e-3, updates_per_step=2)
+    tcfg = train.TrainConfig(algo="ddpg", preset="hrse", num_envs=2, total_steps=4 * 50, episode_length=40,
+                             chunk_steps=25)
+    benv = train._default_wrap(env, 2, 40)
+    rows, _, _ = compare.run_method(env, benv, acfg, tcfg, list(COMPARE_SEEDS), 4, 5, demos=demos,
+                                    demo_cfg=demo_replay.make_config("hrse"), label="guard", log=lambda *a: None)
+    return {str(seed): [{k: _plain(r[k]) for k in ROW_KEYS} for r in seed_rows]
+            for seed, seed_rows in zip(COMPARE_SEEDS, rows)}
+
+
 @pytest.fixture(scope="module")
 def results():
     return run_all()
+
+
+def test_compare_runner_matches_pinned_numbers():
+    pinned = json.loads(FIXTURE.read_text())["compare_ddpg_human"]
+    got = run_compare()
+    assert set(got) == set(pinned) == {str(s) for s in COMPARE_SEEDS}
+    for seed in pinned:
+        assert len(got[seed]) == len(pinned[seed]) == 4
+        for i, (g, p) in enumerate(zip(got[seed], pinned[seed])):
+            assert g == p, f"seed {seed} chunk {i}: {g} != {p}"
+    assert pinned["0"] != pinned["1"]  # the seeds differ
 
 
 @pytest.mark.parametrize("name", list(RUNS))
@@ -105,7 +144,8 @@ def test_corridor_run_matches_pinned_numbers(results, name):
 def test_pinned_runs_are_not_trivial():
     """The pinned runs learn, crash and sample demonstrations (the guard checks something)."""
     pinned = json.loads(FIXTURE.read_text())
-    for name, rec in pinned.items():
+    for name in RUNS:
+        rec = pinned[name]
         assert rec["rows"][-1]["updates"] > 0, name
         assert sum(r["crashes"] for r in rec["rows"]) > 0, name
         assert len({r["critic_loss"] for r in rec["rows"]}) == 4, name
@@ -117,5 +157,5 @@ if __name__ == "__main__":
     if sys.argv[1:] != ["--record"]:
         sys.exit("usage: python tests/test_regression.py --record   (rewrites the pinned numbers)")
     sys.path.insert(0, str(pathlib.Path(__file__).parent))
-    FIXTURE.write_text(json.dumps(run_all(), indent=1) + "\n")
+    FIXTURE.write_text(json.dumps({**run_all(), "compare_ddpg_human": run_compare()}, indent=1) + "\n")
     print(f"wrote {FIXTURE}")
