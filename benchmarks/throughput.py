@@ -137,9 +137,9 @@ def jax_worker(p: dict) -> dict:
 
 def rangefinder_xml(world: str, mode: str, angles) -> str:
     """compose_xml(world, robot, mode) plus one rangefinder per beam at the base_scan pose."""
-    from jaxnav.sim import world as W
+    from jaxnav.sim import diffdrive
 
-    root = ET.fromstring(W.compose_xml(world, ROBOT, mode))
+    root = ET.fromstring(diffdrive.compose_xml(world, ROBOT, mode))
     base = site = None
     for body in root.iter("body"):
         s = body.find("site[@name='base_scan']")
@@ -285,7 +285,7 @@ def pyloop_worker(p: dict) -> dict:
 
     import jaxnav
     from jaxnav.sim.lidar import mj_ray_scan
-    from jaxnav.sim.world import compose_model
+    from jaxnav.sim.diffdrive import compose_model
 
     mode, duration, repeats = p["mode"], p["duration_s"], p["repeats"]
     env = jaxnav.make(p["world"], mode=mode, robot=ROBOT)

@@ -80,7 +80,7 @@ def _gym_env(world: str):
 
     import jaxnav
     from jaxnav.sim.lidar import mj_ray_scan
-    from jaxnav.sim.world import compose_model
+    from jaxnav.sim.diffdrive import compose_model
 
     class MjNav(gym.Env):
         def __init__(self, seed=0):

@@ -1,5 +1,6 @@
 """jaxnav: JAX-vectorised, massively parallel robot reinforcement learning on a CPU."""
-from jaxnav.envs import list_envs, make
+from jaxnav import spaces
+from jaxnav.envs import default_config, list_envs, make, register
 
 __version__ = "0.1.0"
-__all__ = ["make", "list_envs"]
+__all__ = ["make", "list_envs", "register", "default_config", "spaces"]

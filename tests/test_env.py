@@ -140,10 +140,11 @@ def test_trial_semantics_reset_robot_and_continue():
 
 def test_target_sampling_ranges():
     keys = jax.random.split(jax.random.PRNGKey(0), 4000)
-    t = np.asarray(jax.vmap(lambda k: nav.sample_target(k, "corridor"))(keys))
+    corridor, maze = (jaxnav.make(name).target_rule for name in ("corridor", "maze"))
+    t = np.asarray(jax.vmap(lambda k: nav.sample_target(k, corridor))(keys))
     assert np.all(np.abs(np.abs(t[:, 0]) - 14) <= 2.5) and np.all(np.abs(t[:, 1]) <= 1.5)
     assert 0.4 < np.mean(t[:, 0] > 0) < 0.6 and np.std(t[:, 1]) > 0.8
-    m = np.asarray(jax.vmap(lambda k: nav.sample_target(k, "maze"))(keys))
+    m = np.asarray(jax.vmap(lambda k: nav.sample_target(k, maze))(keys))
     assert np.all(np.abs(np.abs(m[:, 0]) - 12) <= 2.5) and np.all(np.abs(np.abs(m[:, 1]) - 12) <= 2.5)
     quadrants = {(bool(a), bool(b)) for a, b in zip(m[:, 0] > 0, m[:, 1] > 0)}
     assert len(quadrants) == 4

@@ -5,7 +5,7 @@ import mujoco
 import numpy as np
 import pytest
 
-from jaxnav.sim import lidar, world
+from jaxnav.sim import diffdrive, lidar, world
 
 CFG = lidar.LidarConfig(num_beams=36, angle_min=-np.pi, angle_max=np.pi * 34 / 36, range_min=0.0,
                         range_max=30.0, noise_sigma=0.0)
@@ -76,8 +76,8 @@ def world_file(request, tmp_path_factory):
 
 def test_planar_caster_matches_mj_ray(world_file):
     path, seed = world_file
-    m = world.compose_model(path, "waffle_pi", "kinematic")
-    scan_z = world.robot_geometry(m).scan_offset[2]
+    m = diffdrive.compose_model(path, "waffle_pi", "kinematic")
+    scan_z = diffdrive.robot_geometry(m).scan_offset[2]
     lid = lidar.Lidar(CFG, world.static_geoms(m), scan_height=scan_z)
     origins, _, yaws, ref = _scan_pose_batch(m, np.random.default_rng(100 + seed), 200, tilt=False)
     raw = jax.jit(jax.vmap(lid.cast_planar))(jnp.asarray(origins[:, 0], jnp.float32),
@@ -90,7 +90,7 @@ def test_planar_caster_matches_mj_ray(world_file):
 
 def test_3d_caster_matches_mj_ray_when_tilted(world_file):
     path, seed = world_file
-    m = world.compose_model(path, "waffle_pi", "dynamic")
+    m = diffdrive.compose_model(path, "waffle_pi", "dynamic")
     lid = lidar.Lidar(CFG, world.static_geoms(m))
     origins, frames, _, ref = _scan_pose_batch(m, np.random.default_rng(200 + seed), 150, tilt=True)
     raw = jax.jit(jax.vmap(lid.cast_3d))(jnp.asarray(origins, jnp.float32), jnp.asarray(frames, jnp.float32))

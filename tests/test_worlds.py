@@ -8,7 +8,7 @@ import mujoco
 import numpy as np
 import pytest
 
-from jaxnav.sim import world
+from jaxnav.sim import diffdrive, mjcf, world
 
 from conftest import HRSE, ROOT, SHARED, require
 
@@ -73,14 +73,14 @@ def test_robot_models_match_spec(robot, box, scan, wheel_y, mass):
 
 
 def test_kinematic_and_dynamic_models():
-    kin = world.compose_model("corridor", "waffle_pi", "kinematic")
-    dyn = world.compose_model("corridor", "waffle_pi", "dynamic")
+    kin = diffdrive.compose_model("corridor", "waffle_pi", "kinematic")
+    dyn = diffdrive.compose_model("corridor", "waffle_pi", "dynamic")
     assert (kin.nq, kin.nu) == (3, 0)
     assert (dyn.nq, dyn.nu) == (9, 2)
     # in kinematic mode nothing of the robot collides; in dynamic mode only wheels/casters touch the floor
-    robot_geoms = [g for g in range(kin.ngeom) if kin.geom_group[g] == world.ROBOT_GROUP]
+    robot_geoms = [g for g in range(kin.ngeom) if kin.geom_group[g] == mjcf.ROBOT_GROUP]
     assert all(kin.geom_contype[g] == 0 and kin.geom_conaffinity[g] == 0 for g in robot_geoms)
-    touching = {dyn.geom(g).name for g in range(dyn.ngeom) if dyn.geom_group[g] == world.ROBOT_GROUP and dyn.geom_contype[g]}
+    touching = {dyn.geom(g).name for g in range(dyn.ngeom) if dyn.geom_group[g] == mjcf.ROBOT_GROUP and dyn.geom_contype[g]}
     assert touching == {"wheel_left", "wheel_right", "caster_0", "caster_1"}
     assert all(dyn.geom_type[dyn.geom(n).id] == mujoco.mjtGeom.mjGEOM_SPHERE for n in touching)
 
@@ -91,14 +91,14 @@ def test_user_world_and_bad_worlds(tmp_path):
       <geom type="plane" size="5 5 0.1"/>
       <geom name="pillar" type="cylinder" size="0.3 0.5" pos="2 0 0.5"/>
     </worldbody></mujoco>""")
-    geoms = world.static_geoms(world.compose_model(good))
+    geoms = world.static_geoms(diffdrive.compose_model(good))
     assert "pillar" in geoms.names
     with pytest.raises(ValueError, match="unknown world"):
-        world.world_path("atlantis")
+        mjcf.world_path("atlantis")
     with pytest.raises(FileNotFoundError):
-        world.world_path(tmp_path / "missing.xml")
+        mjcf.world_path(tmp_path / "missing.xml")
     mesh = tmp_path / "mesh.xml"
     mesh.write_text("""<mujoco><asset><mesh name="tet" vertex="0 0 0 1 0 0 0 1 0 0 0 1"/></asset>
       <worldbody><geom name="rock" type="mesh" mesh="tet"/></worldbody></mujoco>""")
     with pytest.raises(ValueError, match="rock.*does not support"):
-        world.static_geoms(world.compose_model(mesh))
+        world.static_geoms(diffdrive.compose_model(mesh))

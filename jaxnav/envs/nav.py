@@ -14,21 +14,30 @@ Action: 2 values in [-1, 1] (the range brax's trainers assume)::
     a[1] -> sigmoid-equivalent s = (a[1] + 1) / 2, linear velocity = s * max_linear_cmd m/s
             (the study's sigmoid head times 0.26 m/s)
 
-Both commands are then clipped to the robot model's velocity limits.
+Both commands are then clipped to the robot model's velocity limits. As spaces:
+`observation_space` Box(-inf, inf, (B + 4,)), `action_space` Box(-1, 1, (2,), one_sided=(1,))
+(a[1] is a forward-speed command: the study's epsilon exploration pushes it forward only).
+
+The world carries the task's data (its MJCF `<custom>` numerics, written by
+models/tools/build_models.py for the study worlds): `start_pose` (x, y, yaw) and the target
+region (`target_x_centres`, `target_y_centres`, `target_size`, see `TargetRule`).
+`NavConfig(start_pose=..., target_rule=...)` overrides them, and a user world without them
+needs both.
 
 `state.pipeline_state` is the MJX data of `mj_model`. In kinematic mode a step writes only
 qpos (x, y, yaw), qvel, time and mocap_pos (the target marker); `env.forward(data)` runs
 MJX kinematics when body or site poses are wanted. `state.info` holds `target`,
 `step_count` (steps since reset), `velocity` (the applied (v, w)), `ranges` (metres),
-`terminated` and `truncated`.
+`terminated` and `truncated`. Outcomes (`NAVIGATION`): success (metric `arrive`),
+collision (`crash`), otherwise timeout.
 
 Semantics (`semantics=`):
 * ``"episodic"`` (default, the one to learn with): a crash or an arrival ends the episode
-  (`terminated`); the time limit (500 steps) comes from the training wrapper and is a
-  truncation, so learners bootstrap through it.
+  (`terminated`); the time limit (`episode_length` steps) comes from the training wrapper and
+  is a truncation, so learners bootstrap through it.
 * ``"trial"`` (the original code): a crash costs -200 and puts the robot back at the
-  start, an arrival gives +100 and draws a new target, and only the 500-step time limit
-  ends the trial. `info['terminated']` still marks those events (the state jumps), so
+  start, an arrival gives +100 and draws a new target, and only the time limit ends the
+  trial. `info['terminated']` still marks those events (the state jumps), so
   learners do not bootstrap across them.
 """
 from __future__ import annotations
@@ -40,15 +49,52 @@ import jax
 import jax.numpy as jnp
 import mujoco
 import numpy as np
-from brax.envs.base import Env, State
+from brax.envs.base import State
 from mujoco import mjx
 
-from jaxnav.sim import footprint, lidar, native, world
+from jaxnav import spaces
+from jaxnav.envs import keys
+from jaxnav.envs.base import NAVIGATION, JaxnavEnv
+from jaxnav.sim import diffdrive, footprint, lidar, native, world
 
 SEMANTICS = ("episodic", "trial")
-TARGET_RULES = ("corridor", "maze")
 CRASH_SOURCES = ("lidar", "overlap", "either")
 PHYSICS = ("mjx", "native")
+
+
+@dataclasses.dataclass(frozen=True)
+class TargetRule:
+    """Where targets are drawn: uniform in a box of `size` (m) centred at (cx, cy), with cx one
+    of `x_centres` and cy one of `y_centres`, each picked with equal probability.
+
+    The study's corridor: x_centres (14, -14), y_centres (0,), size (5, 3); its maze:
+    (12, -12), (12, -12), (5, 5) (hrse_corridor.md, "Episode").
+    """
+    x_centres: tuple[float, ...]
+    y_centres: tuple[float, ...]
+    size: tuple[float, float]
+
+    def __post_init__(self):
+        for name in ("x_centres", "y_centres", "size"):
+            object.__setattr__(self, name, tuple(float(v) for v in getattr(self, name)))
+        if not self.x_centres or not self.y_centres:
+            raise ValueError("a TargetRule needs at least one x centre and one y centre")
+        if len(self.size) != 2 or min(self.size) < 0:
+            raise ValueError(f"TargetRule size must be (width, height) >= 0, got {self.size}")
+
+
+_WORLD_TASK_KEYS = ("start_pose", "target_x_centres", "target_y_centres", "target_size")
+
+
+def world_task(m: mujoco.MjModel) -> tuple[tuple[float, float, float] | None, TargetRule | None]:
+    """(start pose, target rule) stored in a compiled world's `<custom>` numerics (None where absent)."""
+    have = {m.numeric(i).name: tuple(float(v) for v in m.numeric(i).data) for i in range(m.nnumeric)}
+    start = have.get("start_pose")
+    if start is not None and len(start) != 3:
+        raise ValueError(f"the world's start_pose numeric must hold x y yaw, got {start}")
+    parts = [have.get(k) for k in _WORLD_TASK_KEYS[1:]]
+    rule = TargetRule(*parts) if all(p is not None for p in parts) else None
+    return start, rule
 
 
 @dataclasses.dataclass(frozen=True)
@@ -60,8 +106,8 @@ class NavConfig:
     semantics: str = "episodic"
     episode_length: int = 500             # steps per episode / trial (applied by the training wrapper)
     control_dt: float = 0.1               # s of simulated time per step
-    target_rule: str = "corridor"
-    start_pose: tuple[float, float, float] = (0.0, 0.0, math.pi)
+    target_rule: TargetRule | None = None   # None: the world's (MJCF <custom> target_*)
+    start_pose: tuple[float, float, float] | None = None  # (x, y, yaw); None: the world's start_pose
     max_linear_cmd: float = 0.26          # m/s for a sigmoid output of 1
     max_angular_cmd: float = 1.0          # rad/s for a tanh output of 1
     wheel_acceleration: float | None = None  # m/s^2 per wheel (the Gazebo drive plugin's 1.0); None = instant
@@ -85,10 +131,9 @@ class NavConfig:
         def choice(name, value, options):
             if value not in options:
                 raise ValueError(f"{name}={value!r} is not valid: use one of {list(options)}")
-        choice("mode", self.mode, world.MODES)
-        choice("robot", self.robot, world.ROBOTS)
+        choice("mode", self.mode, diffdrive.MODES)
+        choice("robot", self.robot, diffdrive.ROBOTS)
         choice("semantics", self.semantics, SEMANTICS)
-        choice("target_rule", self.target_rule, TARGET_RULES)
         choice("crash_source", self.crash_source, CRASH_SOURCES)
         choice("physics", self.physics, PHYSICS)
         if isinstance(self.lidar, str):
@@ -103,8 +148,12 @@ class NavConfig:
                 raise ValueError(f"{name} must be > 0, got {getattr(self, name)}")
         if self.wheel_acceleration is not None and not self.wheel_acceleration > 0:
             raise ValueError(f"wheel_acceleration must be > 0 or None, got {self.wheel_acceleration}")
-        if len(self.start_pose) != 3:
-            raise ValueError(f"start_pose must be (x, y, yaw), got {self.start_pose}")
+        if self.start_pose is not None:
+            if len(self.start_pose) != 3:
+                raise ValueError(f"start_pose must be (x, y, yaw), got {self.start_pose}")
+            object.__setattr__(self, "start_pose", tuple(float(v) for v in self.start_pose))
+        if self.target_rule is not None and not isinstance(self.target_rule, TargetRule):
+            raise ValueError(f"target_rule must be a TargetRule or None (the world's), got {self.target_rule!r}")
 
     @property
     def lidar_config(self) -> lidar.LidarConfig:
@@ -159,16 +208,23 @@ def reward_terms(ranges, prev_distance, distance, angular_cmd, linear_sigmoid, c
     return terms, crash, arrive
 
 
-def target_from_uniform(u, rule: str):
-    """Targets drawn as in the study (hrse_corridor.md, 'Episode') from 4 U[0, 1) numbers."""
-    i = jnp.where(u[2] < 0.5, 1.0, -1.0)
-    if rule == "corridor":
-        return jnp.stack([(u[0] - 0.5) * 5 + 14 * i, (u[1] - 0.5) * 3])
-    j = jnp.where(u[3] < 0.5, 1.0, -1.0)
-    return jnp.stack([(u[0] - 0.5) * 5 + 12 * i, (u[1] - 0.5) * 5 + 12 * j])
+def _pick(choices: tuple[float, ...], u):
+    """One of `choices` with equal probability from u ~ U[0, 1) (the first for u < 1/n, ...)."""
+    if len(choices) == 1:
+        return jnp.float32(choices[0])
+    if len(choices) == 2:
+        return jnp.where(u < 0.5, jnp.float32(choices[0]), jnp.float32(choices[1]))
+    index = jnp.clip(jnp.floor(u * len(choices)).astype(jnp.int32), 0, len(choices) - 1)
+    return jnp.asarray(choices, jnp.float32)[index]
 
 
-def sample_target(rng, rule: str):
+def target_from_uniform(u, rule: TargetRule):
+    """A target from 4 U[0, 1) numbers: u[0], u[1] place it in the box, u[2], u[3] pick its centre."""
+    cx, cy = _pick(rule.x_centres, u[2]), _pick(rule.y_centres, u[3])
+    return jnp.stack([(u[0] - 0.5) * rule.size[0] + cx, (u[1] - 0.5) * rule.size[1] + cy])
+
+
+def sample_target(rng, rule: TargetRule):
     return target_from_uniform(jax.random.uniform(rng, (4,)), rule)
 
 
@@ -205,15 +261,25 @@ def _quat_to_mat(q):
         [2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)]])
 
 
-class NavEnv(Env):
+class NavEnv(JaxnavEnv):
     """One TurtleBot3 in a static world. Pure `reset` / `step`; batch with `jax.vmap` or wrappers."""
 
-    def __init__(self, config: NavConfig):
-        self.config = cfg = config
+    outcomes = NAVIGATION
+
+    def __init__(self, config: NavConfig | None = None):
+        self.config = cfg = config if config is not None else NavConfig()
         self.lidar_config = cfg.lidar_config
-        self.mj_model: mujoco.MjModel = world.compose_model(cfg.world, cfg.robot, cfg.mode)
+        self.mj_model: mujoco.MjModel = diffdrive.compose_model(cfg.world, cfg.robot, cfg.mode)
         self.mj_model.opt.timestep = cfg.control_dt / cfg.substeps if cfg.mode == "dynamic" else cfg.control_dt
-        self.robot = world.robot_geometry(self.mj_model)
+        world_start, world_rule = world_task(self.mj_model)
+        self.start_pose = cfg.start_pose if cfg.start_pose is not None else world_start
+        self.target_rule = cfg.target_rule if cfg.target_rule is not None else world_rule
+        for name, value in (("start_pose", self.start_pose), ("target_rule", self.target_rule)):
+            if value is None:
+                raise ValueError(f"world {cfg.world!r} states no {name} (MJCF <custom> numerics "
+                                 f"{', '.join(k for k in _WORLD_TASK_KEYS if name.split('_')[0] in k)}): "
+                                 f"pass {name}= to jaxnav.make / NavConfig")
+        self.robot = diffdrive.robot_geometry(self.mj_model)
         self.geoms = world.static_geoms(self.mj_model)
         self.lidar = lidar.Lidar(self.lidar_config, self.geoms, scan_height=float(self.robot.scan_offset[2]))
         rects, circles = footprint.obstacle_shapes(self.geoms, self.robot.height)
@@ -224,18 +290,19 @@ class NavEnv(Env):
             if cfg.mode == "dynamic" and cfg.physics == "native" else None
         # the start pose is fixed, so the scan seen there is too: cast it once, not at every reset
         self._data0 = self._start_data()
-        x0, y0, yaw0 = cfg.start_pose
+        x0, y0, yaw0 = self.start_pose
         self._start_raw = np.asarray(jax.jit(self._raw_scan)(self._data0, jnp.float32(x0), jnp.float32(y0),
                                                              jnp.float32(yaw0)))
 
     # ------------------------------------------------------------------ brax API
     @property
-    def observation_size(self) -> int:
-        return self.lidar_config.num_beams + 4
+    def observation_space(self) -> spaces.Box:
+        return spaces.Box(-math.inf, math.inf, (self.lidar_config.num_beams + 4,))
 
     @property
-    def action_size(self) -> int:
-        return 2
+    def action_space(self) -> spaces.Box:
+        # (angular, linear) in [-1, 1]; the linear command is one-sided (see the module docstring)
+        return spaces.Box(-1.0, 1.0, (2,), one_sided=(1,))
 
     @property
     def backend(self) -> str:
@@ -245,19 +312,23 @@ class NavEnv(Env):
     def dt(self) -> float:
         return self.config.control_dt
 
+    @property
+    def episode_length(self) -> int:
+        return int(self.config.episode_length)
+
     def reset(self, rng: jax.Array) -> State:
         cfg = self.config
         k_next, noise, uniform = _draws(rng, self.lidar_config.num_beams)
-        target = target_from_uniform(uniform, cfg.target_rule)
+        target = target_from_uniform(uniform, self.target_rule)
         data = self._data0.replace(mocap_pos=self._data0.mocap_pos.at[self._target_mocap, :2].set(target))
-        x, y, yaw = (jnp.float32(v) for v in cfg.start_pose)
+        x, y, yaw = (jnp.float32(v) for v in self.start_pose)
         ranges = self.lidar_config.finalize(jnp.asarray(self._start_raw), noise)
         distance, angle = target_geometry(x, y, yaw, target)
         zero = jnp.zeros(())
         obs = observation(ranges, distance, angle, zero, zero, self.lidar_config.range_max)
         info = {
-            "target": target, "prev_distance": distance, "velocity": jnp.zeros(2), "rng": k_next,
-            "step_count": jnp.zeros((), jnp.int32), "terminated": zero, "truncated": zero, "ranges": ranges,
+            "target": target, "prev_distance": distance, "velocity": jnp.zeros(2), keys.RNG: k_next,
+            "step_count": jnp.zeros((), jnp.int32), keys.TERMINATED: zero, keys.TRUNCATED: zero, "ranges": ranges,
         }
         metrics = {"crash": zero, "crash_lidar": zero, "crash_overlap": zero, "arrive": zero,
                    "distance": distance, "min_range": jnp.min(ranges)}
@@ -268,7 +339,7 @@ class NavEnv(Env):
         if jnp.shape(action)[-1:] != (2,):
             raise ValueError(f"action must have shape (2,) = (angular, linear) in [-1, 1], got {jnp.shape(action)}")
         info = state.info
-        k_next, noise, uniform = _draws(info["rng"], self.lidar_config.num_beams)
+        k_next, noise, uniform = _draws(info[keys.RNG], self.lidar_config.num_beams)
         linear, angular, sigmoid = action_to_command(action, cfg)
         linear = jnp.clip(linear, -self.robot.max_linear, self.robot.max_linear)
         angular = jnp.clip(angular, -self.robot.max_angular, self.robot.max_angular)
@@ -296,7 +367,7 @@ class NavEnv(Env):
         obs = observation(ranges, distance, angle, velocity[0], velocity[1], self.lidar_config.range_max)
         if cfg.semantics == "trial":
             # the original loop: a crash puts the robot back at the start, an arrival moves the target
-            new_target = jnp.where(arrive, target_from_uniform(uniform, cfg.target_rule), target)
+            new_target = jnp.where(arrive, target_from_uniform(uniform, self.target_rule), target)
             start = self._data0
             data = jax.tree.map(lambda s, d: jnp.where(crash, s, d), start, data)
             data = data.replace(mocap_pos=data.mocap_pos.at[self._target_mocap, :2].set(new_target))
@@ -310,8 +381,8 @@ class NavEnv(Env):
             done = jnp.zeros(())
         else:
             done = terminated
-        new_info = dict(info, target=target, prev_distance=distance, velocity=velocity, rng=k_next,
-                        step_count=info["step_count"] + 1, terminated=terminated, truncated=jnp.zeros(()), ranges=ranges)
+        new_info = dict(info, target=target, prev_distance=distance, velocity=velocity, step_count=info["step_count"] + 1,
+                        ranges=ranges, **{keys.RNG: k_next, keys.TERMINATED: terminated, keys.TRUNCATED: jnp.zeros(())})
         metrics = dict(state.metrics, crash=crash.astype(jnp.float32), crash_lidar=crash_lidar.astype(jnp.float32),
                        crash_overlap=crash_overlap.astype(jnp.float32), arrive=arrive.astype(jnp.float32),
                        distance=distance, min_range=jnp.min(ranges))
@@ -324,12 +395,19 @@ class NavEnv(Env):
         return mjx.kinematics(self._mjx_model, data)
 
     def reset_fields(self):
-        """Names of pipeline_state fields that `step` changes (all of them in dynamic mode)."""
+        """Names of pipeline_state fields that `step` changes (all of them in MJX dynamic mode)."""
         if self.config.mode == "kinematic":
             return ("qpos", "qvel", "time", "mocap_pos")
         if self._native is not None:  # the C engine's own data never reaches the JAX side
             return ("qpos", "qvel", "act", "time", "ctrl", "mocap_pos")
         return None
+
+    def position(self, state):
+        x, y, _ = self.base_pose(state.pipeline_state)
+        return jnp.stack([x, y], -1)
+
+    def target_position(self, state):
+        return state.info["target"]
 
     def base_pose(self, data):
         """(x, y, yaw) of base_footprint."""
@@ -380,7 +458,7 @@ class NavEnv(Env):
         return jax.lax.fori_loop(0, self.config.substeps, lambda _, d: mjx.step(self._mjx_model, d), data)
 
     def _start_data(self):
-        x, y, yaw = self.config.start_pose
+        x, y, yaw = self.start_pose
         d = mujoco.MjData(self.mj_model)
         if self.config.mode == "kinematic":
             d.qpos[:3] = [x, y, yaw]
@@ -391,10 +469,7 @@ class NavEnv(Env):
         data = mjx.put_data(self.mj_model, d)
         return jax.tree.map(lambda a: a.astype(jnp.float32) if a.dtype == jnp.float64 else a, data)
 
-    def world_outline(self, ax=None):
-        """Draw the obstacles top-down on a matplotlib axis (a new figure when ax is None)."""
-        import matplotlib.pyplot as plt
-        if ax is None:
-            _, ax = plt.subplots(figsize=(8, 8))
+    def world_outline(self, ax) -> bool:
+        """Draw the obstacles top-down on a matplotlib axis."""
         footprint.draw_world(ax, self.geoms)
-        return ax
+        return True

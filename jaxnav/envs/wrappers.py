@@ -6,7 +6,7 @@ finished env is reset with a new key: new target, new sensor noise.
 
 For our trainer::
 
-    benv = wrap_for_training(env, num_envs=4096, episode_length=500)
+    benv = wrap_for_training(env, num_envs=4096)          # time limit: env.episode_length
     state = benv.reset(jax.random.PRNGKey(0))        # one key -> a batch of 4096 envs
     state = benv.step(state, actions)                # (4096, 2)
     # state.obs: what to act on next (already reset where an episode ended)
@@ -14,7 +14,9 @@ For our trainer::
     # state.info['terminated'], state.info['truncated']: why it ended (bootstrap through truncation)
 
 For brax's own trainers pass `wrap_env_fn=brax_wrap` (same signature as
-`brax.envs.wrappers.training.wrap`).
+`brax.envs.wrappers.training.wrap`). `DiscreteActions(env, table)` turns a continuous-action
+task into a discrete one (an index picks a row of the table). The info keys are named in
+`jaxnav.envs.keys`.
 """
 from __future__ import annotations
 
@@ -22,13 +24,12 @@ from typing import Callable, Optional
 
 import jax
 import jax.numpy as jnp
+import numpy as np
 from brax.envs.base import Env, Wrapper
 from brax.envs.wrappers.training import EpisodeWrapper, VmapWrapper
 
-# info entries that describe the transition just taken, or belong to a wrapper: an
-# auto-reset keeps them instead of taking the fresh episode's values
-_TRANSITION_KEYS = ("terminated", "truncated", "truncation", "episode_done", "episode_metrics",
-                    "next_obs")
+from jaxnav import spaces
+from jaxnav.envs import base, keys
 
 
 class TimeLimit(Wrapper):
@@ -42,18 +43,18 @@ class TimeLimit(Wrapper):
 
     def reset(self, rng):
         state = self.env.reset(rng)
-        state.info["steps"] = jnp.zeros(jnp.shape(state.done), jnp.int32)
-        state.info["truncation"] = state.info["truncated"]
+        state.info[keys.STEPS] = jnp.zeros(jnp.shape(state.done), jnp.int32)
+        state.info[keys.TRUNCATION] = state.info[keys.TRUNCATED]
         return state
 
     def step(self, state, action):
-        steps = state.info["steps"] + 1
+        steps = state.info[keys.STEPS] + 1
         state = self.env.step(state, action)
-        state.info["steps"] = steps
+        state.info[keys.STEPS] = steps
         out_of_time = steps >= self.episode_length
-        truncated = jnp.where(out_of_time, 1.0 - state.info["terminated"], 0.0)
-        state.info["truncated"] = truncated
-        state.info["truncation"] = truncated   # brax's name for the same flag
+        truncated = jnp.where(out_of_time, 1.0 - state.info[keys.TERMINATED], 0.0)
+        state.info[keys.TRUNCATED] = truncated
+        state.info[keys.TRUNCATION] = truncated   # brax's name for the same flag
         return state.replace(done=jnp.maximum(state.done, out_of_time.astype(state.done.dtype)))
 
 
@@ -76,7 +77,7 @@ class FreshAutoReset(Wrapper):
 
     def reset(self, rng):
         state = self.env.reset(rng)
-        state.info["next_obs"] = state.obs
+        state.info[keys.NEXT_OBS] = state.obs
         return state
 
     def step(self, state, action):
@@ -93,7 +94,7 @@ class FreshAutoReset(Wrapper):
     # no random number is ever used twice; this saves a second key stream per env.
 
     def _merge(self, nstate, fresh, put):
-        fields = getattr(self.unwrapped, "reset_fields", lambda: None)()
+        fields = getattr(self.unwrapped, "reset_fields", lambda: None)()  # a plain brax Env: None
         if fields is None:
             pipeline_state = put(fresh.pipeline_state, nstate.pipeline_state)
         else:  # only what a step changes needs replacing; the rest is identical in both
@@ -101,19 +102,19 @@ class FreshAutoReset(Wrapper):
                 f: put(getattr(fresh.pipeline_state, f), getattr(nstate.pipeline_state, f)) for f in fields})
         info = dict(nstate.info)
         for key, value in fresh.info.items():
-            if key not in _TRANSITION_KEYS and key in info:
+            if key not in keys.TRANSITION_KEYS and key in info:
                 info[key] = put(value, info[key])
-        info["next_obs"] = nstate.obs
+        info[keys.NEXT_OBS] = nstate.obs
         return nstate.replace(pipeline_state=pipeline_state, obs=put(fresh.obs, nstate.obs), info=info)
 
     def _reset_where(self, nstate, done):
-        fresh = self.env.reset(nstate.info["rng"])
+        fresh = self.env.reset(nstate.info[keys.RNG])
         return self._merge(nstate, fresh, lambda new, cur: _select(done, new, cur))
 
     def _reset_some(self, nstate, done, budget):
         n = done.shape[0]
         idx = jnp.nonzero(done, size=budget, fill_value=n)[0]   # n: out of range, dropped below
-        fresh = self.env.reset(jnp.take(nstate.info["rng"], idx, axis=0, mode="clip"))
+        fresh = self.env.reset(jnp.take(nstate.info[keys.RNG], idx, axis=0, mode="clip"))
         scatter = lambda new, cur: jax.tree.map(lambda a, b: b.at[idx].set(a.astype(b.dtype), mode="drop"), new, cur)
         return self._merge(nstate, fresh, scatter)
 
@@ -131,16 +132,56 @@ class SplitReset(Wrapper):
         return self.env.reset(jax.random.split(rng, self.num_envs))
 
 
+class DiscreteActions(Wrapper):
+    """A continuous-action env driven by action indices: `step(state, i)` applies `table[i]`.
+
+    `table` is (n, action_size): one continuous action per discrete choice (e.g. a set of
+    (angular, linear) commands for DQN on `NavEnv`). The wrapped env's action space becomes
+    `Discrete(n)`; apply it to the single env, before `wrap_for_training`.
+    """
+
+    def __init__(self, env: Env, table):
+        super().__init__(env)
+        table = np.asarray(table, np.float32)
+        inner = base.action_space(env)
+        if table.ndim != 2 or table.shape[0] < 1 or table.shape[1] != inner.size:
+            raise ValueError(f"action table must be (n >= 1, {inner.size}) for an env with action space "
+                             f"{inner.describe()}, got shape {table.shape}")
+        if isinstance(inner, spaces.Box) and not bool(inner.contains(table)):
+            raise ValueError(f"action table leaves the env's action space {inner.describe()}")
+        self.table = table
+
+    @property
+    def action_space(self) -> spaces.Discrete:
+        return spaces.Discrete(len(self.table))
+
+    @property
+    def action_size(self) -> int:
+        return len(self.table)
+
+    def step(self, state, action):
+        return self.env.step(state, jnp.asarray(self.table)[action])
+
+
+def _episode_length(env: Env, episode_length: int | None) -> int:
+    if episode_length is not None:
+        return int(episode_length)
+    found = base.episode_length(env)
+    if found is None:
+        raise ValueError(f"{type(env).__name__} states no episode_length: pass episode_length=")
+    return found
+
+
 def wrap_for_training(env: Env, num_envs: int, episode_length: int | None = None) -> Wrapper:
-    """vmap over `num_envs`, time limit (default: the env's episode_length), fresh auto-reset."""
-    if episode_length is None:
-        episode_length = getattr(getattr(env, "config", None), "episode_length", 1000)
+    """vmap over `num_envs`, time limit (default: the task's `episode_length`), fresh auto-reset."""
+    episode_length = _episode_length(env, episode_length)
     return SplitReset(FreshAutoReset(TimeLimit(VmapWrapper(env), episode_length)), num_envs)
 
 
-def brax_wrap(env: Env, episode_length: int = 1000, action_repeat: int = 1,
+def brax_wrap(env: Env, episode_length: int | None = None, action_repeat: int = 1,
               randomization_fn: Optional[Callable] = None) -> Wrapper:
-    """`brax.envs.wrappers.training.wrap` with fresh auto-resets: pass as `wrap_env_fn=` to brax trainers."""
+    """`brax.envs.wrappers.training.wrap` with fresh auto-resets: pass as `wrap_env_fn=` to brax trainers
+    (brax's trainers pass `episode_length`; by default it is the task's)."""
     if randomization_fn is not None:
         raise ValueError("jaxnav envs have no brax System to randomise; pass randomization_fn=None")
-    return FreshAutoReset(EpisodeWrapper(VmapWrapper(env), episode_length, action_repeat))
+    return FreshAutoReset(EpisodeWrapper(VmapWrapper(env), _episode_length(env, episode_length), action_repeat))

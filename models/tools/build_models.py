@@ -118,6 +118,20 @@ def _fmt(v: float) -> str:
     return f"{v:.6g}"
 
 
+# The navigation task's data for each study world (hrse_corridor.md, "Episode"): the robot starts
+# at (0, 0) facing -x; a target is drawn uniform in a box of `target_size` centred at
+# (cx, cy), cx from `target_x_centres` and cy from `target_y_centres`, each picked with equal
+# probability (the study's i, j in {-1, +1}).
+TASKS = {
+    "corridor": dict(start_pose=(0.0, 0.0, math.pi), x_centres=(14.0, -14.0), y_centres=(0.0,), size=(5.0, 3.0)),
+    "maze": dict(start_pose=(0.0, 0.0, math.pi), x_centres=(12.0, -12.0), y_centres=(12.0, -12.0), size=(5.0, 5.0)),
+}
+
+
+def _data(values) -> str:
+    return " ".join(repr(float(v)) for v in values)
+
+
 def world_xml(sdf_path: pathlib.Path, name: str, target_name: str) -> str:
     world = ET.parse(sdf_path).getroot().find("world")
     poses = _state_poses(world)
@@ -152,6 +166,7 @@ def world_xml(sdf_path: pathlib.Path, name: str, target_name: str) -> str:
         else:
             raise ValueError(f"{mname}: unsupported SDF shape {shape.tag}")
     body = "\n".join(geoms)
+    task = TASKS[name]
     return f"""<!-- {name}: converted by models/tools/build_models.py from shared/data/hrse/{sdf_path.name} (poses from its <state> block) -->
 <mujoco model="{name}">
   <compiler angle="radian"/>
@@ -163,6 +178,13 @@ def world_xml(sdf_path: pathlib.Path, name: str, target_name: str) -> str:
   <custom>
     <!-- radius of the target marker: visual only (group 3), the lidar does not see it -->
     <numeric name="target_radius" data="{target_radius}"/>
+    <!-- the navigation task's data (jaxnav.envs.nav): start pose x y yaw (m, m, rad), and the target
+         region, uniform in a box of target_size (m) centred at one of the x centres and one of the
+         y centres, each picked with equal probability -->
+    <numeric name="start_pose" data="{_data(task['start_pose'])}"/>
+    <numeric name="target_x_centres" data="{_data(task['x_centres'])}"/>
+    <numeric name="target_y_centres" data="{_data(task['y_centres'])}"/>
+    <numeric name="target_size" data="{_data(task['size'])}"/>
   </custom>
   <worldbody>
     <!-- contype/conaffinity 3: the floor also carries bit 2, which the robot's wheels and casters use -->

@@ -9,6 +9,13 @@
   <custom>
     <!-- radius of the target marker: visual only (group 3), the lidar does not see it -->
     <numeric name="target_radius" data="0.5"/>
+    <!-- the navigation task's data (jaxnav.envs.nav): start pose x y yaw (m, m, rad), and the target
+         region, uniform in a box of target_size (m) centred at one of the x centres and one of the
+         y centres, each picked with equal probability -->
+    <numeric name="start_pose" data="0.0 0.0 3.141592653589793"/>
+    <numeric name="target_x_centres" data="12.0 -12.0"/>
+    <numeric name="target_y_centres" data="12.0 -12.0"/>
+    <numeric name="target_size" data="5.0 5.0"/>
   </custom>
   <worldbody>
     <!-- contype/conaffinity 3: the floor also carries bit 2, which the robot's wheels and casters use -->
