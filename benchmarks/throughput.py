@@ -200,7 +200,7 @@ def native_worker(p: dict) -> dict:
     cfg = env.config
     m = mujoco.MjModel.from_xml_string(rangefinder_xml(p["world"], mode, env.lidar_config.angles))
     m.opt.timestep = env.mj_model.opt.timestep
-    d0, s0 = _start_state(m, mode, cfg.start_pose)
+    d0, s0 = _start_state(m, mode, env.start_pose)
     raw = np.where(d0.sensordata < 0, np.inf, d0.sensordata)
     start_scan_max_abs_diff = float(np.max(np.abs(np.where(np.isinf(raw), -1, raw)
                                                   - np.where(np.isinf(env._start_raw), -1, env._start_raw))))
@@ -293,7 +293,7 @@ def pyloop_worker(p: dict) -> dict:
     m = compose_model(p["world"], ROBOT, mode)
     m.opt.timestep = env.mj_model.opt.timestep
     d = mujoco.MjData(m)
-    x0, y0, yaw0 = cfg.start_pose
+    x0, y0, yaw0 = env.start_pose
     half, r = 0.5 * robot.wheel_separation, robot.wheel_radius
     rng = np.random.default_rng(0)
     target = np.array([14.0, 0.0])

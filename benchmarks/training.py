@@ -1,4 +1,4 @@
-"""Whole-loop training throughput: env steps/s of `jaxnav.train.train` for DDPG and TD3 against num_envs.
+"""Whole-loop training throughput: env steps/s of `jaxnav.trainer.train` for DDPG and TD3 against num_envs.
 
     python -m benchmarks.training [--quick] [--name NAME] [--out DIR] [--preset parallel]
 
@@ -43,7 +43,7 @@ def worker(p: dict) -> dict:
 
     import jaxnav
     from jaxnav import agents
-    from jaxnav.train import TrainConfig, train
+    from jaxnav.trainer import TrainConfig, train
 
     n, algo, chunk_steps, measure = p["n"], p["algo"], p["chunk_steps"], p["measure_chunks"]
     acfg = agents.make_config(algo, p["preset"], **p.get("agent_overrides", {}))
@@ -52,7 +52,7 @@ def worker(p: dict) -> dict:
     per_chunk = chunk_steps * n
     warm = math.ceil((acfg.learning_starts + acfg.update_every * n) / per_chunk) + 1
     tcfg = TrainConfig(algo=algo, preset=p["preset"], num_envs=n, chunk_steps=chunk_steps,
-                       total_steps=(warm + measure) * per_chunk, episode_length=500, eval_missions=0)
+                       total_steps=(warm + measure) * per_chunk)
     t = time.perf_counter()
     res = train(env, tcfg, acfg, out_dir=None, progress=False, tensorboard=False)
     wall = time.perf_counter() - t
@@ -79,6 +79,7 @@ def _gym_env(world: str):
     import numpy as np
 
     import jaxnav
+    from jaxnav.envs import nav
     from jaxnav.sim.lidar import mj_ray_scan
     from jaxnav.sim.diffdrive import compose_model
 
@@ -88,9 +89,10 @@ def _gym_env(world: str):
             self.cfg, self.lc, self.robot = self.env.config, self.env.lidar_config, self.env.robot
             self.m = compose_model(world, "waffle_pi", "kinematic")
             self.d = mujoco.MjData(self.m)
-            b = self.lc.num_beams
-            self.observation_space = gym.spaces.Box(-np.inf, np.inf, (b + 4,), np.float32)
-            self.action_space = gym.spaces.Box(-1.0, 1.0, (2,), np.float32)
+            obs, act = self.env.observation_space, self.env.action_space
+            self.observation_space = gym.spaces.Box(-np.inf, np.inf, obs.shape, np.float32)
+            self.action_space = gym.spaces.Box(act.low_array.astype(np.float32), act.high_array.astype(np.float32),
+                                               act.shape, np.float32)
             self.rng = np.random.default_rng(seed)
 
         def _scan(self):
@@ -107,10 +109,10 @@ def _gym_env(world: str):
             return np.concatenate([ranges / self.lc.range_max, [dist, ang, v, w]]).astype(np.float32), dist
 
         def reset(self, seed=None, options=None):
-            u, v = self.rng.uniform(size=2)
-            i = 1.0 if self.rng.uniform() < 0.5 else -1.0
-            self.target = np.array([(u - 0.5) * 5 + 14 * i, (v - 0.5) * 3])
-            self.d.qpos[:3] = self.cfg.start_pose
+            # the world's own target rule (the maze's differs from the corridor's)
+            u = self.rng.uniform(size=4).astype(np.float32)
+            self.target = np.asarray(nav.target_from_uniform(u, self.env.target_rule), np.float64)
+            self.d.qpos[:3] = self.env.start_pose
             obs, self.prev = self._obs(self._scan(), 0.0, 0.0)
             self.t = 0
             return obs, {}
@@ -191,7 +193,7 @@ def markdown(doc: dict) -> str:
                  f"{e['timestamp']} load {e['load_average_start']} -> {e['load_average_end']}"
                  for e in doc["earlier_runs"]) + ". Each row has its own load_average_after.", ""]
                if doc.get("earlier_runs") else []),
-             "Whole training loop of `jaxnav.train.train` (act, env step with auto-reset, replay insert, the "
+             "Whole training loop of `jaxnav.trainer.train` (act, env step with auto-reset, replay insert, the "
              f"preset's gradient updates), preset `{doc['preset']}`, corridor kinematic. Median over "
              "steady-state chunks [min - max].", "",
              "| algo | envs | env steps/s | [min - max] | updates/s | batch | updates per vector step | compile s "

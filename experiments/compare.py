@@ -7,11 +7,11 @@
 Both methods run the same DDPG configuration, seeds, env budget and chunking;
 the only difference is the replay: plain DDPG samples its own transitions
 uniformly, DDPG + human experience puts the demonstrations into the study's
-prioritized buffer (`jaxnav.demo_replay` preset ``hrse``: p = (Q - y)^2 +
+prioritized buffer (`jaxnav.replay.demos` preset ``hrse``: p = (Q - y)^2 +
 0.2 Q(s, pi(s))^2 + 0.2, +0.4 for demonstrations, P ~ p^0.3, importance
 weights beta = 1; `--demo-replay mixed` for 50/50 sampling instead). The
-seeds of one method run side by side as one vmapped, jitted `jaxnav.train`
-chunk function (one compile per method).
+seeds of one method run side by side as one vmapped, jitted chunk function
+(`jaxnav.trainer.run_seeds`: one compile per method).
 
 Writes into --out (default runs/compare-<env>): compare.png (reward and Q
 against env steps, mean and per-seed spread, like the study's figures),
@@ -51,11 +51,13 @@ def default_demo_path() -> str:
 
 
 def parse_args(argv=None):
+    import jaxnav
+
     p = argparse.ArgumentParser(prog="python -m experiments.compare", description=__doc__,
                                 formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--demos", nargs="+", default=None,
                    help="MCAP / rosbag2 / .mat files (default: the study's human_data_1000.mat)")
-    p.add_argument("--demo-replay", default="hrse", help="jaxnav.demo_replay preset: hrse | mixed | nair")
+    p.add_argument("--demo-replay", default="hrse", help="jaxnav.replay.demos preset: hrse | mixed | nair")
     p.add_argument("--bc-weight", type=float, default=0.0,
                    help="Q-filtered behaviour cloning weight for the demo run (the study: 0)")
     p.add_argument("--seeds", type=int, nargs="+", default=list(DEFAULTS["seeds"]))
@@ -63,8 +65,9 @@ def parse_args(argv=None):
     p.add_argument("--num-envs", type=int, default=DEFAULTS["num_envs"])
     p.add_argument("--chunk-steps", type=int, default=DEFAULTS["chunk_steps"],
                    help="vector env steps per jitted chunk (one point of the curves)")
-    p.add_argument("--env", choices=["corridor", "maze"], default="corridor")
-    p.add_argument("--episode-length", type=int, default=500)
+    p.add_argument("--env", choices=jaxnav.list_envs(), default="corridor")
+    p.add_argument("--episode-length", type=int, default=None,
+                   help="steps per training episode (default: the task's, 500 for the study's worlds)")
     p.add_argument("--hidden", type=int, default=None,
                    help="width of every hidden layer (default 64; the study: 500)")
     p.add_argument("--batch-size", type=int, default=None)
@@ -95,49 +98,23 @@ def agent_config(args):
     return agents.make_config("ddpg", "hrse", **kw)
 
 
-def run_method(env, benv, acfg, tcfg_base, seeds, num_chunks, chunk_iters, demos=None,
-               demo_cfg=None, label="", log=print):
-    """All seeds of one method as one vmapped chunk function. Returns per-seed
-    lists of `train._summarise` rows, compile seconds, chunk seconds."""
-    import jax
+def run_method(env, acfg, tcfg, seeds, num_chunks, demos=None, demo_cfg=None, label="", log=print):
+    """All seeds of one method as one vmapped chunk function (`jaxnav.trainer.run_seeds`).
+    Returns per-seed lists of per-chunk rows, compile seconds, chunk seconds, the row columns."""
     import numpy as np
 
-    from jaxnav import agents, train
+    from jaxnav import trainer
 
-    algo = agents.get("ddpg")
-    n = tcfg_base.num_envs
-    carries = [train.init_carry(benv, algo, acfg, dataclasses.replace(tcfg_base, seed=s), demos,
-                                demo_cfg) for s in seeds]
-    carry = jax.tree.map(lambda *x: jax.numpy.stack(x), *carries)
-    del carries
-    chunk = train.make_chunk_fn(benv, algo, acfg, n, chunk_iters, demo_cfg if demos is not None else None)
-    t0 = time.perf_counter()
-    fn = jax.jit(jax.vmap(chunk)).lower(carry).compile()
-    compile_s = time.perf_counter() - t0
-    steps_per_chunk = chunk_iters * acfg.update_every * n
-    rows = [[] for _ in seeds]
-    t_chunks = 0.0
-    for ci in range(num_chunks):
-        t1 = time.perf_counter()
-        carry, out = fn(carry)
-        out = jax.device_get(out)
-        dt = time.perf_counter() - t1
-        t_chunks += dt
-        upd = np.asarray(jax.device_get(carry.agent.updates))
-        size = np.asarray(jax.device_get(carry.buffer.size))
-        for i in range(len(seeds)):
-            o = jax.tree.map(lambda x: x[i], out)
-            r = train._summarise(o, ci, steps_per_chunk, dt, t_chunks, int(upd[i]), int(size[i]))
-            if not (np.all(np.isfinite(np.asarray(o["critic_loss"])))
-                    and np.all(np.isfinite(np.asarray(o["q_mean"])))):
-                raise FloatingPointError(f"{label} seed {seeds[i]}: non-finite loss in chunk {ci}")
-            rows[i].append(r)
-        if ci % max(1, num_chunks // 10) == 0 or ci == num_chunks - 1:
-            sr = np.mean([rows[i][-1]["step_reward"] for i in range(len(seeds))])
-            q = np.nanmean([rows[i][-1]["q_mean"] for i in range(len(seeds))])
-            log(f"  {label:>12s} chunk {ci + 1:>3d}/{num_chunks} {(ci + 1) * steps_per_chunk:>8,d} steps  "
-                f"reward/step {sr:8.2f}  Q {q:8.2f}  ({t_chunks:.0f} s)")
-    return rows, compile_s, t_chunks
+    def report(ci, n, rows, seconds):
+        if ci % max(1, n // 10) == 0 or ci == n - 1:
+            sr = np.mean([r["step_reward"] for r in rows])
+            q = np.nanmean([r["q_mean"] for r in rows])
+            log(f"  {label:>12s} chunk {ci + 1:>3d}/{n} {rows[0]['env_steps']:>8,d} steps  "
+                f"reward/step {sr:8.2f}  Q {q:8.2f}  ({seconds:.0f} s)")
+
+    res = trainer.run_seeds(env, tcfg, acfg, list(seeds), demos=demos, demo_cfg=demo_cfg,
+                            num_chunks=num_chunks, label=label, on_chunk=report)
+    return res.rows, res.compile_s, res.chunks_s, res.columns
 
 
 def smooth(x, k):
@@ -209,8 +186,9 @@ def main(argv=None):
     import numpy as np
 
     import jaxnav
-    from jaxnav import demo_replay, train
+    from jaxnav import trainer
     from jaxnav.demos import load
+    from jaxnav.replay import demos as demo_replay
 
     if len(args.seeds) < 1 or args.steps <= 0 or args.num_envs <= 0 or args.chunk_steps <= 0:
         raise ValueError("need >= 1 seed and positive --steps, --num-envs, --chunk-steps")
@@ -232,24 +210,24 @@ def main(argv=None):
     chunk_iters = max(1, args.chunk_steps // acfg.update_every)
     steps_per_chunk = chunk_iters * acfg.update_every * n
     num_chunks = max(1, math.ceil(args.steps / steps_per_chunk))
-    tcfg = train.TrainConfig(algo="ddpg", preset="hrse", num_envs=n,
-                             total_steps=num_chunks * steps_per_chunk,
-                             episode_length=args.episode_length, chunk_steps=args.chunk_steps)
-    train.check_configs(tcfg, acfg)
+    tcfg = trainer.TrainConfig(algo="ddpg", preset="hrse", num_envs=n,
+                               total_steps=num_chunks * steps_per_chunk,
+                               episode_length=args.episode_length, chunk_steps=args.chunk_steps)
+    trainer.check_configs(tcfg, acfg)
 
     t_all = time.perf_counter()
     env = jaxnav.make(args.env)
     demos = load(paths, env)
-    benv = train._default_wrap(env, n, args.episode_length)
-    print(f"compare on {args.env}: {len(demos)} demonstration transitions from {', '.join(paths)}; "
+    names = env.outcomes.names
+    print(f"compare on {args.env}: {demos.count} demonstration transitions from {', '.join(paths)}; "
           f"seeds {args.seeds}, {num_chunks} chunks x {steps_per_chunk:,d} = "
           f"{num_chunks * steps_per_chunk:,d} env steps per run, {n} envs, demo replay "
           f"{args.demo_replay}")
     rows, timing = {}, {}
     for name, d, cfg_a in (("DDPG", None, acfg), ("DDPG + human experience", demos, acfg_h)):
-        r, c_s, t_s = run_method(env, benv, cfg_a, tcfg, args.seeds, num_chunks, chunk_iters,
-                                 demos=d, demo_cfg=dcfg if d is not None else None,
-                                 label="DDPG" if d is None else "DDPG+human")
+        r, c_s, t_s, fields = run_method(env, cfg_a, tcfg, args.seeds, num_chunks,
+                                         demos=d, demo_cfg=dcfg if d is not None else None,
+                                         label="DDPG" if d is None else "DDPG+human")
         rows[name] = r
         timing[name] = {"compile_s": round(c_s, 1), "chunks_s": round(t_s, 1)}
 
@@ -300,19 +278,19 @@ def main(argv=None):
         if peaks else "never reached") + (f", {pk['n_not_reached']} seed(s) not reached"
                                           if pk["n_not_reached"] and peaks else "")
            + f"; resolution {int(steps[0]):,d} steps")
-    title = (f"{args.env}: DDPG vs DDPG + {len(demos)} demo transitions ({args.demo_replay} replay), "
+    title = (f"{args.env}: DDPG vs DDPG + {demos.count} demo transitions ({args.demo_replay} replay), "
              f"{len(args.seeds)} seeds x {n} envs")
     fig_path = os.path.join(out, "compare.png")
     plot(fig_path, steps, curves, args.metric, title, rt)
 
     with open(os.path.join(out, "curves.csv"), "w", newline="") as f:
-        fields = ["method", "seed"] + train.CSV_FIELDS
-        w = csv.DictWriter(f, fields)
+        # the demo run's columns (a superset: demo_frac)
+        w = csv.DictWriter(f, ["method", "seed"] + fields)
         w.writeheader()
         for name, rs in rows.items():
             for s, seed_rows in zip(args.seeds, rs):
                 for r in seed_rows:
-                    w.writerow({"method": name, "seed": s, **{k: r.get(k, "") for k in train.CSV_FIELDS}})
+                    w.writerow({"method": name, "seed": s, **{k: r.get(k, "") for k in fields}})
 
     def final(name, key):
         k = max(1, int(round(args.final_frac * len(steps))))
@@ -324,20 +302,18 @@ def main(argv=None):
         "env": args.env, "seeds": args.seeds, "num_envs": n, "env_steps_per_run": int(steps[-1]),
         "chunks": num_chunks, "steps_per_chunk": steps_per_chunk, "metric": args.metric,
         "smooth_chunks": args.smooth, "final_frac": args.final_frac,
-        "demos": {"paths": paths, "transitions": len(demos)},
+        "demos": {"paths": paths, "transitions": demos.count}, "outcomes": list(names),
         "demo_replay": dataclasses.asdict(dcfg), "bc_weight": args.bc_weight,
         "agent_config": dataclasses.asdict(acfg),
         "steps_to_reward": {"per_seed": per_seed, "ratio": summary_ratio},
         # area under the learning curve: mean reward per step over the whole run, per seed
         "run_mean_step_reward": {name: [float(np.mean([r["step_reward"] for r in seed_rows]))
                                         for seed_rows in rs] for name, rs in rows.items()},
-        "run_crashes": {name: [int(sum(r["crashes"] for r in seed_rows)) for seed_rows in rs]
-                        for name, rs in rows.items()},
-        "run_arrivals": {name: [int(sum(r["arrivals"] for r in seed_rows)) for seed_rows in rs]
-                         for name, rs in rows.items()},
+        # steps that raised each outcome event over the runs (collisions, arrivals), per seed
+        "run_events": {name: {o: [int(sum(r[f"{o}_events"] for r in seed_rows)) for seed_rows in rs]
+                              for o in env.outcomes.event_names} for name, rs in rows.items()},
         "final": {name: {"step_reward": final(name, "step_reward"), "ep_return": final(name, "ep_return"),
-                         "success_rate": final(name, "success_rate"),
-                         "crash_rate": final(name, "crash_rate"), "q_mean": final(name, "q_mean")}
+                         **{f"{o}_rate": final(name, f"{o}_rate") for o in names}, "q_mean": final(name, "q_mean")}
                   for name in rows},
         "wall_s": {"total": round(wall, 1), **timing}, "figure": fig_path,
     }
@@ -348,9 +324,9 @@ def main(argv=None):
         fr = summary["final"][name]
         nm = lambda v: float(np.mean([x for x in v if x is not None])) if any(
             x is not None for x in v) else float("nan")
+        rates = ", ".join(f"{o} {nm(fr[f'{o}_rate']):.2f}" for o in names)
         print(f"  {name}: final reward/step {nm(fr['step_reward']):.2f} "
-              f"(seeds {', '.join(f'{x:.2f}' for x in fr['step_reward'])}), episode success "
-              f"{nm(fr['success_rate']):.2f}, crash {nm(fr['crash_rate']):.2f}")
+              f"(seeds {', '.join(f'{x:.2f}' for x in fr['step_reward'])}), episodes: {rates}")
     print(f"wrote {fig_path}, curves.csv, compare.json in {wall:.0f} s")
     return summary
 

@@ -9,7 +9,7 @@
     python -m experiments.corridor --compare                # DDPG vs DDPG + human data (experiments.compare)
 
 --demos loads MCAP / rosbag2 / .mat files with `jaxnav.demos.load` and trains
-in the same jitted trainer through `jaxnav.demo_replay`: --demo-replay mixed
+in the same jitted trainer (`jaxnav.trainer`) through `jaxnav.replay.demos`: --demo-replay mixed
 (default; --demo-fraction of every batch from the demonstrations, optionally
 annealed to --demo-fraction-end over --anneal-updates), nair (1/8 of every
 batch) or hrse (the study's prioritized buffer). --bc-weight adds the
@@ -21,9 +21,11 @@ tb/ (TensorBoard), checkpoint.npz, reward_curve.png, q_curve.png,
 trajectories.png and summary.json.
 
 Evaluation runs the deterministic policy on --eval-missions random missions
-of up to --eval-steps steps (default 1000, not the 500 of a training
+of up to --eval-steps steps (default 1000, twice the study's 500-step training
 episode: at the robot's 0.26 m/s a 500-step trial covers 13 m, less than
-the 10.5-15.5 m to many corridor targets).
+the 10.5-15.5 m to many corridor targets). --env takes any registered env
+(`jaxnav.list_envs()`); outcomes, metrics.csv columns and summary.json use the
+task's outcome names (navigation: success, collision, timeout).
 """
 from __future__ import annotations
 
@@ -35,7 +37,7 @@ import os
 import sys
 import time
 
-# Defaults measured on this project's 2-core CPU (see the README / issue 3 report).
+# Defaults measured on this project's 2-core CPU (see the README's Training section).
 DEFAULTS = dict(algo="td3", preset="parallel", num_envs=512, steps=1_000_000)
 # --full: the study's run (hrse_corridor.md): plain DDPG, its nets and schedule,
 # one robot, 80k steps (160 trials x 500 steps).
@@ -43,20 +45,24 @@ FULL = dict(algo="ddpg", preset="hrse", num_envs=1, steps=80_000)
 
 
 def parse_args(argv=None):
+    import jaxnav
+    from jaxnav import agents
+
     p = argparse.ArgumentParser(prog="python -m experiments.corridor", description=__doc__,
                                 formatter_class=argparse.RawDescriptionHelpFormatter)
-    p.add_argument("--algo", choices=["ddpg", "td3"], default=None)
+    p.add_argument("--algo", choices=agents.list_agents(), default=None)
     p.add_argument("--preset", default=None, help="hrse | keras_rl | parallel")
     p.add_argument("--num-envs", type=int, default=None)
     p.add_argument("--steps", type=int, default=None, help="env transitions in total")
     p.add_argument("--seed", type=int, default=0)
-    p.add_argument("--env", choices=["corridor", "maze"], default="corridor")
+    p.add_argument("--env", choices=jaxnav.list_envs(), default="corridor")
     p.add_argument("--out", default=None)
     p.add_argument("--resume", default=None, metavar="DIR",
                    help="continue the run in DIR from its checkpoint (its settings are used)")
     p.add_argument("--full", action="store_true",
                    help="the study's scale: DDPG, preset hrse, 1 env, 80k steps (explicit flags win)")
-    p.add_argument("--episode-length", type=int, default=500)
+    p.add_argument("--episode-length", type=int, default=None,
+                   help="steps per training episode (default: the task's, 500 for the study's worlds)")
     p.add_argument("--chunk-steps", type=int, default=None,
                    help="vector env steps per jitted chunk (default: about 50k transitions)")
     p.add_argument("--checkpoint-every", type=int, default=10, help="chunks between checkpoints")
@@ -65,7 +71,7 @@ def parse_args(argv=None):
     p.add_argument("--no-progress", action="store_true")
     p.add_argument("--demos", nargs="+", default=None, metavar="FILE",
                    help="demonstrations: MCAP / rosbag2 / .mat files (jaxnav.demos.load)")
-    p.add_argument("--demo-replay", default="mixed", help="jaxnav.demo_replay preset: mixed | nair | hrse")
+    p.add_argument("--demo-replay", default="mixed", help="jaxnav.replay.demos preset: mixed | nair | hrse")
     p.add_argument("--demo-fraction", type=float, default=None,
                    help="mixed replay: share of every batch from the demonstrations (default 0.5)")
     p.add_argument("--demo-fraction-end", type=float, default=None,
@@ -76,45 +82,6 @@ def parse_args(argv=None):
     p.add_argument("--compare", action="store_true",
                    help="run experiments.compare (plain DDPG vs DDPG + human data) instead")
     return p.parse_args(argv)
-
-
-def _plot_curves(rows, out_dir, title):
-    import matplotlib
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-    import numpy as np
-
-    steps = np.array([float(r["env_steps"]) for r in rows])
-
-    def col(k):
-        return np.array([float(r[k]) if r[k] not in ("", None) else np.nan for r in rows])
-
-    fig, ax = plt.subplots(1, 2, figsize=(11, 4))
-    ax[0].plot(steps, col("ep_return"), label="episode return")
-    ax[0].set_xlabel("env steps")
-    ax[0].set_ylabel("mean return of episodes ended in chunk")
-    ax[0].set_title(title)
-    ax2 = ax[0].twinx()
-    ax2.plot(steps, col("success_rate"), color="tab:green", alpha=0.7, label="success")
-    ax2.plot(steps, col("crash_rate"), color="tab:red", alpha=0.7, label="crash")
-    ax2.set_ylim(0, 1)
-    ax2.set_ylabel("rate")
-    ax2.legend(loc="lower right", fontsize=8)
-    ax[1].plot(steps, col("step_reward"))
-    ax[1].set_xlabel("env steps")
-    ax[1].set_ylabel("mean reward per step")
-    fig.tight_layout()
-    fig.savefig(os.path.join(out_dir, "reward_curve.png"), dpi=110)
-    plt.close(fig)
-
-    fig, ax = plt.subplots(figsize=(6, 4))
-    ax.plot(steps, col("q_mean"))
-    ax.set_xlabel("env steps")
-    ax.set_ylabel("mean Q of sampled batches")
-    ax.set_title(title)
-    fig.tight_layout()
-    fig.savefig(os.path.join(out_dir, "q_curve.png"), dpi=110)
-    plt.close(fig)
 
 
 def _finite(x):
@@ -129,7 +96,7 @@ def _finite(x):
 
 
 def _demo_config(args):
-    from jaxnav import demo_replay
+    from jaxnav.replay import demos as demo_replay
     kw = {}
     if args.demo_fraction is not None:
         kw["demo_fraction"] = args.demo_fraction
@@ -147,7 +114,7 @@ def main(argv=None):
     import jax
 
     import jaxnav
-    from jaxnav import agents, train
+    from jaxnav import agents, trainer
 
     base = FULL if args.full else DEFAULTS
     algo = args.algo or base["algo"]
@@ -159,19 +126,18 @@ def main(argv=None):
         chunk = 5000
 
     if args.resume:
-        meta = train.read_meta(os.path.join(args.resume, train.CHECKPOINT))
-        tcfg = train.TrainConfig(**meta["train_config"])
+        meta = trainer.read_meta(os.path.join(args.resume, trainer.CHECKPOINT))
+        tcfg = trainer.TrainConfig(**meta["train_config"])
         env_name = meta.get("env") or args.env
         acfg = None
         out = args.out or args.resume
     else:
-        tcfg = train.TrainConfig(algo=algo, preset=preset, num_envs=num_envs, total_steps=steps,
-                                 episode_length=args.episode_length, chunk_steps=chunk, seed=args.seed,
-                                 checkpoint_every=args.checkpoint_every,
-                                 eval_missions=args.eval_missions)
+        tcfg = trainer.TrainConfig(algo=algo, preset=preset, num_envs=num_envs, total_steps=steps,
+                                   episode_length=args.episode_length, chunk_steps=chunk, seed=args.seed,
+                                   checkpoint_every=args.checkpoint_every)
         over = {} if args.bc_weight is None else {"bc_weight": args.bc_weight}
         acfg = agents.make_config(algo, preset, **over)  # ValueError on a bad preset, before any compile
-        train.check_configs(tcfg, acfg)
+        trainer.check_configs(tcfg, acfg)
         env_name = args.env
         tag = f"-demos-{args.demo_replay}" if args.demos else ""
         out = args.out or os.path.join("runs", f"{env_name}-{algo}-{preset}{tag}-s{args.seed}")
@@ -189,25 +155,25 @@ def main(argv=None):
         demos = load(args.demos, env)
         os.makedirs(out, exist_ok=True)
         with open(os.path.join(out, "demos.json"), "w") as f:
-            json.dump({"paths": [os.path.abspath(p) for p in args.demos], "transitions": len(demos)}, f)
-        print(f"{len(demos)} demonstration transitions from {len(args.demos)} file(s)")
+            json.dump({"paths": [os.path.abspath(p) for p in args.demos], "transitions": demos.count}, f)
+        print(f"{demos.count} demonstration transitions from {len(args.demos)} file(s)")
     t0 = time.perf_counter()
-    res = train.train(env, tcfg, acfg, out_dir=out, resume=args.resume, progress=not args.no_progress,
-                      env_name=env_name, demos=demos, demo_cfg=demo_cfg)
+    res = trainer.train(env, tcfg, acfg, out_dir=out, resume=args.resume, progress=not args.no_progress,
+                        env_name=env_name, demos=demos, demo_cfg=demo_cfg)
     t_train = time.perf_counter() - t0
 
     t1 = time.perf_counter()
-    ev = train.evaluate(env, res.tcfg.algo, res.acfg, res.carry.agent,
-                        jax.random.PRNGKey(10_000 + res.tcfg.seed), missions=args.eval_missions,
-                        episode_length=args.eval_steps)
+    ev = trainer.evaluate(env, res.tcfg.algo, res.acfg, res.carry.agent,
+                          jax.random.PRNGKey(10_000 + res.tcfg.seed), missions=args.eval_missions,
+                          episode_length=args.eval_steps)
     t_eval = time.perf_counter() - t1
+    names = res.loop.outcomes.names
+    counts = ", ".join(f"{ev[n]}/{ev['missions']} {n}" if i == 0 else f"{ev[n]} {n}" for i, n in enumerate(names))
     title = f"{env_name} {res.tcfg.algo}/{res.tcfg.preset} x{res.tcfg.num_envs}"
-    world = train.plot_trajectories(env, ev, os.path.join(out, "trajectories.png"),
-                                    title=f"{title}: {ev['success']}/{ev['missions']} success, "
-                                          f"{ev['collision']} collision, {ev['timeout']} timeout")
+    world = trainer.plot_trajectories(env, ev, os.path.join(out, "trajectories.png"), title=f"{title}: {counts}")
     with open(os.path.join(out, "metrics.csv")) as f:
         rows = list(csv.DictReader(f))
-    _plot_curves(rows, out, title)
+    trainer.plot_curves(rows, out, title, names)
 
     hist = res.history
     # the compiled chunk's steady-state speed: skip the first chunk (cache warm-up)
@@ -215,24 +181,23 @@ def main(argv=None):
     summary = {
         "env": env_name, "algo": res.tcfg.algo, "preset": res.tcfg.preset,
         "num_envs": res.tcfg.num_envs, "seed": res.tcfg.seed, "env_steps": res.env_steps,
-        "updates": int(res.carry.agent.updates),
+        "updates": int(res.carry.updates), "outcomes": list(names),
         "wall_s": {"train_and_compile": round(t_train, 1), "compile": round(res.compile_s, 1),
                    "chunks": round(res.train_s, 1), "eval": round(t_eval, 1)},
         "env_steps_per_s": round(sorted(sps)[len(sps) // 2], 1) if sps else None,
-        "final_chunk": {k: hist[-1][k] for k in ("ep_return", "success_rate", "crash_rate", "q_mean")}
-        if hist else None,
+        "final_chunk": {k: hist[-1][k] for k in ("ep_return", *(f"{n}_rate" for n in names), "q_mean")
+                        if k in hist[-1]} if hist else None,
         "eval": {k: v for k, v in ev.items() if not k.startswith("_")},
         "eval_steps": args.eval_steps, "world_drawn": world,
-        "demos": {"paths": args.demos, "transitions": len(demos),
-                  "demo_replay": train.read_meta(os.path.join(out, train.CHECKPOINT)).get("demo_config")}
+        "demos": {"paths": args.demos, "transitions": demos.count,
+                  "demo_replay": trainer.read_meta(os.path.join(out, trainer.CHECKPOINT)).get("demo_config")}
         if demos is not None else None,
         "train_config": dataclasses.asdict(res.tcfg), "agent_config": dataclasses.asdict(res.acfg),
     }
     with open(os.path.join(out, "summary.json"), "w") as f:
         json.dump(_finite(summary), f, indent=1)
     print(f"{title}: {res.env_steps:,d} env steps in {t_train:.0f} s (compile {res.compile_s:.0f} s), "
-          f"eval {ev['success']}/{ev['missions']} success, {ev['collision']} collision, "
-          f"{ev['timeout']} timeout, mean path {ev['mean_path_length_m']:.1f} m; wrote {out}")
+          f"eval {counts}, mean path {ev['mean_path_length_m']:.1f} m; wrote {out}")
     return summary
 
 

@@ -167,9 +167,14 @@ def kind(space) -> str:
     raise TypeError(f"not a jaxnav space: {space!r}")
 
 
+def kind_of_type(space_type: type) -> str:
+    """'continuous' for Box, 'discrete' for Discrete."""
+    return {Box: "continuous", Discrete: "discrete"}[space_type]
+
+
 def zeros(space) -> jax.Array:
     """One element of `space` filled with zeros (the example item that shapes a replay buffer)."""
     return jnp.zeros(space.shape, jnp.dtype(space.dtype))
 
 
-__all__ = ["Box", "Discrete", "Space", "kind", "zeros"]
+__all__ = ["Box", "Discrete", "Space", "kind", "kind_of_type", "zeros"]

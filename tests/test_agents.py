@@ -1,4 +1,4 @@
-"""DDPG / TD3 pure functions: presets, targets, delays, exploration, learning.
+"""DDPG / TD3 pure functions: presets, targets, delays, exploration, learning, spaces.
 
 Also defines the tiny stand-in env (a 2-D point that must reach a goal) and a
 contract-following batched wrapper that tests/test_train.py imports.
@@ -9,34 +9,38 @@ import numpy as np
 import jax
 import jax.numpy as jnp
 import pytest
-from brax.envs.base import Env, State
+from brax.envs.base import State
 
-from jaxnav import agents
-from jaxnav.agents import ddpg, td3
+from jaxnav import agents, spaces
+from jaxnav.agents import ddpg, explore, td3
+from jaxnav.envs.base import NAVIGATION, JaxnavEnv
 from jaxnav.replay import Transition
 
 
 # ---------------------------------------------------------------------------
 # Stand-in env: a point in [-1, 1]^2, velocity control, goal at radius 0.6.
 
-class PointEnv(Env):
+class PointEnv(JaxnavEnv):
     dt = 0.1
+    outcomes = NAVIGATION   # success (arrive), collision (crash: leaving the square), timeout
 
     def __init__(self, nan_after: int = -1, goal_radius: float = 0.6):
         self.nan_after = nan_after  # >= 0: reward turns NaN after that many steps
         self.goal_radius = goal_radius
 
     @property
-    def observation_size(self):
-        return 4
+    def observation_space(self):
+        return spaces.Box(-np.inf, np.inf, (4,))
 
     @property
-    def action_size(self):
-        return 2
+    def action_space(self):
+        return spaces.Box(-1.0, 1.0, (2,))
 
-    @property
-    def backend(self):
-        return "jax"
+    def position(self, state):
+        return state.info["pos"]
+
+    def target_position(self, state):
+        return state.info["target"]
 
     def reset(self, rng):
         ang = jax.random.uniform(rng, (), minval=-jnp.pi, maxval=jnp.pi)
@@ -107,6 +111,8 @@ def wrap(env, num_envs, episode_length):
 # ---------------------------------------------------------------------------
 
 MODULES = {"ddpg": ddpg, "td3": td3}
+OBS4, ACT2 = spaces.Box(-np.inf, np.inf, (4,)), spaces.Box(-1.0, 1.0, (2,))
+NAV_ACTIONS = spaces.Box(-1.0, 1.0, (2,), one_sided=(1,))   # the navigation task's: a[1] is forward speed
 
 
 def test_hrse_presets_follow_the_study():
@@ -155,7 +161,7 @@ def _batch(key, n=64, obs=4, act=2, terminated=0.0, truncated=0.0):
 def test_targets_bootstrap_through_truncation_not_termination(name):
     m = MODULES[name]
     cfg = _small(m, normalize_obs=False, reward_scale=1.0, gamma=0.9)
-    st = m.init(cfg, jax.random.PRNGKey(0), 4, 2, 8)
+    st = m.init(cfg, jax.random.PRNGKey(0), OBS4, ACT2, 8)
     # give the target critic a clearly non-zero output
     st = st._replace(target_critic=jax.tree.map(lambda x: x + 0.3, st.target_critic))
     key = jax.random.PRNGKey(1)
@@ -170,7 +176,7 @@ def test_targets_bootstrap_through_truncation_not_termination(name):
 
 def test_td3_target_is_min_of_the_two_critics():
     cfg = _small(td3, normalize_obs=False, reward_scale=1.0, target_noise=0.0, gamma=0.5)
-    st = td3.init(cfg, jax.random.PRNGKey(0), 4, 2, 8)
+    st = td3.init(cfg, jax.random.PRNGKey(0), OBS4, ACT2, 8)
     b = _batch(jax.random.PRNGKey(2))
     actor, critic = ddpg.networks(cfg, 4, 2)
     a2 = actor.apply(st.target_actor, b.next_obs)
@@ -188,7 +194,7 @@ def _changed(a, b):
 
 def test_td3_policy_delay_moves_actor_and_targets_every_second_update():
     cfg = _small(td3, policy_delay=2)
-    st0 = td3.init(cfg, jax.random.PRNGKey(0), 4, 2, 8)
+    st0 = td3.init(cfg, jax.random.PRNGKey(0), OBS4, ACT2, 8)
     upd = jax.jit(td3.update, static_argnums=0)
     st1, i1 = upd(cfg, st0, _batch(jax.random.PRNGKey(1)), jax.random.PRNGKey(2))
     assert _changed(st0.critic, st1.critic)
@@ -202,7 +208,7 @@ def test_td3_policy_delay_moves_actor_and_targets_every_second_update():
 
 def test_ddpg_targets_follow_polyak():
     cfg = _small(ddpg, tau=0.25)
-    st0 = ddpg.init(cfg, jax.random.PRNGKey(0), 4, 2, 8)
+    st0 = ddpg.init(cfg, jax.random.PRNGKey(0), OBS4, ACT2, 8)
     st1, _ = jax.jit(ddpg.update, static_argnums=0)(cfg, st0, _batch(jax.random.PRNGKey(1)), jax.random.PRNGKey(2))
     for t0, o1, t1 in zip(jax.tree.leaves(st0.target_actor), jax.tree.leaves(st1.actor),
                           jax.tree.leaves(st1.target_actor)):
@@ -211,16 +217,16 @@ def test_ddpg_targets_follow_polyak():
 
 def test_gaussian_sigma_redrawn_only_at_episode_start_and_within_range():
     cfg = _small(td3, sigma_min=0.1, sigma_max=0.4)
-    es = ddpg.explore_init(cfg, jax.random.PRNGKey(0), 256, 2)
+    es = explore.init(cfg, jax.random.PRNGKey(0), 256, ACT2)
     assert float(es.sigma.min()) >= 0.1 and float(es.sigma.max()) <= 0.4
     assert float(jnp.std(es.sigma)) > 0.05  # genuinely mixed across envs
     new = jnp.arange(256) % 2 == 0
-    a, es2 = ddpg.explore(cfg, es, jnp.zeros((256, 2)), jax.random.PRNGKey(1), new)
+    a, es2 = explore.explore(cfg, es, jnp.zeros((256, 2)), jax.random.PRNGKey(1), new)
     changed = np.asarray(es2.sigma != es.sigma)
     assert changed[0::2].mean() > 0.95 and not changed[1::2].any()
     assert float(jnp.max(jnp.abs(a))) <= 1.0
     # noise scale follows each env's sigma: large-sigma envs move further
-    big, _ = ddpg.explore(cfg, es, jnp.zeros((256, 2)), jax.random.PRNGKey(2), jnp.zeros(256, bool))
+    big, _ = explore.explore(cfg, es, jnp.zeros((256, 2)), jax.random.PRNGKey(2), jnp.zeros(256, bool))
     s = np.asarray(es.sigma)
     mag = np.abs(np.asarray(big)).mean(1)
     assert mag[s > 0.3].mean() > 1.5 * mag[s < 0.2].mean()
@@ -228,23 +234,23 @@ def test_gaussian_sigma_redrawn_only_at_episode_start_and_within_range():
 
 def test_ou_noise_is_correlated_and_resets():
     cfg = ddpg.make_config("keras_rl")
-    es = ddpg.explore_init(cfg, jax.random.PRNGKey(0), 64, 2)
+    es = explore.init(cfg, jax.random.PRNGKey(0), 64, ACT2)
     xs, no_reset = [], jnp.zeros(64, bool)
     for i in range(50):
-        _, es = ddpg.explore(cfg, es, jnp.zeros((64, 2)), jax.random.PRNGKey(i), no_reset)
+        _, es = explore.explore(cfg, es, jnp.zeros((64, 2)), jax.random.PRNGKey(i), no_reset)
         xs.append(np.asarray(es.ou))
     xs = np.stack(xs)
     lag1 = np.corrcoef(xs[1:].ravel(), xs[:-1].ravel())[0, 1]
     assert lag1 > 0.9  # theta*dt = 0.0015: a slowly wandering process
-    _, es_r = ddpg.explore(cfg, es, jnp.zeros((64, 2)), jax.random.PRNGKey(99), jnp.ones(64, bool))
+    _, es_r = explore.explore(cfg, es, jnp.zeros((64, 2)), jax.random.PRNGKey(99), jnp.ones(64, bool))
     # after a reset the state is one fresh increment, sigma*sqrt(dt) = 0.03 scale
     assert float(jnp.std(es_r.ou)) < 0.06 < float(np.std(xs[-1]))
 
 
 def test_epsilon_noise_decays_per_transition_and_pushes_linear_forward():
     cfg = ddpg.make_config("hrse")
-    es = ddpg.explore_init(cfg, jax.random.PRNGKey(0), 1000, 2)
-    a, es2 = ddpg.explore(cfg, es, jnp.zeros((1000, 2)), jax.random.PRNGKey(1), jnp.zeros(1000, bool))
+    es = explore.init(cfg, jax.random.PRNGKey(0), 1000, NAV_ACTIONS)
+    a, es2 = explore.explore(cfg, es, jnp.zeros((1000, 2)), jax.random.PRNGKey(1), jnp.zeros(1000, bool))
     np.testing.assert_allclose(float(es2.eps), 0.9 * 0.99995 ** 1000, rtol=1e-5)
     a = np.asarray(a)
     perturbed = np.any(a != 0, axis=1)
@@ -260,7 +266,7 @@ def test_actor_critic_solves_a_contextual_bandit(name):
     m = MODULES[name]
     cfg = _small(m, batch_size=128, actor_lr=1e-3, critic_lr=1e-3, layer_norm=False,
                  normalize_obs=False, reward_scale=1.0, max_grad_norm=None)
-    st = m.init(cfg, jax.random.PRNGKey(0), 4, 2, 8)
+    st = m.init(cfg, jax.random.PRNGKey(0), OBS4, ACT2, 8)
 
     def best(obs):
         return jnp.tanh(obs[:, :2])
@@ -282,3 +288,82 @@ def test_actor_critic_solves_a_contextual_bandit(name):
     err = float(jnp.mean(jnp.sum((m.policy(cfg, st, test_obs) - best(test_obs)) ** 2, 1)))
     assert err < 0.1 * err0 and err < 0.05, (err0, err)
     assert float(info["critic_loss"][-100:].mean()) < float(info["critic_loss"][:100].mean())
+
+
+def test_epsilon_noise_is_two_sided_where_the_action_space_says_nothing():
+    cfg = ddpg.make_config("hrse")
+    es = explore.init(cfg, jax.random.PRNGKey(0), 1000, ACT2)
+    a, _ = explore.explore(cfg, es, jnp.zeros((1000, 2)), jax.random.PRNGKey(1), jnp.zeros(1000, bool))
+    a = np.asarray(a)
+    assert a[:, 1].min() < -0.1 and np.abs(a).max() <= 0.2  # (u - 0.5) * 0.4 on both dimensions
+
+
+DISCRETE = spaces.Discrete(3)
+
+
+def _spaces_for(module):
+    return (OBS4, ACT2) if module.ACTION_SPACE is spaces.Box else (OBS4, DISCRETE)
+
+
+@pytest.mark.parametrize("name", agents.list_agents())
+def test_every_registered_agent_follows_the_protocol(name):
+    """Conformance: each agent's functions, on the spaces it accepts, with the shapes the trainer relies on."""
+    m = agents.get(name)
+    obs_space, action_space = _spaces_for(m)
+    cfg = m.make_config(sorted(m.PRESETS)[0])
+    m.check_spaces(obs_space, action_space)
+    st = m.init(cfg, jax.random.PRNGKey(0), obs_space, action_space, 8)
+    obs = jax.random.normal(jax.random.PRNGKey(1), (8, 4))
+    a = m.policy(cfg, st, obs)
+    assert a.shape == (8,) + action_space.shape and bool(action_space.contains(a))
+    a2, st = m.act(cfg, m.observe(cfg, st, obs), obs, jax.random.PRNGKey(2), jnp.ones(8, bool))
+    assert a2.shape == a.shape and a2.dtype == a.dtype and bool(action_space.contains(a2))
+    w = m.warmup_action(cfg, jax.random.PRNGKey(3), action_space, 8)
+    assert w.shape == a.shape and w.dtype == jnp.dtype(action_space.dtype) and bool(action_space.contains(w))
+    k = jax.random.split(jax.random.PRNGKey(4), 3)
+    batch = Transition(jax.random.normal(k[0], (16, 4)), action_space.sample(k[1], (16,)),
+                       jax.random.normal(k[2], (16,)), jax.random.normal(k[0], (16, 4)), jnp.zeros(16), jnp.zeros(16))
+    st2, info = jax.jit(m.update, static_argnums=0, static_argnames="per_sample")(
+        cfg, st, batch, jax.random.PRNGKey(5), weights=jnp.ones(16), demo_mask=jnp.zeros(16), per_sample=True)
+    for key in ("td_error", "q_sa", "q_pi"):
+        assert info[key].shape == (16,), key
+    scalars = {k: v for k, v in info.items() if k not in ("td_error", "q_sa", "q_pi")}
+    assert "q_mean" in scalars and set(m.INFO_KEYS) & set(scalars)
+    assert all(np.shape(v) == () and np.isfinite(float(v)) for v in scalars.values())
+    assert set(m.INFO_WEIGHTS.values()) <= set(scalars) | {"actor_updated"}
+    assert all(np.shape(v) == () for v in m.metrics(st2).values())
+    assert jax.tree.structure(st2) == jax.tree.structure(st)
+
+
+@pytest.mark.parametrize("name", agents.list_agents())
+def test_agents_reject_the_other_kind_of_action_space_naming_both(name):
+    m = agents.get(name)
+    other = DISCRETE if m.ACTION_SPACE is spaces.Box else ACT2
+    with pytest.raises(ValueError) as ei:
+        agents.check_spaces(name, OBS4, other)
+    msg = str(ei.value)
+    assert name in msg and other.describe() in msg and ("continuous" in msg and "discrete" in msg)
+    cfg = m.make_config(sorted(m.PRESETS)[0])
+    with pytest.raises(ValueError, match=name):
+        m.init(cfg, jax.random.PRNGKey(0), OBS4, other, 2)
+
+
+def test_actor_critic_agents_need_unit_boxes():
+    with pytest.raises(ValueError, match=r"\[-1, 1\]"):
+        ddpg.check_spaces(OBS4, spaces.Box(0.0, 2.0, (2,)))
+    with pytest.raises(ValueError, match="flat observations"):
+        td3.check_spaces(spaces.Box(0.0, 1.0, (4, 4)), ACT2)
+
+
+def test_agent_registry():
+    assert {"ddpg", "td3"} <= set(agents.list_agents())
+    with pytest.raises(ValueError, match="unknown algorithm 'sac'"):
+        agents.get("sac")
+    with pytest.raises(ValueError, match="already registered"):
+        agents.register("ddpg", "jaxnav.agents.ddpg")
+    agents.register("test-missing", "jaxnav.optim")
+    try:
+        with pytest.raises(TypeError, match="Agent protocol"):
+            agents.get("test-missing")
+    finally:
+        agents.unregister("test-missing")

@@ -1,4 +1,4 @@
-"""Demonstration replay (jaxnav.demo_replay) and the agents' LfD options.
+"""Demonstration replay (jaxnav.replay.demos, mixed, prioritized) and the agents' LfD options.
 
 Buffers: demonstrations survive any number of agent inserts (both modes);
 the mixed sampler takes exactly round(f * B) demos and anneals f linearly;
@@ -14,9 +14,11 @@ import jax
 import jax.numpy as jnp
 import pytest
 
-from jaxnav import agents, demo_replay as dr
+from jaxnav import agents, spaces
 from jaxnav.agents import ddpg, td3
 from jaxnav.replay import Transition
+from jaxnav.replay import demos as dr
+from jaxnav.trainer.loop import update_step
 
 OBS, ACT = 3, 2
 
@@ -213,6 +215,7 @@ def _rand_batch(key, n=64, obs=4):
 
 
 MODULES = {"ddpg": ddpg, "td3": td3}
+OBS4, ACT2 = spaces.Box(-np.inf, np.inf, (4,)), spaces.Box(-1.0, 1.0, (2,))
 _JIT = {}
 
 
@@ -226,7 +229,7 @@ def _update(m, cfg, st, b, k, **kw):
 def test_agent_defaults_unchanged_and_unit_weights_are_a_no_op(name):
     m = MODULES[name]
     cfg = _small(m)
-    st = m.init(cfg, jax.random.PRNGKey(0), 4, 2, 8)
+    st = m.init(cfg, jax.random.PRNGKey(0), OBS4, ACT2, 8)
     b = _rand_batch(jax.random.PRNGKey(1))
     k = jax.random.PRNGKey(2)
     s0, i0 = _update(m, cfg, st, b, k)
@@ -241,7 +244,7 @@ def test_agent_defaults_unchanged_and_unit_weights_are_a_no_op(name):
 def test_weighted_critic_loss_and_per_sample_outputs(name):
     m = MODULES[name]
     cfg = _small(m)
-    st = m.init(cfg, jax.random.PRNGKey(0), 4, 2, 8)
+    st = m.init(cfg, jax.random.PRNGKey(0), OBS4, ACT2, 8)
     b = _rand_batch(jax.random.PRNGKey(1))
     k = jax.random.PRNGKey(2)
     w = jax.random.uniform(jax.random.PRNGKey(3), (64,))
@@ -275,7 +278,7 @@ def test_weighted_critic_loss_and_per_sample_outputs(name):
 def test_q_filtered_behaviour_cloning(name):
     m = MODULES[name]
     cfg = _small(m, bc_weight=1.0, policy_delay=1) if name == "td3" else _small(m, bc_weight=1.0)
-    st = m.init(cfg, jax.random.PRNGKey(0), 4, 2, 8)
+    st = m.init(cfg, jax.random.PRNGKey(0), OBS4, ACT2, 8)
     b = _rand_batch(jax.random.PRNGKey(1))
     k = jax.random.PRNGKey(2)
     actor, critic = ddpg.networks(cfg, 4, 2)
@@ -297,7 +300,7 @@ def test_q_filtered_behaviour_cloning(name):
 
 def test_unfiltered_behaviour_cloning_imitates_the_demonstrator():
     cfg = _small(ddpg, bc_weight=100.0, bc_q_filter=False, actor_lr=1e-3)
-    st = ddpg.init(cfg, jax.random.PRNGKey(0), 4, 2, 8)
+    st = ddpg.init(cfg, jax.random.PRNGKey(0), OBS4, ACT2, 8)
 
     def expert(o):
         return jnp.tanh(o[:, 2:] - o[:, :2])
@@ -333,17 +336,18 @@ def test_update_step_runs_under_jit_and_sets_priorities(preset):
     ex = Transition(jnp.zeros(4), jnp.zeros(2), jnp.zeros(()), jnp.zeros(4), jnp.zeros(()), jnp.zeros(()))
     demos = _rand_batch(jax.random.PRNGKey(5), n=100)
     st = dr.add_batch(dr.init(cfg, ex, 500, demos), _rand_batch(jax.random.PRNGKey(6), n=200))
-    agent = ddpg.init(acfg, jax.random.PRNGKey(0), 4, 2, 8)
+    agent = ddpg.init(acfg, jax.random.PRNGKey(0), OBS4, ACT2, 8)
+    rp = dr.make(cfg, 500, acfg.batch_size, demos)
 
     @jax.jit
     def run(agent, st, key):
         def body(c, k):
-            a, s = c
-            a, s, info = dr.update_step(cfg, ddpg, acfg, a, s, k)
-            return (a, s), info
-        return jax.lax.scan(body, (agent, st), jax.random.split(key, 20))
+            a, s, u = c
+            a, s, info = update_step(ddpg, acfg, rp, a, s, u, k)
+            return (a, s, u + 1), info
+        return jax.lax.scan(body, (agent, st, jnp.zeros((), jnp.int32)), jax.random.split(key, 20))
 
-    (agent2, st2), info = run(agent, st, jax.random.PRNGKey(1))
+    (agent2, st2, _), info = run(agent, st, jax.random.PRNGKey(1))
     assert int(agent2.updates) == 20
     assert all(np.all(np.isfinite(np.asarray(v))) for v in info.values())
     assert "td_error" not in info and "q_sa" not in info and "demo_frac" in info
@@ -381,7 +385,7 @@ def _point_demos(n_episodes=40, T=12):
 
 @pytest.mark.parametrize("preset", ["hrse", "mixed"])
 def test_trainer_runs_with_demonstrations(preset, tmp_path):
-    from jaxnav import train
+    from jaxnav import trainer as train
     from test_agents import PointEnv, wrap
     demos = _point_demos()
     tcfg = train.TrainConfig(algo="ddpg", preset="parallel", num_envs=16, total_steps=16 * 40,
@@ -391,7 +395,7 @@ def test_trainer_runs_with_demonstrations(preset, tmp_path):
                               bc_weight=0.1 if preset == "mixed" else 0.0)
     res = train.train(PointEnv(), tcfg, acfg, out_dir=str(tmp_path), wrap_fn=wrap, progress=False,
                       tensorboard=False, demos=demos, demo_cfg=dr.make_config(preset))
-    buf = res.carry.buffer
+    buf = res.carry.replay
     assert int(buf.size) == len(demos.reward) + 16 * 40
     # demos in the buffer: updates from the first vector step on
     assert int(res.carry.agent.updates) == 40 * acfg.updates_per_step

@@ -8,8 +8,9 @@ import pytest
 
 import jaxnav.demos as demos
 from jaxnav.demos.expert import GapFollower, run
+from jaxnav.sim.lidar import HRSE
 
-ANGLES = np.linspace(-1.5707, 1.5707, 24)
+ANGLES = HRSE.angles   # the study's 24 beams over the front 180 deg
 POL = GapFollower(angles=ANGLES)
 
 
@@ -50,7 +51,7 @@ def test_expert_arrives_without_crashing_given_time(tmp_path):
     from jaxnav.demos.record import make_env
 
     tr = demos.load(out, make_env("corridor"))
-    assert len(tr) == c["steps"]
+    assert tr.count == c["steps"]
     assert tr.terminated.sum() == c["arrive"]  # the env's relabelled arrivals agree
     assert tr.truncated.sum() == c["timeout"]
 

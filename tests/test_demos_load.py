@@ -8,6 +8,7 @@ import numpy as np
 import pytest
 
 import jaxnav.demos as demos
+from jaxnav.replay import Transition
 from jaxnav.demos import convert, rosmsg
 from jaxnav.demos.mcap_io import DemoFileError, DemoWriter
 from jaxnav.demos.record import EpisodeRecorder, make_env
@@ -51,7 +52,7 @@ def rollout(env, tmp_path_factory):
 def test_rebuilt_transitions_equal_the_env_rollout(env, rollout):
     path, ref = rollout
     tr = demos.load(path, env)
-    assert isinstance(tr, demos.Transitions) and len(tr) == len(ref["reward"])
+    assert isinstance(tr, Transition) and tr.count == len(ref["reward"])
     assert ref["terminated"][:150].sum() == 1, "episode 0 should end in a crash"
     np.testing.assert_allclose(tr.obs, ref["obs"], atol=1e-5)
     np.testing.assert_allclose(tr.next_obs, ref["next_obs"], atol=1e-5)
@@ -73,13 +74,13 @@ def test_wrapped_env_loads_the_same(env, rollout):
 
 
 def test_loaded_demos_go_into_the_replay_buffer(env, rollout):
-    from jaxnav import replay
+    from jaxnav.replay import uniform
 
     tr = demos.load([rollout[0]], env)
-    buf = replay.init(replay.Transition(*(x[0] for x in tr)), capacity=1000)
-    buf = replay.add_batch(buf, replay.Transition(*tr))
-    assert int(buf.size) == len(tr)
-    np.testing.assert_allclose(np.asarray(buf.data.obs[: len(tr)]), tr.obs)
+    buf = uniform.init(Transition(*(x[0] for x in tr)), capacity=1000)
+    buf = uniform.add_batch(buf, tr)
+    assert int(buf.size) == tr.count
+    np.testing.assert_allclose(np.asarray(buf.data.obs[: tr.count]), tr.obs)
 
 
 # ---------------------------------------------------------------- a real TurtleBot3 bag
@@ -146,7 +147,7 @@ def test_real_turtlebot3_bag_loads(env, tmp_path):
     tr = demos.load(bag, env, target=(2.0, 1.0))
     # two stretches (the 2 s pause splits them) on a 0.1 s grid from the first to
     # the last scan of each: 0..2.8 s and 5.0..5.8 s
-    assert len(tr) == 28 + 8
+    assert tr.count == 28 + 8
     # a NaN beam reads 0 m, which the env's crash rule (< 0.25 m) takes as a crash
     assert tr.terminated.all() and not tr.truncated.any()
     rear_nan = demos.load(_real_bag(tmp_path / "rear", nan_at=180), env, target=(2.0, 1.0))
@@ -244,7 +245,7 @@ def test_study_mat_loads_and_relabels(env):
 
     data = loadmat(MAT)["data"]
     tr = demos.load(MAT, env)
-    assert len(tr) == 1040 and tr.obs.shape == (1040, 28)
+    assert tr.count == 1040 and tr.obs.shape == (1040, 28)
     for got, state in ((tr.obs, data[:, :28]), (tr.next_obs, data[:, 31:59])):
         np.testing.assert_allclose(got[:, :27], state[:, :27], atol=1e-5)
         # the last angular command as the env can show it (the human turned at 1.6 rad/s)

@@ -6,6 +6,7 @@ import pytest
 
 from jaxnav import networks as nets
 from jaxnav import replay
+from jaxnav.replay import uniform
 
 
 def _count(tree):
@@ -99,8 +100,8 @@ def _batch(start, n):
 
 
 def test_replay_ring_wraps_and_keeps_fields_apart():
-    buf = replay.init(_example(), capacity=10)
-    add = jax.jit(replay.add_batch)
+    buf = uniform.init(_example(), capacity=10)
+    add = jax.jit(uniform.add_batch)
     buf = add(buf, _batch(0, 4))
     assert int(buf.size) == 4 and int(buf.pos) == 4
     buf = add(buf, _batch(4, 4))
@@ -113,9 +114,9 @@ def test_replay_ring_wraps_and_keeps_fields_apart():
 
 
 def test_replay_sample_uniform_over_filled_part_only():
-    buf = replay.init(_example(), capacity=100)
-    buf = replay.add_batch(buf, _batch(0, 5))
-    s = jax.jit(replay.sample, static_argnums=2)(buf, jax.random.PRNGKey(0), 4000)
+    buf = uniform.init(_example(), capacity=100)
+    buf = uniform.add_batch(buf, _batch(0, 5))
+    s = jax.jit(uniform.sample, static_argnums=2)(buf, jax.random.PRNGKey(0), 4000)
     r = np.asarray(s.reward)
     assert set(np.unique(r)) == {0, 1, 2, 3, 4}  # never an empty slot
     counts = np.bincount(r.astype(int), minlength=5)
@@ -126,8 +127,8 @@ def test_replay_sample_uniform_over_filled_part_only():
 
 
 def test_replay_rejects_oversized_insert():
-    buf = replay.init(_example(), capacity=3)
+    buf = uniform.init(_example(), capacity=3)
     with pytest.raises(ValueError, match="capacity"):
-        replay.add_batch(buf, _batch(0, 4))
+        uniform.add_batch(buf, _batch(0, 4))
     with pytest.raises(ValueError):
-        replay.init(_example(), capacity=0)
+        uniform.init(_example(), capacity=0)

@@ -6,7 +6,8 @@ DDPG `hrse` (epsilon noise, split critic) with the study's prioritized human-dat
 and TD3 `keras_rl` (OU noise, tanh nets) with mixed demo replay and Q-filtered BC. Each
 pins every chunk's losses, returns, episode counts, exploration and replay sizes, a hash of
 the final actor and critic parameters, and (runs A and B) an evaluation's outcomes and paths.
-A fourth run pins experiments.compare's vmapped multi-seed runner (DDPG + human data, 2 seeds).
+A fourth run pins the vmapped multi-seed runner that experiments.compare uses (DDPG + human
+data, 2 seeds; recorded from experiments.compare.run_method, which the runner replaced).
 
 The numbers in tests/data/regression_corridor.json were recorded from the code before the
 issue-8 restructure (`python tests/test_regression.py --record`); re-record only for a change
@@ -25,6 +26,12 @@ import pytest
 FIXTURE = pathlib.Path(__file__).parent / "data" / "regression_corridor.json"
 ROW_KEYS = ("episodes", "ep_return", "success_rate", "crash_rate", "step_reward", "arrivals", "crashes",
             "critic_loss", "actor_loss", "q_mean", "eps", "buffer_size", "updates", "demo_frac")
+# the pinned rows use the pre-restructure column names; today's rows name the task's outcomes
+COLUMN = {"crash_rate": "collision_rate", "arrivals": "success_events", "crashes": "collision_events"}
+
+
+def _row(r: dict) -> dict:
+    return {k: _plain(r.get(COLUMN.get(k, k), "")) for k in ROW_KEYS}
 EVAL_KEYS = ("success", "collision", "timeout", "mean_time_s", "mean_path_length_m", "path_length_m",
              "outcomes")
 SMALL = dict(actor_hidden=(32, 32), critic_hidden=(32, 32), batch_size=32, buffer_size=4096,
@@ -62,8 +69,9 @@ def _digest(tree) -> str:
 
 def run_all() -> dict:
     import jaxnav
-    from jaxnav import agents, demo_replay, train
+    from jaxnav import agents, trainer
     from jaxnav.demos import load
+    from jaxnav.replay import demos as demo_replay
 
     from conftest import HUMAN_MAT, require
 
@@ -71,17 +79,17 @@ def run_all() -> dict:
     demos = load(str(require(HUMAN_MAT)), env)
     out = {}
     for name, spec in RUNS.items():
-        tcfg = train.TrainConfig(algo=spec["algo"], preset=spec["preset"], num_envs=16, total_steps=16 * 20 * 4,
-                                 episode_length=40, chunk_steps=20, seed=5)
+        tcfg = trainer.TrainConfig(algo=spec["algo"], preset=spec["preset"], num_envs=16, total_steps=16 * 20 * 4,
+                                   episode_length=40, chunk_steps=20, seed=5)
         acfg = agents.make_config(spec["algo"], spec["preset"], **{**SMALL, **spec["agent"]})
         dcfg = demo_replay.make_config(spec["demos"]) if spec["demos"] else None
-        res = train.train(env, tcfg, acfg, progress=False, tensorboard=False,
-                          demos=demos if dcfg is not None else None, demo_cfg=dcfg)
-        rec = {"rows": [{k: _plain(r[k]) for k in ROW_KEYS} for r in res.history],
+        res = trainer.train(env, tcfg, acfg, progress=False, tensorboard=False,
+                            demos=demos if dcfg is not None else None, demo_cfg=dcfg)
+        rec = {"rows": [_row(r) for r in res.history],
                "actor": _digest(res.carry.agent.actor), "critic": _digest(res.carry.agent.critic)}
         if spec["eval"]:
-            ev = train.evaluate(env, spec["algo"], res.acfg, res.carry.agent, jax.random.PRNGKey(11),
-                                missions=4, episode_length=60)
+            ev = trainer.evaluate(env, spec["algo"], res.acfg, res.carry.agent, jax.random.PRNGKey(11),
+                                  missions=4, episode_length=60)
             rec["eval"] = {k: _plain(ev[k]) for k in EVAL_KEYS}
         out[name] = rec
     return out
@@ -92,12 +100,10 @@ COMPARE_SEEDS = (0, 1)
 
 def run_compare() -> dict:
     """experiments.compare's vmapped multi-seed runner: DDPG + the study's human data, two seeds."""
-    import dataclasses
-
     import jaxnav
-    from experiments import compare
-    from jaxnav import agents, demo_replay, train
+    from jaxnav import agents, trainer
     from jaxnav.demos import load
+    from jaxnav.replay import demos as demo_replay
 
     from conftest import HUMAN_MAT, require
 
@@ -105,13 +111,11 @@ def run_compare() -> dict:
     demos = load(str(require(HUMAN_MAT)), env)
     acfg = agents.make_config("ddpg", "hrse", actor_hidden=(32, 32, 32), critic_hidden=(32, 32), critic_branch=32,
                               batch_size=32, buffer_size=4096, actor_lr=1e-3, critic_lr=1e-3, updates_per_step=2)
-    tcfg = train.TrainConfig(algo="ddpg", preset="hrse", num_envs=2, total_steps=4 * 50, episode_length=40,
-                             chunk_steps=25)
-    benv = train._default_wrap(env, 2, 40)
-    rows, _, _ = compare.run_method(env, benv, acfg, tcfg, list(COMPARE_SEEDS), 4, 5, demos=demos,
-                                    demo_cfg=demo_replay.make_config("hrse"), label="guard", log=lambda *a: None)
-    return {str(seed): [{k: _plain(r[k]) for k in ROW_KEYS} for r in seed_rows]
-            for seed, seed_rows in zip(COMPARE_SEEDS, rows)}
+    tcfg = trainer.TrainConfig(algo="ddpg", preset="hrse", num_envs=2, total_steps=4 * 50, episode_length=40,
+                               chunk_steps=25)
+    res = trainer.run_seeds(env, tcfg, acfg, list(COMPARE_SEEDS), demos=demos,
+                            demo_cfg=demo_replay.make_config("hrse"), label="guard")
+    return {str(seed): [_row(r) for r in seed_rows] for seed, seed_rows in zip(COMPARE_SEEDS, res.rows)}
 
 
 @pytest.fixture(scope="module")

@@ -1,4 +1,5 @@
-"""jaxnav.teleop: the key semantics, the text view, and the program through a pty."""
+"""jaxnav.demos.teleop: the key semantics, the text view, and the program through a pty
+(started as `python -m jaxnav.teleop`, the command's kept name)."""
 
 import math
 import os
@@ -13,7 +14,7 @@ import time
 import numpy as np
 import pytest
 
-from jaxnav.teleop import MODEL_LIMITS, Limits, key_update, render
+from jaxnav.demos.teleop import Limits, key_update, render, robot_limits
 
 LIM = Limits(0.0, 0.26, 1.0)
 
@@ -48,10 +49,10 @@ def test_targets_are_clamped_to_the_limits():
     assert s[0] == 0.26 and s[1] == 1.0
     s = run_keys(["x"] * 5)[-1]
     assert s[0] == 0.0  # this env cannot reverse
-    burger = MODEL_LIMITS["burger"]
+    burger = robot_limits("burger")
     s = run_keys(["x"] * 30 + ["d"] * 40, limits=burger)[-1]
     assert s[0] == -0.22 and s[1] == -2.84  # clamped onto the limit, as constrain() does
-    assert run_keys(["d"] * 40, limits=MODEL_LIMITS["waffle_pi"])[-1][1] == -1.82
+    assert run_keys(["d"] * 40, limits=robot_limits("waffle_pi"))[-1][1] == -1.82
 
 
 def test_other_keys_change_nothing_but_the_ramp_goes_on():
@@ -74,8 +75,9 @@ def test_render_places_robot_target_obstacles_and_beams():
     assert facing_up[10][20] == "^" and "x" in facing_up[10]  # off-screen target on the border
 
 
-def test_not_a_terminal_is_a_clear_message(tmp_path):
-    r = subprocess.run([sys.executable, "-m", "jaxnav.teleop", "--out", str(tmp_path / "t.mcap")],
+@pytest.mark.parametrize("module", ["jaxnav.teleop", "jaxnav.demos.teleop"])
+def test_not_a_terminal_is_a_clear_message(tmp_path, module):
+    r = subprocess.run([sys.executable, "-m", module, "--out", str(tmp_path / "t.mcap")],
                        stdin=subprocess.DEVNULL, capture_output=True, text=True, timeout=60)
     assert r.returncode == 2
     assert "not a TTY" in r.stderr and "Traceback" not in r.stderr

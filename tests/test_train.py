@@ -9,7 +9,7 @@ import jax
 import jax.numpy as jnp
 import pytest
 
-from jaxnav import agents, train
+from jaxnav import agents, trainer as train
 from test_agents import PointEnv, wrap  # the stand-in env and contract wrapper
 
 SMALL = dict(actor_hidden=(32, 32), critic_hidden=(32, 32), batch_size=128, buffer_size=20_000,
@@ -53,7 +53,8 @@ def test_td3_learns_point_task_and_evaluates(learned, tmp_path):
 
 def test_untrained_policy_evaluates_worse(learned):
     res, _ = learned
-    untrained = agents.get("td3").init(res.acfg, jax.random.PRNGKey(1), 4, 2, 64)
+    env = PointEnv()
+    untrained = agents.get("td3").init(res.acfg, jax.random.PRNGKey(1), env.observation_space, env.action_space, 64)
     ev = train.evaluate(PointEnv(), "td3", res.acfg, untrained, jax.random.PRNGKey(7),
                         missions=20, episode_length=50)
     assert ev["success"] <= 5
@@ -64,8 +65,8 @@ def test_metrics_csv_tensorboard_and_checkpoint_written(learned):
     with open(os.path.join(out, "metrics.csv")) as f:
         rows = list(csv.DictReader(f))
     assert len(rows) == len(res.history) == 10
-    for col in ("env_steps", "steps_per_s", "ep_return", "success_rate", "crash_rate", "q_mean",
-                "critic_loss", "step_reward"):
+    for col in ("env_steps", "steps_per_s", "ep_return", "success_rate", "collision_rate", "timeout_rate",
+                "q_mean", "critic_loss", "actor_loss", "eps", "step_reward", "success_events", "collision_events"):
         assert col in rows[0]
     assert [int(r["env_steps"]) for r in rows] == [6400 * (i + 1) for i in range(10)]
     assert np.isfinite(float(rows[-1]["q_mean"])) and float(rows[-1]["q_mean"]) != 0.0
@@ -83,10 +84,10 @@ def test_replay_keeps_true_next_obs_and_separate_truncation(capsys):
     res = train.train(PointEnv(goal_radius=0.15), tcfg, acfg, wrap_fn=wrap, progress=True)
     bar = capsys.readouterr().out
     assert bar.count("\r[") == 2 and "2,560/2,560 steps" in bar
-    for field in ("st/s", "ret", "succ", "crash"):
+    for field in ("st/s", "ret", "success", "collision", "timeout"):
         assert field in bar
-    d = jax.device_get(res.carry.buffer.data)
-    n = int(res.carry.buffer.size)
+    d = jax.device_get(res.carry.replay.data)
+    n = int(res.carry.replay.size)
     trunc, term = d.truncated[:n], d.terminated[:n]
     assert trunc.sum() > 0 and term.sum() > 0
     assert not np.any((trunc > 0) & (term > 0))
@@ -96,7 +97,7 @@ def test_replay_keeps_true_next_obs_and_separate_truncation(capsys):
     assert np.all(np.linalg.norm(nxt[:, :2], axis=1) > 0)
     # consecutive transitions of one env chain s' -> s except across resets
     N = 64
-    order = np.roll(np.arange(n), -int(res.carry.buffer.pos))  # ring -> oldest first
+    order = np.roll(np.arange(n), -int(res.carry.replay.pos))  # ring -> oldest first
     obs, next_obs, done = d.obs[order], d.next_obs[order], np.maximum(trunc, term)[order]
     same = np.all(np.isclose(next_obs[:-N], obs[N:]), axis=1)
     np.testing.assert_array_equal(same, done[:-N] == 0)
@@ -122,7 +123,7 @@ def test_interrupted_and_resumed_run_matches_straight_run(algo, tmp_path):
     with open(tmp_path / "b" / "metrics.csv") as f:
         assert [int(r["chunk"]) for r in csv.DictReader(f)] == [0, 1, 2, 3]
     # and the run is not trivially constant: training moved the actor off its init
-    init = train.init_carry(wrap(PointEnv(), 32, 30), agents.get(algo), acfg, tcfg)
+    init = train.init(train.make_loop(PointEnv(), tcfg, acfg, wrap_fn=wrap), tcfg.seed)
     assert any(not np.array_equal(np.asarray(x), np.asarray(y)) for x, y in
                zip(jax.tree.leaves(straight.carry.agent.actor), jax.tree.leaves(init.agent.actor)))
 
@@ -147,7 +148,7 @@ def test_bad_input_fails_before_compile(tkw, akw, msg):
     tcfg, _ = _cfgs()
     tcfg = train.TrainConfig(**{**tcfg.__dict__, **tkw})
     acfg = None
-    if tcfg.algo in agents.ALGOS:
+    if tcfg.algo in agents.list_agents():
         base = agents.get(tcfg.algo).PRESETS["parallel"]
         import dataclasses
         acfg = dataclasses.replace(base, **{**SMALL, **akw})  # unvalidated on purpose
@@ -172,7 +173,7 @@ def test_nan_loss_stops_run_naming_step_and_keeps_last_good_checkpoint(tmp_path)
     assert 32 * 20 < step <= 32 * 40
     meta = train.read_meta(str(tmp_path / train.CHECKPOINT))
     assert meta["chunk"] == 1
-    template = train.init_carry(wrap(PointEnv(), 32, 30), agents.get("td3"), acfg, tcfg)
+    template = train.init(train.make_loop(PointEnv(), tcfg, acfg, wrap_fn=wrap), tcfg.seed)
     carry, _ = train.load_checkpoint(str(tmp_path / train.CHECKPOINT), template)
     assert all(np.all(np.isfinite(np.asarray(x))) for x in jax.tree.leaves(carry.agent)
                if jnp.issubdtype(x.dtype, jnp.floating))

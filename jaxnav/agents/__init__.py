@@ -1,19 +1,63 @@
-"""Off-policy agents as modules of pure functions: `ddpg`, `td3`.
+"""Agents as modules of pure functions, by name: `get("td3")`, `make_config("td3", "parallel")`.
 
-Each module offers PRESETS, make_config(preset, **overrides), init, policy,
-act, observe and update with the same signatures, so the trainer takes either.
+| name   | module                 | action space | presets                    |
+|--------|------------------------|--------------|----------------------------|
+| `ddpg` | `jaxnav.agents.ddpg`   | Box [-1, 1]  | hrse, keras_rl, parallel   |
+| `td3`  | `jaxnav.agents.td3`    | Box [-1, 1]  | hrse, keras_rl, parallel   |
+
+Every module follows `jaxnav.agents.base.Agent`. Adding an agent is one file and one
+`register(name, "module.path")` line here (a module path is imported on first use).
 """
-from jaxnav.agents import ddpg, td3
+from __future__ import annotations
 
-ALGOS = {"ddpg": ddpg, "td3": td3}
+import importlib
+from types import ModuleType
+from typing import Union
+
+from jaxnav.agents.base import Agent, OffPolicyConfig  # noqa: F401
+
+_REGISTRY: dict[str, Union[str, ModuleType]] = {}
+_REQUIRED = ("NAME", "ACTION_SPACE", "PRESETS", "make_config", "check_spaces", "init", "policy", "act",
+             "observe", "update", "warmup_action", "metrics")
 
 
-def get(algo: str):
-    try:
-        return ALGOS[algo]
-    except KeyError:
-        raise ValueError(f"unknown algorithm {algo!r}; known: {sorted(ALGOS)}") from None
+def register(name: str, module: Union[str, ModuleType], *, replace: bool = False) -> None:
+    """Add an agent module (or its import path) under `name`."""
+    if name in _REGISTRY and not replace:
+        raise ValueError(f"agent {name!r} is already registered (pass replace=True to overwrite)")
+    _REGISTRY[name] = module
+
+
+def unregister(name: str) -> None:
+    _REGISTRY.pop(name, None)
+
+
+def list_agents() -> list[str]:
+    return sorted(_REGISTRY)
+
+
+def get(algo: str) -> ModuleType:
+    """The agent module registered as `algo`."""
+    if algo not in _REGISTRY:
+        raise ValueError(f"unknown algorithm {algo!r}; known: {list_agents()}")
+    module = _REGISTRY[algo]
+    if isinstance(module, str):
+        module = _REGISTRY[algo] = importlib.import_module(module)
+    missing = [k for k in _REQUIRED if not hasattr(module, k)]
+    if missing:
+        raise TypeError(f"agent module {module.__name__} lacks {missing} of the Agent protocol")
+    return module
 
 
 def make_config(algo: str, preset: str, **overrides):
     return get(algo).make_config(preset, **overrides)
+
+
+def check_spaces(algo: str, obs_space, action_space) -> None:
+    """The agent's own check, before anything compiles (e.g. DDPG on a Discrete env raises)."""
+    get(algo).check_spaces(obs_space, action_space)
+
+
+register("ddpg", "jaxnav.agents.ddpg")
+register("td3", "jaxnav.agents.td3")
+

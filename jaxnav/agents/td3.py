@@ -2,30 +2,35 @@
 
 DDPG plus three changes: two critics and the minimum of their targets (clipped
 double Q), target policy smoothing, and actor + target updates only every
-`policy_delay` critic updates. Same interface as `ddpg`:
+`policy_delay` critic updates. Same interface as `ddpg` (the `jaxnav.agents.base.Agent`
+protocol):
 
-    init(cfg, key, obs_size, action_size, num_envs) -> AgentState
-    policy / act / observe / update
+    init(cfg, key, obs_space, action_space, num_envs) -> AgentState
+    policy / act / observe / update / warmup_action / metrics
 
 The two critics are one pytree with a leading axis of 2, evaluated with vmap,
-so both run as one batched matmul. Exploration noise comes from `ddpg`.
+so both run as one batched matmul. Exploration noise comes from `jaxnav.agents.explore`.
 `update`'s optional `weights`, `demo_mask` and `per_sample` are those of
 `ddpg.update` (TD errors, Q(s, pi(s)) and the Q filter use the first critic).
 """
 from __future__ import annotations
 
-import dataclasses
 from dataclasses import dataclass
-from typing import Optional, Tuple
 
 import jax
 import jax.numpy as jnp
 
 from jaxnav import networks as nets
 from jaxnav import optim
-from jaxnav.agents import ddpg
-from jaxnav.agents.ddpg import AgentState, explore, explore_init, observe  # noqa: F401
+from jaxnav.agents import base, ddpg, explore, presets
+from jaxnav.agents.bc import bc_loss
+from jaxnav.agents.ddpg import AgentState, metrics, observe, warmup_action  # noqa: F401  (shared with DDPG)
 from jaxnav.replay import Transition
+
+NAME = "td3"
+ACTION_SPACE = ddpg.ACTION_SPACE
+INFO_KEYS = ddpg.INFO_KEYS
+INFO_WEIGHTS = ddpg.INFO_WEIGHTS
 
 
 @dataclass(frozen=True)
@@ -47,58 +52,32 @@ class TD3Config(ddpg.DDPGConfig):
         return self
 
 
-PRESETS = {
-    # The study's nets and schedule (hrse_corridor.md) with TD3's three changes.
-    "hrse": TD3Config(
-        actor_hidden=(500, 500, 500), critic_hidden=(500, 500), critic_branch=500,
-        actor_lr=1e-4, critic_lr=1e-4, gamma=0.9, tau=0.01, batch_size=512,
-        buffer_size=1_000_000, learning_starts=512, update_every=5, updates_per_step=1,
-        noise="epsilon", eps_start=0.9, eps_decay=0.99995),
-    # keras-rl style exploration and sizes (see ddpg.PRESETS['keras_rl']).
-    "keras_rl": TD3Config(
-        actor_hidden=(16, 32, 32), critic_hidden=(16, 32, 32), activation="tanh",
-        actor_lr=5e-4, critic_lr=5e-3, gamma=0.9, tau=5e-3, batch_size=32,
-        buffer_size=100_000, learning_starts=5000, update_every=1, updates_per_step=1,
-        noise="ou", ou_theta=0.15, ou_sigma=0.3, ou_dt=0.01),
-    # Thousands of envs on a 2-core CPU, after FastTD3 (algorithms.md) shrunk to
-    # what 2 cores update quickly. Measured on the corridor (issue 3 report):
-    # the env step (~50 us per robot) dominates, so data is cheap relative to
-    # updates only up to a point. Per-env sigma in [0.05, 0.5] redrawn per
-    # episode; batch 1024 and 2 updates per vector step, i.e. a replay ratio of
-    # 2048 / num_envs samples per new transition (4 at the default 512 envs);
-    # clipped double Q, smoothing 0.2 / 0.5, policy delay 2. gamma 0.9 as in the
-    # study: with its always-negative laser term, gamma 0.97 made crashing (-200,
-    # terminal) worth more than living and the agent learned to crash or stop.
-    # LayerNorm critic and normalised inputs (distance is in metres, lidar in
-    # [0, 1]); reward x 0.1 keeps Q near O(1-10) under +100 / -200 events.
-    "parallel": TD3Config(
-        actor_hidden=(256, 256), critic_hidden=(256, 256), layer_norm=True,
-        actor_lr=3e-4, critic_lr=3e-4, gamma=0.9, tau=0.05, batch_size=1024,
-        buffer_size=1_000_000, learning_starts=8192, update_every=1, updates_per_step=2,
-        normalize_obs=True, max_grad_norm=10.0, reward_scale=0.1,
-        noise="gaussian", sigma_min=0.05, sigma_max=0.5,
-        policy_delay=2, target_noise=0.2, target_noise_clip=0.5),
-}
+# the studies' settings with TD3's three changes at their defaults (presets.py)
+PRESETS = {name: TD3Config(**values) for name, values in presets.ACTOR_CRITIC.items()}
 
 
 def make_config(preset: str, **overrides) -> TD3Config:
-    if preset not in PRESETS:
-        raise ValueError(f"unknown TD3 preset {preset!r}; known: {sorted(PRESETS)}")
-    return dataclasses.replace(PRESETS[preset], **overrides).validate()
+    return base.make_config(PRESETS, "TD3", preset, overrides)
+
+
+def check_spaces(obs_space, action_space) -> None:
+    ddpg.check_spaces(obs_space, action_space, NAME)
 
 
 def _q_both(critic, params, obs, action):
     return jax.vmap(critic.apply, in_axes=(0, None, None))(params, obs, action)  # [2, B]
 
 
-def init(cfg: TD3Config, key, obs_size: int, action_size: int, num_envs: int) -> AgentState:
+def init(cfg: TD3Config, key, obs_space, action_space, num_envs: int) -> AgentState:
+    check_spaces(obs_space, action_space)
+    obs_size, action_size = obs_space.size, action_space.size
     actor, critic = ddpg.networks(cfg, obs_size, action_size)
     ka, kc, ke = jax.random.split(key, 3)
     pa = actor.init(ka)
     pc = jax.vmap(critic.init)(jax.random.split(kc, 2))
     oa, oc = ddpg.optimisers(cfg)
     return AgentState(pa, pc, pa, pc, oa.init(pa), oc.init(pc), nets.norm_init(obs_size),
-                      explore_init(cfg, ke, num_envs, action_size), jnp.zeros((), jnp.int32))
+                      explore.init(cfg, ke, num_envs, action_space), jnp.zeros((), jnp.int32))
 
 
 policy = ddpg.policy
@@ -148,7 +127,7 @@ def update(cfg: TD3Config, st: AgentState, batch: Transition, key, weights=None,
             loss = -jnp.mean(critic.apply(pc1, obs, pi))
             bc = passed = zero
             if use_bc:
-                bc, passed = ddpg.bc_loss(cfg, lambda o, a: critic.apply(pc1, o, a), pi, obs,
+                bc, passed = bc_loss(cfg, lambda o, a: critic.apply(pc1, o, a), pi, obs,
                                           batch, demo_mask)
                 loss = loss + cfg.bc_weight * bc
             return loss, (bc, passed)

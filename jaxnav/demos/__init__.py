@@ -1,140 +1,18 @@
 """Human and scripted demonstrations: ROS 2 MCAP recordings in, transitions out.
 
-``load(paths, env)`` rebuilds every step of the given recordings in ``env``'s
-terms (observation from the recorded scan, odometry and target; action from
-``/cmd_vel``; reward, crash and arrival from the env's own reward) and returns
-a :class:`Transitions` of NumPy arrays whose fields match
-:class:`jaxnav.replay.Transition`, so ``jaxnav.replay.add_batch(buf,
-jaxnav.replay.Transition(*demos))`` inserts them.
+| module      | what                                                                  |
+|-------------|-----------------------------------------------------------------------|
+| `load`      | `load(paths, env)`: MCAP / rosbag2 / .mat files -> `jaxnav.replay.Transition` |
+| `mcap_io`   | `DemoWriter`, `read_recording`: the MCAP layout (rosbag2-compatible)    |
+| `convert`   | recordings -> per-step arrays on the env's control grid                 |
+| `envspec`   | what loading and recording need from an env, taken from the env         |
+| `record`    | `EpisodeRecorder`: env steps into a DemoWriter                          |
+| `mat`       | the collision-avoidance study's human data (.mat) and its MCAP converter |
+| `expert`    | a scripted gap-following demonstrator (`python -m jaxnav.demos.expert`) |
+| `teleop`    | drive an env from the keyboard and record it (`python -m jaxnav.demos.teleop`) |
+| `rosmsg`, `fastcdr` | ROS 2 message definitions and a fast CDR decoder               |
 """
+from jaxnav.demos.load import load
+from jaxnav.demos.mcap_io import DemoFileError, DemoWriter, Recording, read_recording
 
-from __future__ import annotations
-
-import os
-from pathlib import Path
-from typing import Iterable, NamedTuple
-
-import numpy as np
-
-from .mcap_io import (CMD_TOPIC, EPISODE_TOPIC, GOAL_TOPIC, ODOM_TOPIC, SCAN_TOPIC,
-                      DemoFileError, DemoWriter, Recording, read_recording)
-
-__all__ = ["DemoFileError", "DemoWriter", "Recording", "Transitions", "load",
-           "read_recording"]
-
-
-# what load() decodes; the rest of a bag (images, tf, ...) is skipped undecoded
-_TOPICS = (SCAN_TOPIC, ODOM_TOPIC, CMD_TOPIC, GOAL_TOPIC, EPISODE_TOPIC)
-
-
-class Transitions(NamedTuple):
-    obs: np.ndarray         # (N, obs_size) float32
-    action: np.ndarray      # (N, 2) float32, env units in [-1, 1]
-    reward: np.ndarray      # (N,) float32, the env's reward
-    next_obs: np.ndarray    # (N, obs_size) float32, the state reached (never a reset)
-    terminated: np.ndarray  # (N,) float32 0/1: crash or arrival, do not bootstrap
-    truncated: np.ndarray   # (N,) float32 0/1: the recorded episode stops here otherwise
-
-    def __len__(self) -> int:  # number of transitions, not of fields
-        return int(self.reward.shape[0])
-
-    @staticmethod
-    def concatenate(parts: "Iterable[Transitions]") -> "Transitions":
-        parts = list(parts)
-        return Transitions(*(np.concatenate(f, axis=0) for f in zip(*parts)))
-
-
-def _expand(paths) -> list[Path]:
-    if isinstance(paths, (str, os.PathLike)):
-        paths = [paths]
-    out: list[Path] = []
-    for p in paths:
-        p = Path(p)
-        if p.is_dir():
-            # a rosbag2 directory: its storage files, in order
-            found = sorted(p.glob("*.mcap"))
-            if not found:
-                raise DemoFileError(f"{p}: directory holds no .mcap file")
-            out.extend(found)
-        elif not p.exists():
-            raise FileNotFoundError(f"{p}: no such demonstration file")
-        else:
-            out.append(p)
-    if not out:
-        raise ValueError("load() needs at least one demonstration file")
-    return out
-
-
-def _segment_arrays(seg, idx, range_max: float) -> dict:
-    """The raw per-step arrays of one segment, ready to batch with others."""
-    from .convert import clean_ranges
-
-    ranges = clean_ranges(seg.scans[:, idx], range_max)
-    # the last step is a truncation unless the recording closed the episode
-    # saying it was not cut short (one-step episodes converted from .mat rows)
-    last = np.zeros(seg.steps, bool)
-    last[-1] = seg.truncated or not seg.ended
-    return {
-        "r0": ranges[:-1], "r1": ranges[1:], "pose0": seg.pose[:-1], "pose1": seg.pose[1:],
-        "target0": seg.target[:-1], "target1": seg.target[1:], "cmd": seg.cmd,
-        "cmd_prev": np.concatenate([seg.cmd_before[None], seg.cmd[:-1]]), "last": last,
-    }
-
-
-def _relabel(a: dict, spec) -> Transitions:
-    """Every step at once through the env's functions (one batch: the JAX ops
-    compile once instead of once per segment length)."""
-    action = spec.action_from_cmd(a["cmd"][:, 0], a["cmd"][:, 1])
-    lin, ang, sig = spec.commands(action)
-    prev_lin, prev_ang, _ = spec.commands(spec.action_from_cmd(a["cmd_prev"][:, 0],
-                                                               a["cmd_prev"][:, 1]))
-    d0, ang0 = spec.geometry(a["pose0"], a["target0"])
-    d1, ang1 = spec.geometry(a["pose1"], a["target1"])
-    # progress is measured to the target the step was driven toward, even where
-    # the next tick shows a newly drawn one
-    d1_same, _ = spec.geometry(a["pose1"], a["target0"])
-    obs = spec.observation(a["r0"], d0, ang0, prev_lin, prev_ang)
-    next_obs = spec.observation(a["r1"], d1, ang1, lin, ang)
-    reward, crash, arrive = spec.reward(a["r1"], d0, d1_same, ang, sig)
-    terminated = (crash | arrive).astype(np.float32)
-    truncated = (a["last"] & ~(crash | arrive)).astype(np.float32)
-    return Transitions(obs, action, reward, next_obs, terminated, truncated)
-
-
-def load(paths, env, target=None) -> Transitions:
-    """Demonstration transitions for ``env`` from MCAP / rosbag2 / .mat files.
-
-    paths: one path or several; a directory means its ``*.mcap`` files (a rosbag2
-        bag). ``.mat`` files are read as the study's human data table.
-    env: a jaxnav navigation env (wrappers allowed), e.g. ``jaxnav.make('corridor')``.
-    target: (x, y) in the odometry frame, for files without a ``/goal_pose``
-        topic; default: the last odometry position of each such file.
-
-    Raises DemoFileError (a ValueError) naming the file when a file is unreadable
-    or cannot fit the env, and when files disagree on their lidar layout.
-    """
-    from . import mat
-    from .convert import beam_indices, segments
-    from .envspec import spec_of
-
-    spec = spec_of(env)
-    parts: list[Transitions] = []
-    first_layout = None  # (layout, path)
-    for path in _expand(paths):
-        if path.suffix.lower() == ".mat":
-            layout = mat.LAYOUT
-            part = mat.transitions(path, spec)
-        else:
-            rec = read_recording(path, topics=_TOPICS)
-            segs, layout = segments(rec, spec.dt, target)
-            idx = beam_indices(layout, spec.angles, spec.range_max, str(path))
-            arrays = [_segment_arrays(s, idx, spec.range_max) for s in segs]
-            part = _relabel({k: np.concatenate([a[k] for a in arrays]) for k in arrays[0]}, spec)
-        if first_layout is None:
-            first_layout = (layout, path)
-        elif not layout.same_as(first_layout[0]):
-            raise DemoFileError(
-                f"{path}: its lidar ({layout.describe()}) differs from that of "
-                f"{first_layout[1]} ({first_layout[0].describe()}); load them separately")
-        parts.append(part)
-    return Transitions.concatenate(parts)
+__all__ = ["DemoFileError", "DemoWriter", "Recording", "load", "read_recording"]

@@ -114,6 +114,9 @@ def settings_of(env) -> dict:
         out[f.name] = v
     lc = inner.lidar_config
     out["lidar_config"] = dataclasses.asdict(lc)
+    # the task data the world supplies (MJCF <custom>) unless the config overrides it
+    out["start_pose"] = list(inner.start_pose)
+    out["target_rule"] = dataclasses.asdict(inner.target_rule)
     out["robot_max_linear"] = float(inner.robot.max_linear)
     out["robot_max_angular"] = float(inner.robot.max_angular)
     return out

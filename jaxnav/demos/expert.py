@@ -17,13 +17,18 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from jaxnav.envs.nav import NavConfig
+from jaxnav.sim.lidar import HRSE
+
 
 @dataclass(frozen=True)
 class GapFollower:
+    """Defaults: the study's lidar range and the navigation task's command scales (`expert_for`
+    reads them from an env)."""
     angles: np.ndarray            # beam angles of the env's lidar (robot frame)
-    range_max: float = 3.5
-    max_linear: float = 0.26      # m/s at action[1] = 1
-    max_angular: float = 1.0      # rad/s at action[0] = 1
+    range_max: float = HRSE.range_max
+    max_linear: float = NavConfig.max_linear_cmd    # m/s at action[1] = 1
+    max_angular: float = NavConfig.max_angular_cmd  # rad/s at action[0] = 1
     half_width: float = 0.25      # m: half the swept corridor a heading must keep free
     want_clear: float = 1.2       # m of free space wanted along a heading
     gap_weight: float = 1.5       # rad of detour worth 1 m of missing clearance
@@ -69,8 +74,8 @@ class GapFollower:
         if side_min < 0.5:
             side = float(np.sign(self.angles[int(np.argmin(r))]))
             angular -= side * (0.5 - side_min) * 4.0
-        # full speed wherever it is safe: the 500-step trials leave little spare time
-        # (13 m at 0.26 m/s for targets 11.5-16.5 m away)
+        # full speed wherever it is safe: the study's 500-step trials leave little spare
+        # time (13 m at 0.26 m/s for targets 11.5-16.5 m away)
         speed = np.clip((front_min - self.stop_range) / self.slow_over, 0.0, 1.0)
         speed *= np.clip(np.cos(heading), 0.0, 1.0)
         if not covers:
@@ -98,7 +103,7 @@ def run(env_name: str, episodes: int, out: str | None, seed: int = 0,
 
     env = make_env(env_name)
     policy = expert_for(env)
-    max_steps = int(max_steps or env.config.episode_length)
+    max_steps = int(max_steps or env.episode_length)
     reset, step = jax.jit(env.reset), jax.jit(env.step)
     rec = EpisodeRecorder.create(env, out, env_name) if out else None
     counts = {"episodes": 0, "arrive": 0, "crash": 0, "timeout": 0, "steps": 0}

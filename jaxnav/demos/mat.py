@@ -18,14 +18,20 @@ import sys
 
 import numpy as np
 
+from jaxnav.sim.lidar import HRSE
+
 from .convert import ScanLayout, beam_indices
 from .mcap_io import DemoFileError
 
-COLUMNS = 60
-BEAMS = 24
-RANGE_MAX = 3.5
-# The study's lidar: 24 beams over the front 180 degrees, beam 0 to the right.
-LAYOUT = ScanLayout(BEAMS, -1.5707, 2 * 1.5707 / (BEAMS - 1), RANGE_MAX)
+# The study's lidar (`jaxnav.sim.lidar.HRSE`): 24 beams over the front 180 degrees, beam 0 to the right.
+BEAMS = HRSE.num_beams
+RANGE_MAX = HRSE.range_max
+LAYOUT = ScanLayout(BEAMS, HRSE.angle_min, (HRSE.angle_max - HRSE.angle_min) / (BEAMS - 1), RANGE_MAX)
+STATE = BEAMS + 4                 # ranges, distance, bearing, last linear and angular command
+DIST, BEARING, LAST_LIN, LAST_ANG = BEAMS, BEAMS + 1, BEAMS + 2, BEAMS + 3   # within a state
+ANG, LIN, REWARD = STATE, STATE + 1, STATE + 2       # the row's action (angular, linear) and reward
+NEXT, DONE = STATE + 3, 2 * STATE + 3                # the next state's first column, done
+COLUMNS = DONE + 1
 
 
 def read_mat(path: str | os.PathLike, key: str = "data") -> np.ndarray:
@@ -43,7 +49,7 @@ def read_mat(path: str | os.PathLike, key: str = "data") -> np.ndarray:
     data = np.asarray(table[key], dtype=np.float64)
     if data.ndim != 2 or data.shape[1] != COLUMNS:
         raise DemoFileError(f"{path}: {key!r} has shape {data.shape}, expected (N, {COLUMNS}) "
-                            f"rows of state(28), action(2), reward, next state(28), done")
+                            f"rows of state({STATE}), action(2), reward, next state({STATE}), done")
     if not np.isfinite(data).all():
         raise DemoFileError(f"{path}: {key!r} holds NaN or inf values")
     return data
@@ -63,27 +69,27 @@ def check_fits(spec, path: str = "") -> None:
 
 def transitions(path: str | os.PathLike, spec):
     """Transitions of a .mat file for the env described by ``spec``."""
-    from . import Transitions
+    from jaxnav.replay import Transition
 
     path = os.fspath(path)
     data = read_mat(path)
     check_fits(spec, path)
-    s, s2 = data[:, 0:28], data[:, 31:59]
-    angular, linear = data[:, 28], data[:, 29]
+    s, s2 = data[:, :STATE], data[:, NEXT:NEXT + STATE]
+    angular, linear = data[:, ANG], data[:, LIN]
     rmax = spec.range_max
     action = spec.action_from_cmd(linear, angular)
     lin, ang, sig = spec.commands(action)
     # the "last command" slots hold what the env would show: the command after
     # its action range (the study's human turned at up to 1.6 rad/s; the env's
     # actions reach 1 rad/s)
-    cmd_s = spec.commands(spec.action_from_cmd(s[:, 26], s[:, 27]))
-    cmd_s2 = spec.commands(spec.action_from_cmd(s2[:, 26], s2[:, 27]))
-    obs = spec.observation(s[:, :BEAMS] * rmax, s[:, 24], s[:, 25], cmd_s[0], cmd_s[1])
-    next_obs = spec.observation(s2[:, :BEAMS] * rmax, s2[:, 24], s2[:, 25], cmd_s2[0], cmd_s2[1])
-    reward, crash, arrive = spec.reward(s2[:, :BEAMS] * rmax, s[:, 24], s2[:, 24], ang, sig)
+    cmd_s = spec.commands(spec.action_from_cmd(s[:, LAST_LIN], s[:, LAST_ANG]))
+    cmd_s2 = spec.commands(spec.action_from_cmd(s2[:, LAST_LIN], s2[:, LAST_ANG]))
+    obs = spec.observation(s[:, :BEAMS] * rmax, s[:, DIST], s[:, BEARING], cmd_s[0], cmd_s[1])
+    next_obs = spec.observation(s2[:, :BEAMS] * rmax, s2[:, DIST], s2[:, BEARING], cmd_s2[0], cmd_s2[1])
+    reward, crash, arrive = spec.reward(s2[:, :BEAMS] * rmax, s[:, DIST], s2[:, DIST], ang, sig)
     terminated = (crash | arrive).astype(np.float32)
     n = len(data)
-    return Transitions(obs, action, reward, next_obs, terminated, np.zeros(n, np.float32))
+    return Transition(obs, action, reward, next_obs, terminated, np.zeros(n, np.float32))
 
 
 def mat_to_mcap(src: str | os.PathLike, dst: str | os.PathLike, env_name: str = "corridor") -> int:
@@ -105,15 +111,15 @@ def mat_to_mcap(src: str | os.PathLike, dst: str | os.PathLike, env_name: str = 
     data = read_mat(src)
     lidar = types.SimpleNamespace(
         angles=LAYOUT.angle_min + LAYOUT.angle_increment * np.arange(BEAMS),
-        range_min=0.12, range_max=RANGE_MAX)
+        range_min=HRSE.range_min, range_max=RANGE_MAX)
     settings = {"source": os.path.basename(src), "note": "rows of the study's human data; "
                 "poses are synthetic, one frame per row"}
     with DemoWriter(dst, env_name, settings) as w:
         t = 0.0
         for row in data:
-            s, s2 = row[0:28], row[31:59]
-            angular, linear, reward, done = row[28], row[29], row[30], row[59]
-            d0, b0, d1, b1 = s[24], s[25], s2[24], s2[25]
+            s, s2 = row[:STATE], row[NEXT:NEXT + STATE]
+            angular, linear, reward, done = row[ANG], row[LIN], row[REWARD], row[DONE]
+            d0, b0, d1, b1 = s[DIST], s[BEARING], s2[DIST], s2[BEARING]
             target = (d0 * math.cos(b0), d0 * math.sin(b0))
             pose1 = (target[0] - d1 * math.cos(b1), target[1] - d1 * math.sin(b1), 0.0)
             w.begin_episode(t)

@@ -13,20 +13,13 @@ from .mcap_io import DemoWriter
 
 
 def make_env(name: str, **overrides):
-    """``jaxnav.make(name)`` where it exists, else the navigation env directly.
-
-    Recordings need the episodic semantics: in the trial semantics the state a
-    crash reaches is replaced by the restart, so it could not be recorded.
-    """
+    """``jaxnav.make(name, **overrides)`` with the episodic semantics recordings need: in the
+    trial semantics the state a crash reaches is replaced by the restart, so it could not be
+    recorded."""
     import jaxnav
 
     overrides.setdefault("semantics", "episodic")
-    if hasattr(jaxnav, "make"):
-        return jaxnav.make(name, **overrides)
-    from jaxnav.envs.nav import TARGET_RULES, NavConfig, NavEnv
-
-    overrides.setdefault("target_rule", name if name in TARGET_RULES else "corridor")
-    return NavEnv(NavConfig(world=name, **overrides))
+    return jaxnav.make(name, **overrides)
 
 
 class EpisodeRecorder:

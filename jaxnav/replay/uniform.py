@@ -6,21 +6,15 @@ are stored apart because only termination stops bootstrapping.
 """
 from __future__ import annotations
 
+import functools
 from typing import Any, NamedTuple
 
 import jax
 import jax.numpy as jnp
 
+from jaxnav.replay.base import Replay, Sampled, Transition, has_at_least, no_priorities, state_size
+
 PyTree = Any
-
-
-class Transition(NamedTuple):
-    obs: jax.Array
-    action: jax.Array
-    reward: jax.Array
-    next_obs: jax.Array  # the true s' reached, before any auto-reset
-    terminated: jax.Array  # float 0/1: s' is terminal, do not bootstrap
-    truncated: jax.Array  # float 0/1: time limit, bootstrap through it
 
 
 class ReplayState(NamedTuple):
@@ -52,7 +46,30 @@ def add_batch(state: ReplayState, batch: PyTree) -> ReplayState:
     return ReplayState(data, (state.pos + n) % cap, jnp.minimum(state.size + n, cap))
 
 
-def sample(state: ReplayState, key, batch_size: int) -> PyTree:
+def sample_index(state: ReplayState, key, batch_size: int) -> jax.Array:
     """Uniform with replacement over the filled part. Caller ensures size > 0."""
-    idx = jax.random.randint(key, (batch_size,), 0, jnp.maximum(state.size, 1))
+    return jax.random.randint(key, (batch_size,), 0, jnp.maximum(state.size, 1))
+
+
+def sample(state: ReplayState, key, batch_size: int) -> PyTree:
+    idx = sample_index(state, key, batch_size)
     return jax.tree.map(lambda d: d[idx], state.data)
+
+
+def _bundle_sample(batch_size: int, state: ReplayState, key, step=0):
+    idx = sample_index(state, key, batch_size)
+    return (jax.tree.map(lambda d: d[idx], state.data),
+            Sampled(idx, jnp.zeros((batch_size,), jnp.float32), jnp.ones((batch_size,), jnp.float32)))
+
+
+def make(capacity: int, batch_size: int) -> Replay:
+    """The uniform ring as a `Replay` bundle."""
+    if capacity <= 0:
+        raise ValueError(f"replay capacity must be > 0, got {capacity}")
+    return Replay(name="uniform", batch_size=int(batch_size), init=functools.partial(_init_example, capacity),
+                  add=add_batch, sample=functools.partial(_bundle_sample, int(batch_size)),
+                  can_sample=has_at_least, update_priorities=no_priorities, size=state_size)
+
+
+def _init_example(capacity: int, example: Transition) -> ReplayState:
+    return init(example, capacity)

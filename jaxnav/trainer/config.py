@@ -1,0 +1,62 @@
+"""The trainer's own settings and the checks that run before anything compiles."""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import NamedTuple, Optional
+
+from jaxnav import agents
+
+
+@dataclass(frozen=True)
+class TrainConfig:
+    algo: str = "td3"
+    preset: str = "parallel"
+    num_envs: int = 1024
+    total_steps: int = 1_000_000  # env transitions; rounded up to whole chunks
+    episode_length: Optional[int] = None  # steps before the time limit; None: the task's episode_length
+    chunk_steps: int = 100  # vector env steps per jitted chunk
+    seed: int = 0
+    checkpoint_every: int = 0  # chunks between checkpoints (0: only at the end)
+
+    def validate(self):
+        if self.algo not in agents.list_agents():
+            raise ValueError(f"unknown algorithm {self.algo!r}; known: {agents.list_agents()}")
+        if self.num_envs <= 0:
+            raise ValueError(f"num_envs must be > 0, got {self.num_envs}")
+        if self.total_steps <= 0:
+            raise ValueError(f"total_steps must be > 0, got {self.total_steps}")
+        if self.episode_length is not None and self.episode_length <= 0:
+            raise ValueError(f"episode_length must be > 0, got {self.episode_length}")
+        if self.chunk_steps <= 0:
+            raise ValueError(f"chunk_steps must be > 0, got {self.chunk_steps}")
+        if self.checkpoint_every < 0:
+            raise ValueError(f"checkpoint_every must be >= 0, got {self.checkpoint_every}")
+        return self
+
+
+class Schedule(NamedTuple):
+    chunk_iters: int      # iterations (update_every vector steps + a burst of updates) per chunk
+    steps_per_chunk: int  # env transitions per chunk
+    num_chunks: int
+
+
+def schedule(tcfg: TrainConfig, acfg) -> Schedule:
+    chunk_iters = max(1, tcfg.chunk_steps // acfg.update_every)
+    steps_per_chunk = chunk_iters * acfg.update_every * tcfg.num_envs
+    return Schedule(chunk_iters, steps_per_chunk, max(1, math.ceil(tcfg.total_steps / steps_per_chunk)))
+
+
+def check_configs(tcfg: TrainConfig, acfg, obs_space=None, action_space=None) -> None:
+    """Everything that can be wrong with the inputs, before anything compiles (the spaces: the
+    agent's own check, e.g. DDPG on a Discrete env)."""
+    tcfg.validate()
+    acfg.validate()
+    if acfg.buffer_size < tcfg.num_envs:
+        raise ValueError(f"buffer_size {acfg.buffer_size} is smaller than one vector step "
+                         f"of num_envs={tcfg.num_envs} transitions")
+    if acfg.learning_starts > acfg.buffer_size:
+        raise ValueError(f"learning_starts {acfg.learning_starts} exceeds buffer_size "
+                         f"{acfg.buffer_size}: training would never start")
+    if action_space is not None:
+        agents.check_spaces(tcfg.algo, obs_space, action_space)

@@ -1,0 +1,97 @@
+"""Deterministic evaluation: the policy on random missions of the single env, named by the task's outcomes."""
+from __future__ import annotations
+
+from typing import Optional
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from jaxnav import agents
+from jaxnav.envs import base as env_base
+
+
+def _positions(env, state):
+    """Planar positions [M, 2] of a batch of M states, or None where the task has none."""
+    fn = getattr(env, "position", None)
+    return None if fn is None else jax.vmap(fn)(state)
+
+
+def _targets(env, state):
+    fn = getattr(env, "target_position", None)
+    return None if fn is None else jax.vmap(fn)(state)
+
+
+def evaluate(env, algo, acfg, agent_state, key, missions: int = 20,
+             episode_length: Optional[int] = None) -> dict:
+    """The deterministic policy on `missions` random missions (default length: the task's).
+
+    A mission's outcome is its first event (the task's `outcomes.events` in priority order,
+    e.g. success before collision); a mission without one ends as `outcomes.otherwise`
+    (e.g. timeout). Each mission stops at its first event or when the env reports done.
+    `algo` is an agent name or module. Returns counts per outcome name, `outcomes` (one
+    name per mission), mean time, and where the task states positions, path lengths.
+    """
+    if isinstance(env, str):
+        import jaxnav
+        env = jaxnav.make(env)
+    algo = agents.get(algo) if isinstance(algo, str) else algo
+    outcomes = env_base.outcomes(env)
+    episode_length = episode_length or env_base.episode_length(env)
+    if episode_length is None:
+        raise ValueError(f"{type(env).__name__} states no episode_length: pass episode_length=")
+    dt = float(getattr(env, "dt", 0.1))
+    names = outcomes.names
+    goal = outcomes.goal
+
+    @jax.jit
+    def run(agent_state, key):
+        s0 = jax.vmap(env.reset)(jax.random.split(key, missions))
+        xy0, tgt0 = _positions(env, s0), _targets(env, s0)
+
+        def step(carry, _):
+            s, alive, outcome, steps = carry
+            a = algo.policy(acfg, agent_state, s.obs)
+            ns = jax.vmap(env.step)(s, a)
+            # k + 1 for the k-th event (earlier events win a tie), len(events) + 1 ended otherwise, 0 running
+            ev = jnp.where(ns.done > 0, len(outcomes.events) + 1, 0)
+            for k in reversed(range(len(outcomes.events))):
+                ev = jnp.where(ns.metrics[outcomes.events[k][1]] > 0, k + 1, ev)
+            outcome = jnp.where(alive & (ev > 0), ev, outcome)
+            steps = steps + alive.astype(jnp.int32)
+            return (ns, alive & (ev == 0), outcome, steps), (_positions(env, ns), alive)
+
+        init = (s0, jnp.ones((missions,), bool), jnp.zeros((missions,), jnp.int32),
+                jnp.zeros((missions,), jnp.int32))
+        (_, _, outcome, steps), (xys, _) = jax.lax.scan(step, init, None, length=episode_length)
+        return outcome, steps, xy0, tgt0, xys
+
+    outcome, steps, xy0, tgt0, xys = jax.device_get(run(agent_state, key))
+    # code -> name: events by position, then `otherwise` for both "ended otherwise" and "still running"
+    code_names = [outcomes.otherwise] + list(outcomes.event_names) + [outcomes.otherwise]
+    labels = [code_names[int(o)] for o in outcome]
+    res = {"missions": missions, **{n: sum(lab == n for lab in labels) for n in names},
+           "mean_time_s": float(np.mean(steps) * dt), "dt": dt}
+    solved = np.array([lab == goal for lab in labels]) if goal else np.zeros(missions, bool)
+    if goal:
+        res[f"mean_{goal}_time_s"] = float(np.mean(steps[solved]) * dt) if solved.any() else float("nan")
+    trajs = None
+    if xy0 is not None:
+        xys = np.concatenate([np.asarray(xy0)[None], np.asarray(xys)], 0)  # [T+1, M, 2]
+        trajs, path = [], []
+        for m in range(missions):
+            tr = xys[:int(steps[m]) + 1, m]
+            trajs.append(tr)
+            path.append(float(np.sum(np.linalg.norm(np.diff(tr, axis=0), axis=1))))
+        res["mean_path_length_m"] = float(np.mean(path))
+        res["path_length_m"] = path
+        if goal:
+            res[f"mean_{goal}_path_m"] = float(np.mean(np.asarray(path)[solved])) if solved.any() else float("nan")
+    else:
+        res["mean_path_length_m"] = float("nan")
+    res["outcomes"] = labels
+    res["outcome_names"] = list(names)
+    res["goal"] = goal
+    res["_trajectories"] = trajs
+    res["_targets"] = None if tgt0 is None else np.asarray(tgt0)
+    return res

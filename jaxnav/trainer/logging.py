@@ -1,0 +1,145 @@
+"""Per-chunk rows for metrics.csv, TensorBoard and the progress bar.
+
+A row's columns: the run's own (chunk, env_steps, updates, wall_s, steps_per_s, episodes,
+ep_return, step_reward), one `<outcome>_rate` per task outcome (share of the chunk's ended
+episodes) and `<outcome>_events` per event outcome (steps that raised its flag), the
+agent's update info (mean over the chunk's updates; `INFO_WEIGHTS` picks the weight of
+each), the agent's `metrics(state)` at the chunk's end, `buffer_size` and, with
+demonstrations, `demo_frac`.
+"""
+from __future__ import annotations
+
+import csv
+import math
+import os
+import sys
+from typing import Optional
+
+import numpy as np
+
+from jaxnav.trainer.loop import PER_SAMPLE_KEYS
+
+RUN_FIELDS = ("chunk", "env_steps", "updates", "wall_s", "steps_per_s", "episodes", "ep_return")
+
+
+def info_columns(algo, stats_keys, outcomes) -> list[str]:
+    """Agent info columns of a chunk's stats (their keys: `compiled.out_info` or a chunk's output)."""
+    skip = {"episodes", "ret_sum", "reward_sum", "updated", "demo_frac", *PER_SAMPLE_KEYS,
+            *outcomes.names, *(f"{n}_events" for n in outcomes.event_names),
+            *getattr(algo, "INFO_WEIGHTS", {}).values()}
+    present = [k for k in stats_keys if k not in skip]
+    first = [k for k in getattr(algo, "INFO_KEYS", ()) if k in present]
+    return first + sorted(k for k in present if k not in first)
+
+
+def columns(outcomes, info_cols, metric_cols, demos: bool) -> list[str]:
+    return (list(RUN_FIELDS) + [f"{n}_rate" for n in outcomes.names] + ["step_reward"]
+            + [f"{n}_events" for n in outcomes.event_names] + list(info_cols) + list(metric_cols)
+            + ["buffer_size"] + (["demo_frac"] if demos else []))
+
+
+def summarise(out: dict, ci: int, steps_per_chunk: int, dt: float, wall: float, updates: int,
+              buffer_size: int, metrics: dict, outcomes, info_cols, weights: dict) -> dict:
+    """One chunk's row from its per-iteration stats (NumPy arrays) and end-of-chunk values."""
+    eps = float(np.sum(out["episodes"]))
+    upd = np.asarray(out["updated"])
+    nu = float(upd.sum())
+
+    def upd_mean(k, w=upd):
+        return float(np.sum(np.asarray(out[k]) * w) / max(float(np.sum(w)), 1.0)) if nu else float("nan")
+
+    row = {"chunk": ci, "env_steps": (ci + 1) * steps_per_chunk, "updates": updates,
+           "wall_s": round(wall, 3), "steps_per_s": steps_per_chunk / max(dt, 1e-9), "episodes": int(eps),
+           "ep_return": float(np.sum(out["ret_sum"]) / eps) if eps else float("nan")}
+    for name in outcomes.names:
+        row[f"{name}_rate"] = float(np.sum(out[name]) / eps) if eps else float("nan")
+    row["step_reward"] = float(np.sum(out["reward_sum"]) / steps_per_chunk)
+    for name in outcomes.event_names:
+        row[f"{name}_events"] = int(np.sum(out[f"{name}_events"]))
+    for k in info_cols:
+        w = weights.get(k)
+        row[k] = upd_mean(k, upd * np.asarray(out[w])) if w in out else upd_mean(k)
+    for k, v in metrics.items():
+        row[k] = float(np.asarray(v))
+    row["buffer_size"] = buffer_size
+    if "demo_frac" in out:
+        row["demo_frac"] = upd_mean("demo_frac")
+    return row
+
+
+def finite_rows_check(out: dict, info_cols) -> Optional[int]:
+    """Index of the first iteration whose logged update info is not finite, or None."""
+    bad = np.zeros(np.shape(out["updated"]), bool)
+    for k in info_cols:
+        bad |= ~np.isfinite(np.asarray(out[k]))
+    return int(np.argmax(bad)) if bad.any() else None
+
+
+class Logger:
+    """metrics.csv (rewritten up to `resume_chunk` on resume) and optional TensorBoard."""
+
+    def __init__(self, out_dir: Optional[str], fields: list[str], resume_chunk: int = 0, tensorboard: bool = True):
+        self.out_dir, self.fields = out_dir, list(fields)
+        self.csv_path = os.path.join(out_dir, "metrics.csv") if out_dir else None
+        self.tb = None
+        if out_dir is None:
+            return
+        os.makedirs(out_dir, exist_ok=True)
+        rows = []
+        if resume_chunk > 0 and os.path.exists(self.csv_path):
+            with open(self.csv_path) as f:
+                rows = [r for r in csv.DictReader(f) if int(r["chunk"]) < resume_chunk]
+        with open(self.csv_path, "w", newline="") as f:
+            w = csv.DictWriter(f, self.fields, extrasaction="ignore")
+            w.writeheader()
+            w.writerows(rows)
+        if tensorboard:
+            try:  # optional: tensorboardX comes with brax but is not a dependency of ours
+                from tensorboardX import SummaryWriter
+                self.tb = SummaryWriter(os.path.join(out_dir, "tb"))
+            except Exception:  # noqa: BLE001
+                self.tb = None
+
+    def write(self, row: dict):
+        if self.csv_path is None:
+            return
+        with open(self.csv_path, "a", newline="") as f:
+            csv.DictWriter(f, self.fields).writerow({k: row.get(k, "") for k in self.fields})
+        if self.tb is not None:
+            for k, v in row.items():
+                if k not in ("chunk", "env_steps") and isinstance(v, (int, float)) and math.isfinite(v):
+                    self.tb.add_scalar(f"train/{k}", v, row["env_steps"])
+            self.tb.flush()
+
+    def close(self):
+        if self.tb is not None:
+            self.tb.close()
+
+
+def fmt(x, spec):
+    return "-" if x is None or (isinstance(x, float) and not math.isfinite(x)) else format(x, spec)
+
+
+def progress_line(row: dict, total_steps: int, window: list, outcomes) -> str:
+    """The progress bar: steps, rate, and over the recent chunks' episodes the mean return and
+    every outcome's rate, then the agent's q_mean where it reports one."""
+    eps = sum(r["episodes"] for r in window)
+
+    def wavg(k):
+        if not eps:
+            return None
+        return sum(r[k] * r["episodes"] for r in window if r["episodes"]) / eps
+
+    frac = row["env_steps"] / total_steps
+    bar = "#" * int(24 * frac) + "." * (24 - int(24 * frac))
+    rates = "  ".join(f"{n} {fmt(wavg(f'{n}_rate'), '5.2f')}" for n in outcomes.names)
+    line = (f"\r[{bar}] {row['env_steps']:>10,d}/{total_steps:,d} steps "
+            f"{row['steps_per_s']:>8,.0f} st/s  ret {fmt(wavg('ep_return'), '8.1f')}  {rates}  ")
+    if "q_mean" in row:
+        line += f"Q {fmt(row['q_mean'], '7.2f')}  "
+    return line
+
+
+def progress(row: dict, total_steps: int, window: list, outcomes) -> None:
+    sys.stdout.write(progress_line(row, total_steps, window, outcomes))
+    sys.stdout.flush()
