@@ -102,3 +102,20 @@ def test_user_world_and_bad_worlds(tmp_path):
       <worldbody><geom name="rock" type="mesh" mesh="tet"/></worldbody></mujoco>""")
     with pytest.raises(ValueError, match="rock.*does not support"):
         world.static_geoms(diffdrive.compose_model(mesh))
+
+
+def test_models_dir_follows_jaxnav_models(tmp_path, monkeypatch):
+    """$JAXNAV_MODELS replaces the packaged / checkout models folder for every lookup."""
+    import shutil
+
+    copy = tmp_path / "models"
+    shutil.copytree(ROOT / "models", copy, ignore=shutil.ignore_patterns("tools"))
+    (copy / "worlds" / "maze.xml").rename(copy / "worlds" / "labyrinth.xml")
+    monkeypatch.setenv("JAXNAV_MODELS", str(copy))
+    assert mjcf.models_dir() == copy
+    assert mjcf.world_path("labyrinth") == copy / "worlds" / "labyrinth.xml"
+    assert diffdrive.robot_path("burger") == copy / "robots" / "turtlebot3_burger.xml"
+    with pytest.raises(ValueError, match=r"\['corridor', 'labyrinth'\]"):
+        mjcf.world_path("maze")
+    monkeypatch.delenv("JAXNAV_MODELS")
+    assert mjcf.models_dir() == ROOT / "models"  # a source checkout: models/ beside the package
