@@ -12,6 +12,11 @@ from jaxnav import spaces
 from jaxnav.envs import base, nav, wrappers
 
 
+@pytest.fixture(scope="module")
+def corridor():
+    return jaxnav.make("corridor")
+
+
 # ---------------------------------------------------------------------------- spaces
 
 def test_box_samples_inside_and_is_jit_static():
@@ -131,8 +136,7 @@ def test_registered_config_entries_and_dotted_overrides():
         jaxnav.envs.unregister("test-maze-burger")
 
 
-def test_world_task_data_comes_from_the_world_file(tmp_path):
-    corridor = jaxnav.make("corridor")
+def test_world_task_data_comes_from_the_world_file(tmp_path, corridor):
     maze = jaxnav.make("maze")
     assert corridor.start_pose == maze.start_pose == (0.0, 0.0, math.pi)
     assert corridor.target_rule == nav.TargetRule((14.0, -14.0), (0.0,), (5.0, 3.0))
@@ -145,16 +149,16 @@ def test_world_task_data_comes_from_the_world_file(tmp_path):
         jaxnav.make("corridor", world=str(world))
     env = jaxnav.make("corridor", world=str(world), start_pose=(0, 0, 0),
                       target_rule=nav.TargetRule((3.0,), (0.0, 1.0, 2.0), (0.0, 0.0)))
-    t = np.asarray(jax.vmap(lambda k: env.reset(k).info["target"])(jax.random.split(jax.random.PRNGKey(0), 300)))
+    t = np.asarray(jax.jit(jax.vmap(lambda k: env.reset(k).info["target"]))(jax.random.split(jax.random.PRNGKey(0), 300)))
     assert set(np.round(t[:, 0], 5).tolist()) == {3.0} and set(np.round(t[:, 1], 5).tolist()) == {0.0, 1.0, 2.0}
 
 
-def test_nav_env_states_its_contract():
-    env = jaxnav.make("corridor")
+def test_nav_env_states_its_contract(corridor):
+    env = corridor
     assert env.action_space == spaces.Box(-1.0, 1.0, (2,), one_sided=(1,))
     assert env.observation_space.shape == (28,) and env.episode_length == 500 and env.dt == 0.1
     assert env.outcomes.names == ("success", "collision", "timeout") and env.outcomes.metrics == ("arrive", "crash")
-    s = env.reset(jax.random.PRNGKey(0))
+    s = jax.jit(env.reset)(jax.random.PRNGKey(0))
     np.testing.assert_allclose(np.asarray(env.position(s)), [0.0, 0.0], atol=1e-6)
     assert env.target_position(s).shape == (2,)
     benv = jaxnav.envs.wrap_for_training(env, 4)
@@ -191,13 +195,14 @@ def test_discrete_action_wrapper_applies_the_table():
     table = np.array([[0.0, 1.0], [1.0, -1.0], [-1.0, 0.0]], np.float32)
     denv = wrappers.DiscreteActions(env, table)
     assert denv.action_space == spaces.Discrete(3) and denv.action_size == 3
-    s = env.reset(jax.random.PRNGKey(0))
+    s = jax.jit(env.reset)(jax.random.PRNGKey(0))
+    step, dstep = jax.jit(env.step), jax.jit(denv.step)
     for i in range(3):
-        a = env.step(s, jnp.asarray(table[i]))
-        b = denv.step(s, jnp.int32(i))
+        a = step(s, jnp.asarray(table[i]))
+        b = dstep(s, jnp.int32(i))
         np.testing.assert_array_equal(np.asarray(a.obs), np.asarray(b.obs))
     benv = jaxnav.envs.wrap_for_training(denv, 8)
-    st = benv.step(benv.reset(jax.random.PRNGKey(1)), jnp.arange(8, dtype=jnp.int32) % 3)
+    st = jax.jit(benv.step)(jax.jit(benv.reset)(jax.random.PRNGKey(1)), jnp.arange(8, dtype=jnp.int32) % 3)
     assert st.obs.shape == (8, 28)
     with pytest.raises(ValueError, match="action table"):
         wrappers.DiscreteActions(env, np.zeros((3, 3)))

@@ -141,9 +141,11 @@ def run(env_name: str, episodes: int, out: str | None, seed: int = 0,
 
 
 def main(argv=None) -> int:
+    import jaxnav
+
     p = argparse.ArgumentParser(prog="python -m jaxnav.demos.expert", description=__doc__,
                                 formatter_class=argparse.RawDescriptionHelpFormatter)
-    p.add_argument("--env", default="corridor")
+    p.add_argument("--env", default="corridor", choices=jaxnav.list_envs())
     p.add_argument("--episodes", type=int, default=20)
     p.add_argument("--out", default=None, help="MCAP file to record (default: none)")
     p.add_argument("--seed", type=int, default=0)

@@ -139,11 +139,13 @@ def mat_to_mcap(src: str | os.PathLike, dst: str | os.PathLike, env_name: str = 
 def main(argv=None) -> int:
     import argparse
 
+    import jaxnav
+
     p = argparse.ArgumentParser(prog="python -m jaxnav.demos.mat",
                                 description="Convert the study's human data (.mat) to MCAP.")
     p.add_argument("src")
     p.add_argument("dst")
-    p.add_argument("--env", default="corridor", help="env name stored in the metadata")
+    p.add_argument("--env", default="corridor", choices=jaxnav.list_envs(), help="env name stored in the metadata")
     a = p.parse_args(argv)
     try:
         n = mat_to_mcap(a.src, a.dst, a.env)

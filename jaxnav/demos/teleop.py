@@ -247,9 +247,11 @@ def _loop(scr, env, out, env_name, seed):
 
 
 def main(argv=None) -> int:
+    import jaxnav
+
     p = argparse.ArgumentParser(prog="python -m jaxnav.demos.teleop", description=__doc__,
                                 formatter_class=argparse.RawDescriptionHelpFormatter)
-    p.add_argument("--env", default="corridor")
+    p.add_argument("--env", default="corridor", choices=jaxnav.list_envs())
     p.add_argument("--out", required=True, help="MCAP file to record into")
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--force", action="store_true", help="overwrite an existing --out file")
