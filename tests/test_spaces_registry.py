@@ -106,6 +106,8 @@ def test_register_make_list_and_default_config():
         env = jaxnav.make("test-counter", n=4)
         assert (env.n, env.goal) == (4, 7) and env.action_size == 4 and env.observation_size == 1
         assert jaxnav.default_config("test-counter") == {"goal": 7}
+        with pytest.raises(ValueError, match=r"unknown override\(s\) \['size'\].*\['goal', 'n'\]"):
+            jaxnav.make("test-counter", size=3)
         with pytest.raises(ValueError, match="already registered"):
             jaxnav.register("test-counter", _Counter)
         jaxnav.register("test-counter", _Counter, replace=True)

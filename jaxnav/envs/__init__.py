@@ -22,6 +22,7 @@ from __future__ import annotations
 
 import dataclasses
 import importlib
+import inspect
 from typing import Any, Callable, NamedTuple, Optional, Union
 
 from jaxnav.envs.base import BALANCE, NAVIGATION, JaxnavEnv, TaskOutcomes
@@ -130,8 +131,24 @@ def make(name: str, **overrides):
     factory = _resolve(entry.factory)
     cfg = _base_config(name)
     if cfg is None:
-        return factory(**{**entry.defaults, **overrides})
+        kwargs = {**entry.defaults, **overrides}
+        _check_kwargs(factory, kwargs, name)
+        return factory(**kwargs)
     return factory(_apply(_apply(cfg, entry.defaults, name), overrides, name))
+
+
+def _check_kwargs(factory, kwargs: dict, name: str) -> None:
+    """ValueError, listing what is valid, for keywords the factory does not take."""
+    try:
+        params = inspect.signature(factory).parameters
+    except (TypeError, ValueError):  # a builtin without a signature: let the call decide
+        return
+    if any(p.kind is p.VAR_KEYWORD for p in params.values()):
+        return
+    valid = sorted(k for k, p in params.items() if p.kind in (p.POSITIONAL_OR_KEYWORD, p.KEYWORD_ONLY))
+    bad = sorted(set(kwargs) - set(valid))
+    if bad:
+        raise ValueError(f"unknown override(s) {bad} for env {name!r}: valid overrides are {valid}")
 
 
 register("corridor", NavEnv, NavConfig, world="corridor")
