@@ -4,7 +4,6 @@ import pathlib
 import re
 import sys
 
-import jax
 import numpy as np
 import pytest
 

@@ -1,5 +1,4 @@
 """Spaces (Box / Discrete), the env registry, task outcomes and the discrete-action wrapper."""
-import dataclasses
 import math
 
 import jax

@@ -23,7 +23,7 @@ from __future__ import annotations
 import dataclasses
 import importlib
 import inspect
-from typing import Any, Callable, NamedTuple, Optional, Union
+from typing import Any, Callable, NamedTuple, Union
 
 from jaxnav.envs.base import BALANCE, NAVIGATION, JaxnavEnv, TaskOutcomes
 from jaxnav.envs.nav import NavConfig, NavEnv
