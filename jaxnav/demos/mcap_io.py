@@ -19,17 +19,15 @@ a recording at the speed it was driven.
 from __future__ import annotations
 
 import json
+import mmap
 import os
-import struct
 import time
 import warnings
 from dataclasses import dataclass, field
 from typing import Any, Iterable, Mapping
 
-from mcap.exceptions import EndOfFile, McapError
 from mcap.reader import make_reader
-from mcap.records import Channel, Header, Message, Metadata, Schema
-from mcap.stream_reader import StreamReader
+from mcap.records import Channel, Schema
 from mcap.well_known import SchemaEncoding
 from mcap.writer import CompressionType
 from mcap.writer import Writer as McapWriter
@@ -39,6 +37,7 @@ from mcap_ros2.decoder import DecoderFactory
 
 from . import rosmsg
 from .fastcdr import FAST
+from .mcap_scan import MAGIC, CorruptMcap, McapScan, ScanEnd
 
 SCAN_TOPIC = "/scan"
 CMD_TOPIC = "/cmd_vel"
@@ -75,14 +74,19 @@ class DemoFileError(ValueError):
 class DemoWriter:
     """Records demonstration steps into one MCAP file.
 
-    Flushes (closes the current chunk) at least every ``flush_interval_s`` of wall
-    time so a crash loses at most that much; use as a context manager or call
-    ``finish()``, which writes the summary and statistics ``ros2 bag info`` needs.
+    Flushes (closes the current chunk and hands it to the OS) at least every
+    ``flush_interval_s`` of wall time and, if ``flush_recorded_s`` is set, as soon
+    as the messages not yet flushed span that much recorded (log) time, so a
+    process killed at any moment loses only messages logged within the last
+    ``flush_recorded_s``: every message logged at least that long before the last
+    one written is on disk. Use as a context manager or call ``finish()``, which
+    writes the summary and statistics ``ros2 bag info`` needs.
     """
 
     def __init__(self, path: str | os.PathLike, env_name: str,
                  settings: Mapping[str, Any] | None = None, *,
                  start_ns: int | None = None, flush_interval_s: float = 1.0,
+                 flush_recorded_s: float | None = None,
                  compression: CompressionType = CompressionType.ZSTD,
                  chunk_size: int = 1024 * 1024):
         self.path = os.fspath(path)
@@ -110,7 +114,10 @@ class DemoWriter:
         self._writer.add_metadata(METADATA_NAME, meta)
         self.start_ns = time.time_ns() if start_ns is None else int(start_ns)
         self._flush_interval = float(flush_interval_s)
+        self._flush_recorded_ns = (None if flush_recorded_s is None
+                                   else int(round(float(flush_recorded_s) * 1e9)))
         self._last_flush = time.monotonic()
+        self._unflushed_since: int | None = None  # log time of the oldest unflushed message
         self._seq = 0
         self._finished = False
         self.episode = -1
@@ -128,10 +135,12 @@ class DemoWriter:
         self._writer.add_message(channel_id=self._channels[topic], log_time=t_ns,
                                  publish_time=t_ns, sequence=self._seq, data=data)
         self.message_count += 1
-        now = time.monotonic()
-        if now - self._last_flush >= self._flush_interval:
-            self._writer.flush()
-            self._last_flush = now
+        if self._unflushed_since is None:
+            self._unflushed_since = t_ns
+        if (time.monotonic() - self._last_flush >= self._flush_interval
+                or (self._flush_recorded_ns is not None
+                    and t_ns - self._unflushed_since >= self._flush_recorded_ns)):
+            self.flush()
 
     # -- demonstration level ---------------------------------------------------
     def begin_episode(self, sim_time_s: float) -> int:
@@ -173,8 +182,9 @@ class DemoWriter:
         self.write(REWARD_TOPIC, {"data": float(value)}, self._t(sim_time_s))
 
     def flush(self) -> None:
-        self._writer.flush()
+        self._writer.flush()  # also flushes the file object: the bytes are the OS's now
         self._last_flush = time.monotonic()
+        self._unflushed_since = None
 
     def finish(self) -> None:
         if self._finished:
@@ -299,15 +309,13 @@ class _Collector:
             (message.log_time, type_name, msg))
 
 
-# Errors that mean "the bytes stop early" rather than "the bytes are wrong".
-_TRUNCATION_ERRORS = (EndOfFile, EOFError)
-
-
 def read_recording(path: str | os.PathLike, topics: Iterable[str] | None = None) -> Recording:
     """Decode every message (optionally only ``topics``) of one MCAP file.
 
-    A file cut short (a crash while recording) yields every message of its
-    complete chunks with a warning; anything else unreadable raises one
+    A file cut short (a crash while recording, an interrupted copy) yields, with
+    a RuntimeWarning that says what was recovered and lost, every message that
+    was written completely before the cut, also from a partly written chunk
+    (see :mod:`jaxnav.demos.mcap_scan`); anything else unreadable raises one
     :class:`DemoFileError` naming the file.
     """
     path = os.fspath(path)
@@ -316,7 +324,12 @@ def read_recording(path: str | os.PathLike, topics: Iterable[str] | None = None)
             magic = f.read(8)
     except OSError as exc:
         raise DemoFileError(f"{path}: cannot open: {exc}") from exc
-    if magic != b"\x89MCAP0\r\n":
+    if magic != MAGIC:
+        if not magic:
+            raise DemoFileError(f"{path}: empty file, not an MCAP recording")
+        if len(magic) < 8 and MAGIC.startswith(magic):
+            raise DemoFileError(f"{path}: truncated MCAP file of {len(magic)} bytes; "
+                                f"nothing to recover")
         raise DemoFileError(f"{path}: not an MCAP file (bad magic bytes)")
     col = _Collector(path, topics)
     try:
@@ -333,7 +346,7 @@ def read_recording(path: str | os.PathLike, topics: Iterable[str] | None = None)
     except DemoFileError:
         raise
     except Exception:
-        return _recover(path, topics)  # no usable summary/footer: stream it
+        return _recover(path, topics)  # no usable summary or footer: scan the records
     _check_profile(col.rec, profile)
     col.rec.sort()
     return col.rec
@@ -346,46 +359,73 @@ def _check_profile(rec: Recording, profile: str) -> None:
 
 def _recover(path: str, topics) -> Recording:
     col = _Collector(path, topics)
-    schemas: dict[int, Schema] = {}
-    channels: dict[int, Channel] = {}
-    truncated = False
-    profile = ""
     try:
         with open(path, "rb") as f:
-            for record in StreamReader(f, validate_crcs=True).records:
-                if isinstance(record, Schema):
-                    schemas[record.id] = record
-                elif isinstance(record, Channel):
-                    channels[record.id] = record
-                elif isinstance(record, Message):
-                    channel = channels.get(record.channel_id)
-                    if channel is None:
-                        raise McapError(f"message on unknown channel {record.channel_id}")
-                    col.add(schemas.get(channel.schema_id), channel, record)
-                elif isinstance(record, Metadata):
-                    col.rec.metadata[record.name] = dict(record.metadata)
-                elif isinstance(record, Header):
-                    profile = record.profile
-    except DemoFileError:
-        raise
-    except _TRUNCATION_ERRORS:
-        truncated = True
-    except struct.error as exc:
-        # A short read inside a record header also means the file stops early.
-        if "unpack requires a buffer" in str(exc):
-            truncated = True
-        else:
-            raise DemoFileError(f"{path}: corrupt MCAP file: {exc}") from exc
-    except Exception as exc:  # CRC, decompression, bad record lengths, ...
-        raise DemoFileError(
-            f"{path}: corrupt MCAP file ({type(exc).__name__}: {exc})") from exc
-    _check_profile(col.rec, profile)
-    col.rec.recovered = True
-    n = col.rec.message_count
-    if truncated and n == 0:
-        raise DemoFileError(f"{path}: truncated MCAP file with no complete chunk; "
-                            f"nothing to recover")
-    col.rec.sort()
-    warnings.warn(f"{path}: file is truncated or was not finished; recovered {n} "
-                  f"messages from its complete chunks", RuntimeWarning, stacklevel=3)
-    return col.rec
+            data = mmap.mmap(f.fileno(), 0, access=mmap.ACCESS_READ)
+    except (OSError, ValueError) as exc:
+        raise DemoFileError(f"{path}: cannot read: {exc}") from exc
+    scan = McapScan(data)
+    try:
+        for schema, channel, message in scan.messages():
+            col.add(schema, channel, message)
+    except CorruptMcap as exc:
+        n = scan.end.messages if scan.end else 0
+        raise DemoFileError(f"{path}: corrupt MCAP file {exc} (after {n} readable "
+                            f"messages)") from None
+    finally:
+        data.close()  # every record read is a copy
+    end = scan.end
+    rec = col.rec
+    rec.metadata = scan.metadata
+    rec.recovered = True
+    _check_profile(rec, scan.profile)
+    if end.messages == 0 and not end.complete:
+        raise DemoFileError(f"{path}: truncated MCAP file ({end.describe()}); it holds no "
+                            f"complete message to recover")
+    rec.sort()
+    dropped = _drop_unpaired_last_step(rec) if METADATA_NAME in rec.metadata else 0
+    warnings.warn(_recovery_note(path, end, end.messages - dropped, dropped),
+                  RuntimeWarning, stacklevel=3)
+    return rec
+
+
+def _drop_unpaired_last_step(rec: Recording) -> int:
+    """A jaxnav recording writes a step's /scan and /odom at one log time: a cut
+    between them leaves a scan that load() would pair with the previous pose."""
+    scans, odom = rec.messages.get(SCAN_TOPIC), rec.messages.get(ODOM_TOPIC)
+    if not scans or not odom:
+        return 0
+    last = min(scans[-1][0], odom[-1][0])
+    dropped = 0
+    for msgs in (scans, odom):
+        while msgs and msgs[-1][0] > last:
+            msgs.pop()
+            dropped += 1
+    return dropped
+
+
+def _recovery_note(path: str, end: ScanEnd, n: int, dropped: int) -> str:
+    if end.complete:
+        return (f"{path}: its summary or index is unreadable ({end.describe()}); read all "
+                f"{n} messages by scanning the file")
+    note = f"{path}: file is cut short or was not finished ({end.describe()}); recovered {n} messages"
+    part = end.partial
+    if part is not None and part.compression is not None:
+        kind = f"{part.compression} " if part.compression else "uncompressed "
+        note += (f" ({end.messages - part.messages} from {end.chunks} complete chunks, "
+                 f"{max(part.messages - dropped, 0)} from the {kind}chunk it ends in)")
+        est = part.lost_messages_estimate()
+        after = part.last_log_time if part.last_log_time is not None else part.message_start_time
+        note += (f"; lost: {part.lost_bytes} of that chunk's {part.uncompressed_size} bytes of "
+                 f"records (" + (f"about {est} messages, " if est is not None else "")
+                 + f"logged up to {max(part.message_end_time - after, 0) / 1e9:.2f} s later)"
+                 f" and whatever the writer had not written yet")
+    elif part is not None:
+        note += (f" from {end.chunks} complete chunks; lost: the chunk it ends in (its header "
+                 f"is cut) and whatever the writer had not written yet")
+    else:
+        note += (f" from {end.chunks} complete chunks; lost: only what the writer had not "
+                 f"written yet")
+    if dropped:
+        note += f"; {dropped} last /scan or /odom without its pair dropped"
+    return note
