@@ -7,7 +7,10 @@ Keys follow turtlebot3_teleop_key: w/x raise/lower the target linear velocity by
 command moves toward the target by half a step per 0.1 s tick. q or Ctrl-C
 quits and closes the recording. Every 0.1 s step is recorded (the env advances
 one control step per tick, in real time). A crash or an arrival ends the
-episode and restarts it, as does the time limit.
+episode and restarts it, as does the time limit. The recording goes to the OS
+at least once per second of recorded time, so a session killed outright
+(SIGKILL, a crash) loses at most its last second; ``jaxnav.demos.load`` reads
+such a file with a warning.
 
 The env's actions cannot drive backwards or turn faster than its angular
 command range, so targets are clamped to those limits as well as the robot's.
@@ -28,6 +31,7 @@ import numpy as np
 LIN_STEP = 0.01   # m/s per key press (turtlebot3_teleop_key)
 ANG_STEP = 0.1    # rad/s per key press
 TICK_S = 0.1
+FLUSH_RECORDED_S = 1.0  # what a killed session may lose, in recorded seconds
 _STOP = 0  # the signal that asked the loop to stop (Ctrl-C, kill, hang-up)
 
 
@@ -144,7 +148,7 @@ def _put(scr, row, text):
         pass  # a terminal shrunk below the text: draw what fits, never crash the recording
 
 
-def _loop(scr, env, out, env_name, seed):
+def _loop(scr, env, out, env_name, seed, progress_fd=None):
     import curses
 
     import jax
@@ -163,9 +167,9 @@ def _loop(scr, env, out, env_name, seed):
     scr.addstr(0, 0, "compiling the env step ...")
     scr.refresh()
     step(reset(jax.random.PRNGKey(0)), np.zeros(2, np.float32))
-    rec = EpisodeRecorder.create(env, out, env_name)
+    rec = EpisodeRecorder.create(env, out, env_name, flush_recorded_s=FLUSH_RECORDED_S)
     key = jax.random.PRNGKey(seed)
-    episodes = arrivals = crashes = 0
+    episodes = arrivals = crashes = recorded = 0
     status = "starting"
     try:
         while True:
@@ -223,6 +227,10 @@ def _loop(scr, env, out, env_name, seed):
                 action = np.asarray(nav.command_to_action(cl, ca, env.config), np.float32)
                 state2 = step(state, action)
                 rec.step(action, state2, command=(cl, ca))
+                recorded += 1
+                if progress_fd is not None:
+                    # after the step's messages went to the writer: never ahead of the file
+                    os.write(progress_fd, f"{recorded} {rec.t!r}\n".encode())
                 state = state2
                 steps += 1
                 ep_return += float(state.reward)
@@ -249,6 +257,9 @@ def main(argv=None) -> int:
     p.add_argument("--out", required=True, help="MCAP file to record into")
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--force", action="store_true", help="overwrite an existing --out file")
+    p.add_argument("--progress-file", metavar="PATH",
+                   help="append 'STEPS SIM_TIME_S' after each recorded step (for scripts "
+                        "watching a session)")
     a = p.parse_args(argv)
     if os.path.exists(a.out) and not a.force:
         # a human session cannot be re-run: never overwrite one by accident
@@ -262,6 +273,13 @@ def main(argv=None) -> int:
         print("jaxnav.teleop needs a terminal with cursor control (TERM is unset or 'dumb').",
               file=sys.stderr)
         return 2
+    progress_fd = None
+    if a.progress_file:
+        try:
+            progress_fd = os.open(a.progress_file, os.O_WRONLY | os.O_CREAT | os.O_TRUNC | os.O_APPEND)
+        except OSError as exc:
+            print(f"error: --progress-file {a.progress_file}: {exc.strerror}", file=sys.stderr)
+            return 2
     import curses
 
     from jaxnav.demos.record import make_env
@@ -280,9 +298,12 @@ def main(argv=None) -> int:
         print("interrupted before recording started; nothing written", file=sys.stderr)
         return 1
     try:
-        result = curses.wrapper(_loop, env, a.out, a.env, a.seed)
+        result = curses.wrapper(_loop, env, a.out, a.env, a.seed, progress_fd)
     except KeyboardInterrupt:
         result = None
+    finally:
+        if progress_fd is not None:
+            os.close(progress_fd)
     msg = f"recorded to {a.out}"
     if result:
         msg += f" ({result[0]} episodes, {result[1]} arrivals, {result[2]} crashes)"
