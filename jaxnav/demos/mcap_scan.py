@@ -112,6 +112,8 @@ class ScanEnd:
             what = "its data section is complete"
             if not self.footer:
                 what += f"; it ends at byte {self.offset} inside its summary"
+            if self.trailing:
+                what += f"; {self.trailing} bytes after its end are ignored"
             return what
         where = f"it ends at byte {self.offset}"
         if self.zero_tail:
@@ -177,7 +179,6 @@ class _Decompressor:
     """A streaming decoder for one chunk's compression."""
 
     def __init__(self, compression: str, offset: int):
-        self.compression = compression
         if compression == "":
             self._d = None
         elif compression == "lz4":
@@ -204,7 +205,7 @@ def _decompress(comp: str, data: bytes, offset: int, whole: bool) -> tuple[bytes
     """Output of ``data`` through a streaming decoder, and the error it stopped
     at (None if none). ``whole``: ``data`` should hold the entire frame."""
     dec = _Decompressor(comp, offset)
-    if dec._d is None:
+    if comp == "":
         return data, None
     out = []
     try:
@@ -236,11 +237,12 @@ class McapScan:
 
     # ---------------------------------------------------------------- records
     def _schema(self, c: _Cursor) -> None:
+        at = c.base + c.pos
         sid = c.u16()
         name, encoding = c.string(), c.string()
         data = c.raw(c.u32())
         if sid == 0:
-            raise CorruptMcap(c.base, "a Schema record has the reserved id 0")
+            raise CorruptMcap(at, "a Schema record has the reserved id 0")
         self.schemas[sid] = Schema(id=sid, name=name, encoding=encoding, data=data)
 
     def _channel(self, c: _Cursor) -> None:
