@@ -17,9 +17,10 @@ from typing import Iterable, NamedTuple
 import numpy as np
 
 from .mcap_io import (CMD_TOPIC, EPISODE_TOPIC, GOAL_TOPIC, ODOM_TOPIC, SCAN_TOPIC,
-                      DemoFileError, DemoWriter, Recording, read_recording)
+                      DemoFileError, DemoFileNotFoundError, DemoWriter, Recording,
+                      read_recording)
 
-__all__ = ["DemoFileError", "DemoWriter", "Recording", "Transitions", "load",
+__all__ = ["DemoFileError", "DemoFileNotFoundError", "DemoWriter", "Recording", "Transitions", "load",
            "read_recording"]
 
 
@@ -57,7 +58,7 @@ def _expand(paths) -> list[Path]:
                 raise DemoFileError(f"{p}: directory holds no .mcap file")
             out.extend(found)
         elif not p.exists():
-            raise FileNotFoundError(f"{p}: no such demonstration file")
+            raise DemoFileNotFoundError(f"{p}: no such demonstration file")
         else:
             out.append(p)
     if not out:
@@ -117,10 +118,11 @@ def load(paths, env, target=None) -> Transitions:
     from .convert import beam_indices, segments
     from .envspec import spec_of
 
+    files = _expand(paths)  # a bad path fails before the env is looked at
     spec = spec_of(env)
     parts: list[Transitions] = []
     first_layout = None  # (layout, path)
-    for path in _expand(paths):
+    for path in files:
         if path.suffix.lower() == ".mat":
             layout = mat.LAYOUT
             part = mat.transitions(path, spec)

@@ -19,7 +19,7 @@ import sys
 import numpy as np
 
 from .convert import ScanLayout, beam_indices
-from .mcap_io import DemoFileError
+from .mcap_io import DemoFileError, DemoFileNotFoundError
 
 COLUMNS = 60
 BEAMS = 24
@@ -33,6 +33,10 @@ def read_mat(path: str | os.PathLike, key: str = "data") -> np.ndarray:
     import scipy.io
 
     path = os.fspath(path)
+    if not os.path.exists(path):
+        raise DemoFileNotFoundError(f"{path}: no such file")
+    if os.path.isdir(path):
+        raise DemoFileError(f"{path}: is a directory, not a .mat file")
     try:
         table = scipy.io.loadmat(path)
     except Exception as exc:  # scipy raises ValueError/TypeError/OSError variously
@@ -130,6 +134,25 @@ def mat_to_mcap(src: str | os.PathLike, dst: str | os.PathLike, env_name: str = 
     return len(data)
 
 
+def _check_output(src: str, dst: str) -> None:
+    if os.path.isdir(dst):
+        raise DemoFileError(f"{dst}: is a directory; give the output file's name, e.g. "
+                            f"{os.path.join(dst, 'human.mcap')}")
+    if not dst.lower().endswith(".mcap"):
+        # load() tells a .mat from an MCAP file by its name
+        raise DemoFileError(f"{dst}: the output is an MCAP recording; name it *.mcap")
+    if os.path.exists(dst) and os.path.exists(src) and os.path.samefile(src, dst):
+        raise DemoFileError(f"{dst}: is the input file itself")
+
+
+def _check_env_name(name: str) -> None:
+    from jaxnav.envs import list_envs
+
+    if name not in list_envs():
+        raise ValueError(f"--env {name!r} is not a registered env; registered envs are "
+                         f"{list_envs()}")
+
+
 def main(argv=None) -> int:
     import argparse
 
@@ -140,10 +163,13 @@ def main(argv=None) -> int:
     p.add_argument("--env", default="corridor", help="env name stored in the metadata")
     a = p.parse_args(argv)
     try:
+        _check_output(a.src, a.dst)
+        read_mat(a.src)  # before anything is written or imported
+        _check_env_name(a.env)
         n = mat_to_mcap(a.src, a.dst, a.env)
-    except DemoFileError as exc:
+    except (DemoFileError, ValueError) as exc:
         print(f"error: {exc}", file=sys.stderr)
-        return 1
+        return 2
     print(f"wrote {n} transitions to {a.dst}")
     return 0
 

@@ -68,7 +68,13 @@ _DEFAULT_TYPES = {
 
 
 class DemoFileError(ValueError):
-    """A file that is not a readable demonstration (corrupt, foreign, unfit)."""
+    """A file that is not a readable demonstration (corrupt, foreign, unfit), or a
+    demonstration file that cannot be written."""
+
+
+class DemoFileNotFoundError(DemoFileError, FileNotFoundError):
+    """A demonstration path that does not exist (both a DemoFileError and a
+    FileNotFoundError)."""
 
 
 class DemoWriter:
@@ -90,10 +96,16 @@ class DemoWriter:
                  compression: CompressionType = CompressionType.ZSTD,
                  chunk_size: int = 1024 * 1024):
         self.path = os.fspath(path)
-        parent = os.path.dirname(self.path)
-        if parent:
-            os.makedirs(parent, exist_ok=True)
-        self._file = open(self.path, "wb")
+        if os.path.isdir(self.path):
+            raise DemoFileError(f"{self.path}: is a directory; give the recording's file "
+                                f"name, e.g. {os.path.join(self.path, 'demo.mcap')}")
+        try:
+            parent = os.path.dirname(self.path)
+            if parent:
+                os.makedirs(parent, exist_ok=True)
+            self._file = open(self.path, "wb")
+        except OSError as exc:
+            raise DemoFileError(f"{self.path}: cannot write: {exc.strerror or exc}") from exc
         self._writer = McapWriter(self._file, compression=compression,
                                   chunk_size=chunk_size, use_statistics=True)
         self._writer.start(profile="ros2",
@@ -330,6 +342,9 @@ def read_recording(path: str | os.PathLike, topics: Iterable[str] | None = None)
         if len(magic) < 8 and MAGIC.startswith(magic):
             raise DemoFileError(f"{path}: truncated MCAP file of {len(magic)} bytes; "
                                 f"nothing to recover")
+        if magic.startswith(b"SQLite f"):
+            raise DemoFileError(f"{path}: a rosbag2 SQLite (.db3) file, not MCAP; convert it "
+                                f"with `ros2 bag convert` to the mcap storage")
         raise DemoFileError(f"{path}: not an MCAP file (bad magic bytes)")
     col = _Collector(path, topics)
     try:
