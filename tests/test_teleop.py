@@ -107,6 +107,25 @@ def _drain(fd, seconds):
                 return
 
 
+def start_in_pty(args):
+    """`python -m jaxnav.teleop ARGS` on a new pty (100 x 30) it takes as its controlling
+    terminal, so ^C raises SIGINT in it. Returns (process, master fd)."""
+    import fcntl
+    import termios
+
+    master, slave = pty.openpty()
+    fcntl.ioctl(slave, termios.TIOCSWINSZ, struct.pack("HHHH", 30, 100, 0, 0))
+    env = dict(os.environ, TERM="xterm")
+    # the child becomes the program with os.execv; no preexec_fn: forking a JAX process runs no Python
+    boot = ("import fcntl, os, sys, termios; fcntl.ioctl(0, termios.TIOCSCTTY, 0); "
+            "os.execv(sys.executable, [sys.executable, '-m', 'jaxnav.teleop'] + sys.argv[1:])")
+    proc = subprocess.Popen([sys.executable, "-c", boot, *args],
+                            stdin=slave, stdout=slave, stderr=slave, env=env, close_fds=True,
+                            start_new_session=True)
+    os.close(slave)
+    return proc, master
+
+
 def test_existing_recording_is_not_overwritten(tmp_path):
     out = tmp_path / "old.mcap"
     out.write_bytes(b"precious")
@@ -117,23 +136,10 @@ def test_existing_recording_is_not_overwritten(tmp_path):
 
 @pytest.mark.parametrize("quit_with", [b"q", b"\x03", "SIGTERM"])
 def test_program_in_a_pty_records_what_was_driven(tmp_path, quit_with):
-    import fcntl
-    import termios
-
     from jaxnav.demos.mcap_io import CMD_TOPIC, EPISODE_TOPIC, SCAN_TOPIC, read_recording
 
     out = tmp_path / "drive.mcap"
-    master, slave = pty.openpty()
-    fcntl.ioctl(slave, termios.TIOCSWINSZ, struct.pack("HHHH", 30, 100, 0, 0))
-    env = dict(os.environ, TERM="xterm")
-    # the child takes the pty as its controlling terminal (so ^C raises SIGINT in it)
-    # and then becomes the program; no preexec_fn: forking a JAX process runs no Python
-    boot = ("import fcntl, os, sys, termios; fcntl.ioctl(0, termios.TIOCSCTTY, 0); "
-            "os.execv(sys.executable, [sys.executable, '-m', 'jaxnav.teleop'] + sys.argv[1:])")
-    proc = subprocess.Popen([sys.executable, "-c", boot, "--env", "corridor", "--out", str(out)],
-                            stdin=slave, stdout=slave, stderr=slave, env=env, close_fds=True,
-                            start_new_session=True)
-    os.close(slave)
+    proc, master = start_in_pty(["--env", "corridor", "--out", str(out)])
     try:
         screen = _read_until(master, b"episode 1 step", 90)
         assert b"episode 1 step" in screen, screen[-2000:]

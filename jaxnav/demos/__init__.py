@@ -13,6 +13,7 @@
 | `rosmsg`, `fastcdr` | ROS 2 message definitions and a fast CDR decoder               |
 """
 from jaxnav.demos.load import load
-from jaxnav.demos.mcap_io import DemoFileError, DemoWriter, Recording, read_recording
+from jaxnav.demos.mcap_io import (DemoFileError, DemoFileNotFoundError, DemoWriter, Recording,
+                                   read_recording)
 
-__all__ = ["DemoFileError", "DemoWriter", "Recording", "load", "read_recording"]
+__all__ = ["DemoFileError", "DemoFileNotFoundError", "DemoWriter", "Recording", "load", "read_recording"]

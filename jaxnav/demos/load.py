@@ -18,7 +18,7 @@ import numpy as np
 from jaxnav.replay import Transition, concatenate
 
 from .mcap_io import (CMD_TOPIC, EPISODE_TOPIC, GOAL_TOPIC, ODOM_TOPIC, SCAN_TOPIC,
-                      DemoFileError, read_recording)
+                      DemoFileError, DemoFileNotFoundError, read_recording)
 
 
 # what load() decodes; the rest of a bag (images, tf, ...) is skipped undecoded
@@ -38,7 +38,7 @@ def _expand(paths) -> list[Path]:
                 raise DemoFileError(f"{p}: directory holds no .mcap file")
             out.extend(found)
         elif not p.exists():
-            raise FileNotFoundError(f"{p}: no such demonstration file")
+            raise DemoFileNotFoundError(f"{p}: no such demonstration file")
         else:
             out.append(p)
     if not out:
@@ -98,10 +98,11 @@ def load(paths, env, target=None) -> Transition:
     from .convert import beam_indices, segments
     from .envspec import spec_of
 
+    files = _expand(paths)  # a bad path fails before the env is looked at
     spec = spec_of(env)
     parts: list[Transition] = []
     first_layout = None  # (layout, path)
-    for path in _expand(paths):
+    for path in files:
         if path.suffix.lower() == ".mat":
             layout = mat.LAYOUT
             part = mat.transitions(path, spec)

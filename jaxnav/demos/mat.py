@@ -21,7 +21,7 @@ import numpy as np
 from jaxnav.sim.lidar import HRSE
 
 from .convert import ScanLayout, beam_indices
-from .mcap_io import DemoFileError
+from .mcap_io import DemoFileError, DemoFileNotFoundError
 
 # The study's lidar (`jaxnav.sim.lidar.HRSE`): 24 beams over the front 180 degrees, beam 0 to the right.
 BEAMS = HRSE.num_beams
@@ -39,6 +39,10 @@ def read_mat(path: str | os.PathLike, key: str = "data") -> np.ndarray:
     import scipy.io
 
     path = os.fspath(path)
+    if not os.path.exists(path):
+        raise DemoFileNotFoundError(f"{path}: no such file")
+    if os.path.isdir(path):
+        raise DemoFileError(f"{path}: is a directory, not a .mat file")
     try:
         table = scipy.io.loadmat(path)
     except Exception as exc:  # scipy raises ValueError/TypeError/OSError variously
@@ -136,6 +140,17 @@ def mat_to_mcap(src: str | os.PathLike, dst: str | os.PathLike, env_name: str = 
     return len(data)
 
 
+def _check_output(src: str, dst: str) -> None:
+    if os.path.isdir(dst):
+        raise DemoFileError(f"{dst}: is a directory; give the output file's name, e.g. "
+                            f"{os.path.join(dst, 'human.mcap')}")
+    if not dst.lower().endswith(".mcap"):
+        # load() tells a .mat from an MCAP file by its name
+        raise DemoFileError(f"{dst}: the output is an MCAP recording; name it *.mcap")
+    if os.path.exists(dst) and os.path.exists(src) and os.path.samefile(src, dst):
+        raise DemoFileError(f"{dst}: is the input file itself")
+
+
 def main(argv=None) -> int:
     import argparse
 
@@ -148,10 +163,12 @@ def main(argv=None) -> int:
     p.add_argument("--env", default="corridor", choices=jaxnav.list_envs(), help="env name stored in the metadata")
     a = p.parse_args(argv)
     try:
+        _check_output(a.src, a.dst)
+        read_mat(a.src)  # before anything is written or imported
         n = mat_to_mcap(a.src, a.dst, a.env)
-    except DemoFileError as exc:
+    except (DemoFileError, ValueError) as exc:
         print(f"error: {exc}", file=sys.stderr)
-        return 1
+        return 2
     print(f"wrote {n} transitions to {a.dst}")
     return 0
 
