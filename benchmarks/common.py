@@ -1,6 +1,7 @@
 """Shared helpers for the benchmarks: machine description, timing statistics, memory, output files."""
 from __future__ import annotations
 
+import argparse
 import json
 import os
 import pathlib
@@ -13,6 +14,11 @@ import time
 from typing import Any, Callable
 
 RESULTS_DIR = pathlib.Path(__file__).resolve().parent / "results"
+# --quick runs (smoke tests, CI) write here by default; .gitignore covers it, so a quick run
+# leaves the source tree clean and never overwrites the committed full results
+QUICK_DIR = RESULTS_DIR / "quick"
+# distributions whose versions a result records (importlib.metadata: `mujoco.mjx` has no __version__)
+DISTRIBUTIONS = ("jax", "jaxlib", "mujoco", "mujoco-mjx", "brax", "numpy")
 RESULT_TAG = "BENCH_RESULT "
 
 
@@ -40,20 +46,85 @@ def uptime_line() -> str:
         return ""
 
 
-def versions() -> dict[str, str]:
+def versions(extra: tuple[str, ...] = ()) -> dict[str, str]:
+    """Installed versions of the distributions a result depends on (not installed: left out)."""
+    from importlib.metadata import PackageNotFoundError, version
+
     out = {"python": platform.python_version()}
-    for name in ("jax", "jaxlib", "mujoco", "mujoco.mjx", "brax", "numpy"):
+    for name in DISTRIBUTIONS + tuple(extra):
         try:
-            mod = __import__(name, fromlist=["_"])
-            out[name] = str(getattr(mod, "__version__", "?"))
-        except Exception:  # noqa: BLE001
+            out[name] = version(name)
+        except PackageNotFoundError:
             pass
-    try:
-        from importlib.metadata import version
-        out["mujoco-mjx"] = version("mujoco-mjx")
-    except Exception:  # noqa: BLE001
-        pass
     return out
+
+
+class ArgumentParser(argparse.ArgumentParser):
+    """argparse with its errors on one line, exit code 2."""
+
+    def error(self, message):
+        self.exit(2, f"{self.prog}: error: {' '.join(message.split())} (see --help)\n")
+
+
+def usage_error(msg: str) -> None:
+    """One line on stderr, exit code 2 (as jaxnav.cli does; this module stays free of jax
+    imports, so an orchestrator starts at once)."""
+    print(f"error: {' '.join(str(msg).split())}", file=sys.stderr)
+    sys.exit(2)
+
+
+def out_dir(out: str | None, quick: bool = False) -> pathlib.Path:
+    """The folder a benchmark writes into: `--out`, else benchmarks/results (quick/ for --quick).
+    Checked and created before any work starts; a bad one exits 2 with one line."""
+    path = pathlib.Path(out) if out else (QUICK_DIR if quick else RESULTS_DIR)
+    if path.exists() and not path.is_dir():
+        usage_error(f"--out {path}: is an existing file; give a directory (created if missing)")
+    try:
+        path.mkdir(parents=True, exist_ok=True)
+    except OSError as e:
+        usage_error(f"--out {path}: cannot create the directory ({e.strerror})")
+    if not os.access(path, os.W_OK):
+        usage_error(f"--out {path}: directory is not writable")
+    return path
+
+
+def check_name(name: str) -> None:
+    """A results name is a file stem: no folders (those go into --out)."""
+    if not name or "/" in name or os.sep in name or name in (".", ".."):
+        usage_error(f"--name {name!r}: must be a plain file stem such as cpu-2core (folders go into --out)")
+
+
+def int_list(flag: str, text: str, minimum: int = 1) -> list[int]:
+    """'1,64,256' -> [1, 64, 256], each >= minimum; else exit 2 naming the value."""
+    try:
+        vals = [int(x) for x in text.split(",")]
+    except ValueError:
+        usage_error(f"{flag} {text!r}: expected comma-separated integers such as 1,64,256")
+    bad = [v for v in vals if v < minimum]
+    if bad:
+        usage_error(f"{flag} {text}: every value must be >= {minimum}, got {bad}")
+    return vals
+
+
+def choice_list(flag: str, text: str, valid) -> list[str]:
+    """'a,b' -> ['a', 'b'], each one of `valid`; else exit 2 naming the value."""
+    vals = [x for x in text.split(",") if x]
+    bad = [v for v in vals if v not in valid]
+    if bad or not vals:
+        usage_error(f"{flag} {text!r}: unknown {bad or 'empty'}; use a comma-separated subset of {sorted(valid)}")
+    return vals
+
+
+def fit_slope(xs: list[float], ys: list[float], min_points: int = 3, min_spread: float = 8.0):
+    """Least-squares slope dy/dx, or None where the points cannot support one: fewer than
+    `min_points` distinct x, or the largest x less than `min_spread` times the smallest."""
+    pts = sorted(set(zip(xs, ys)))
+    x = [p[0] for p in pts]
+    if len(set(x)) < min_points or min(x) <= 0 or max(x) < min_spread * min(x):
+        return None
+    y = [p[1] for p in pts]
+    xm, ym = sum(x) / len(x), sum(y) / len(y)
+    return sum((a - xm) * (b - ym) for a, b in zip(x, y)) / sum((a - xm) ** 2 for a in x)
 
 
 def machine() -> dict[str, Any]:

@@ -1,6 +1,6 @@
 """Dynamic-mode env steps/s, MJX physics against the native (mujoco.rollout) backend.
 
-    python -m benchmarks.dynamic [--physics mjx,native] [--envs 1,64,256,1024] [--out FILE]
+    python -m benchmarks.dynamic [--physics mjx,native] [--envs 1,64,256,1024] [--out DIR] [--name NAME]
 
 Same protocol as benchmarks.throughput: wrap_for_training (auto-reset, time limit),
 random actions drawn inside one jitted lax.scan, first call (compile) timed apart,
@@ -9,10 +9,14 @@ measure what it changed and what `physics="native"` gives.
 """
 from __future__ import annotations
 
-import argparse
+import datetime
 import json
 import os
 import time
+
+from benchmarks import common
+
+PHYSICS = ("mjx", "native")
 
 
 def measure(physics: str, num_envs: int) -> dict:
@@ -41,21 +45,46 @@ def measure(physics: str, num_envs: int) -> dict:
             "first_call_s": round(first, 1), "load_average": os.getloadavg()[0]}
 
 
+def markdown(doc: dict) -> str:
+    lines = [f"# Dynamic mode: {doc['name']}", "",
+             f"{doc['timestamp']} | {doc['machine']['cpu_model']} | load average {doc['load_average_start']} "
+             f"(start) -> {doc['load_average_end']} (end)", "",
+             "Versions: " + ", ".join(f"{k} {v}" for k, v in doc["versions"].items()), "",
+             "| physics | envs | steps/s | first call s |", "|---|---:|---:|---:|"]
+    lines += [f"| {r['physics']} | {r['envs']} | {common.fmt_rate(r['steps_per_s'])} | {r['first_call_s']} |"
+              for r in doc["results"]]
+    return "\n".join(lines) + "\n"
+
+
 def main(argv=None):
-    p = argparse.ArgumentParser(prog="python -m benchmarks.dynamic")
-    p.add_argument("--physics", default="mjx,native")
-    p.add_argument("--envs", default="1,64,256,1024")
-    p.add_argument("--out", default=None)
+    p = common.ArgumentParser(prog="python -m benchmarks.dynamic", description=__doc__.split("\n")[0])
+    p.add_argument("--physics", default="mjx,native", help="comma-separated: mjx, native")
+    p.add_argument("--envs", default="1,64,256,1024", help="comma-separated batch sizes")
+    p.add_argument("--name", default=None, help="results name (default dynamic-cpu-2core; dynamic-quick with --quick)")
+    p.add_argument("--out", default=None, help="output directory (default benchmarks/results; with --quick "
+                   "benchmarks/results/quick, which git ignores)")
+    p.add_argument("--quick", action="store_true", help="native physics at 1 and 4 envs only (smoke test)")
     args = p.parse_args(argv)
-    rows = []
-    for physics in args.physics.split(","):
-        for n in (int(x) for x in args.envs.split(",")):
-            rows.append(measure(physics, n))
-            print(json.dumps(rows[-1]), flush=True)
-    if args.out:
-        with open(args.out, "w") as f:
-            json.dump(rows, f, indent=1)
-    return rows
+    physics = common.choice_list("--physics", args.physics, PHYSICS)
+    sizes = common.int_list("--envs", "1,4" if args.quick and args.envs == p.get_default("envs") else args.envs)
+    if args.quick and args.physics == p.get_default("physics"):
+        physics = ["native"]
+    name = args.name or ("dynamic-quick" if args.quick else "dynamic-cpu-2core")
+    common.check_name(name)
+    out = common.out_dir(args.out, args.quick)
+    doc = {"name": name, "quick": args.quick,
+           "timestamp": datetime.datetime.now(datetime.timezone.utc).isoformat(timespec="seconds"),
+           "machine": common.machine(), "versions": common.versions(),
+           "load_average_start": common.load_average(), "results": []}
+    for ph in physics:
+        for n in sizes:
+            doc["results"].append(measure(ph, n))
+            print(json.dumps(doc["results"][-1]), flush=True)
+    doc["load_average_end"] = common.load_average()
+    (out / f"{name}.json").write_text(json.dumps(doc, indent=1) + "\n")
+    (out / f"{name}.md").write_text(markdown(doc))
+    print(f"wrote {out / (name + '.json')}, {name}.md", flush=True)
+    return doc
 
 
 if __name__ == "__main__":

@@ -510,11 +510,13 @@ def analyse(results: list[dict]) -> dict:
                                 "peak_minus_before_batch_per_1000_envs_mb":
                                     round((r["peak_rss_mb"] - r["peak_rss_before_batch_mb"]) * 1000 / r["n"], 2)}
                                for r in rows]}
-        if len(rows) >= 2 and rows[-1]["n"] > rows[-2]["n"]:
-            a, b = rows[-2], rows[-1]
-            entry["marginal_mb_per_1000_envs"] = round(
-                (b["peak_rss_mb"] - a["peak_rss_mb"]) * 1000 / (b["n"] - a["n"]), 2)
-            entry["marginal_between"] = [a["n"], b["n"]]
+        # a slope needs >= 3 batch sizes spread over >= 8x (the largest three): two points, or
+        # N = 1 against 64, measure the compile-time peak's noise, not the batch
+        top = rows[-3:]
+        slope = common.fit_slope([r["n"] for r in top], [r["peak_rss_mb"] for r in top])
+        entry["marginal_between"] = [r["n"] for r in top]
+        if slope is not None:
+            entry["marginal_mb_per_1000_envs"] = round(slope * 1000, 2)
         memory[f"{key[0]}/{key[1]}"] = entry
 
     targets = {}
@@ -593,11 +595,15 @@ def markdown(doc: dict) -> str:
               "", "## Memory (peak RSS, fresh process per row)", ""]
     for key, e in doc["analysis"]["memory"].items():
         marg = e.get("marginal_mb_per_1000_envs")
-        if marg is None or marg <= 0:
+        if marg is None:
+            desc = (f"marginal not fitted (needs >= 3 batch sizes spread over >= 8x; have N = "
+                    f"{[b['n'] for b in e['per_batch']]})")
+        elif marg <= 0:
             desc = (f"marginal not resolvable (slope between N = {e.get('marginal_between')} is {marg} MB per 1000 "
                     f"envs: the batch is smaller than the run-to-run spread of the compile-time peak)")
         else:
-            desc = f"marginal {marg} MB per 1000 envs (slope of peak RSS between N = {e.get('marginal_between')})"
+            desc = (f"marginal {marg} MB per 1000 envs (least-squares slope of peak RSS over N = "
+                    f"{e.get('marginal_between')})")
         lines.append(f"- {key}: {desc}; peak RSS by N: "
                      + ", ".join(f"{b['n']}: {b['peak_rss_mb']:.0f} MB" for b in e["per_batch"]))
     lines += ["", "Peak RSS is the whole worker process (Python, jax, XLA compilation, the batch): at small N it "
@@ -617,7 +623,8 @@ def markdown(doc: dict) -> str:
         lines += ["", f"MJX physics alone (dynamic model, N = {r['n']}, solver {r.get('solver_opt')}): "
                       f"{common.fmt_rate(s['median'])} physics steps/s [{common.fmt_rate(s['min'])} - "
                       f"{common.fmt_rate(s['max'])}], compile {r['compile_s']:.1f} s."]
-    lines += ["", "## Targets", "", "```json", json.dumps(doc["analysis"]["targets"], indent=2), "```"]
+    if doc["analysis"]["targets"]:  # --quick and --only runs may measure none of the target rows
+        lines += ["", "## Targets", "", "```json", json.dumps(doc["analysis"]["targets"], indent=2), "```"]
     errs = [r for r in doc["results"] if "error" in r]
     if errs:
         lines += ["", "## Failed rows", ""] + [f"- {r['kind']} {r.get('world')} {r.get('mode')} {r.get('n')}: "
@@ -665,10 +672,11 @@ def plot(doc: dict, path: pathlib.Path) -> None:
 
 
 def main(argv=None) -> int:
-    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    ap = common.ArgumentParser(prog="python -m benchmarks.throughput", description=__doc__.split("\n")[0])
     ap.add_argument("--quick", action="store_true", help="tiny sweep (< 1 min), for CI smoke tests")
     ap.add_argument("--name", default=None, help="results name (default cpu-2core, or quick with --quick)")
-    ap.add_argument("--out", default=str(common.RESULTS_DIR), help="output directory")
+    ap.add_argument("--out", default=None, help="output directory (default benchmarks/results; with --quick "
+                    "benchmarks/results/quick, which git ignores)")
     ap.add_argument("--repeats", type=int, default=None, help="timed repeats per row")
     ap.add_argument("--only", default=None, help="comma-separated kinds to run (jax,native,pyloop,mjx_physics)")
     ap.add_argument("--worker", default=None, help=argparse.SUPPRESS)
@@ -680,11 +688,13 @@ def main(argv=None) -> int:
         return 0
 
     name = args.name or ("quick" if args.quick else "cpu-2core")
-    out = pathlib.Path(args.out)
-    out.mkdir(parents=True, exist_ok=True)
+    common.check_name(name)
+    if args.repeats is not None and args.repeats < 1:
+        common.usage_error(f"--repeats {args.repeats}: must be >= 1")
+    kinds = common.choice_list("--only", args.only, set(WORKERS) - {"batch"}) if args.only else None
+    out = common.out_dir(args.out, args.quick)
     jobs = plan(args.quick, args.repeats)
-    if args.only:
-        kinds = set(args.only.split(","))
+    if kinds:
         jobs = [j for j in jobs if j["kind"] in kinds]
     t_start = time.perf_counter()
     doc = {"name": name, "quick": args.quick,

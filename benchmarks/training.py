@@ -258,7 +258,8 @@ def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--quick", action="store_true")
     ap.add_argument("--name", default=None, help="results name (default training-cpu-2core)")
-    ap.add_argument("--out", default=str(common.RESULTS_DIR))
+    ap.add_argument("--out", default=None, help="output directory (default benchmarks/results; --quick: "
+                    "benchmarks/results/quick, which git ignores)")
     ap.add_argument("--preset", default="parallel")
     ap.add_argument("--algos", default="ddpg,td3")
     ap.add_argument("--sizes", default=None, help="comma-separated num_envs")
@@ -275,8 +276,7 @@ def main(argv=None) -> int:
         common.emit(sb3_worker(p) if p.get("kind") == "sb3" else worker(p))
         return 0
     name = args.name or ("training-quick" if args.quick else "training-cpu-2core")
-    out = pathlib.Path(args.out)
-    out.mkdir(parents=True, exist_ok=True)
+    out = common.out_dir(args.out, args.quick)
     sizes = [int(s) for s in args.sizes.split(",")] if args.sizes else (QUICK_SIZES if args.quick else FULL_SIZES)
     doc = {"name": name, "preset": args.preset, "quick": args.quick,
            "timestamp": datetime.datetime.now(datetime.timezone.utc).isoformat(timespec="seconds"),

@@ -33,7 +33,6 @@ import dataclasses
 import json
 import math
 import os
-import sys
 import time
 
 HUMAN_MAT = os.path.join(os.path.dirname(__file__), "..", "..", "shared", "data", "hrse",
@@ -52,8 +51,9 @@ def default_demo_path() -> str:
 
 def parse_args(argv=None):
     import jaxnav
+    from jaxnav import cli
 
-    p = argparse.ArgumentParser(prog="python -m experiments.compare", description=__doc__,
+    p = cli.ArgumentParser(prog="python -m experiments.compare", description=__doc__,
                                 formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--demos", nargs="+", default=None,
                    help="MCAP / rosbag2 / .mat files (default: the study's human_data_1000.mat)")
@@ -66,6 +66,8 @@ def parse_args(argv=None):
     p.add_argument("--chunk-steps", type=int, default=DEFAULTS["chunk_steps"],
                    help="vector env steps per jitted chunk (one point of the curves)")
     p.add_argument("--env", choices=jaxnav.list_envs(), default="corridor")
+    p.add_argument("--world", default=None, metavar="FILE", help="a study world name or an MJCF file (default: the env's)")
+    p.add_argument("--robot", default=None, metavar="NAME", help="robot model, e.g. burger (default: the env's)")
     p.add_argument("--episode-length", type=int, default=None,
                    help="steps per training episode (default: the task's, 500 for the study's worlds)")
     p.add_argument("--hidden", type=int, default=None,
@@ -183,6 +185,10 @@ def plot(path, steps, curves, metric, title, ratio_text):
 
 def main(argv=None):
     args = parse_args(argv)
+    from jaxnav import cli
+    cli.check(args, positive=("steps", "num_envs", "chunk_steps", "episode_length", "hidden", "batch_size",
+                              "lr", "updates_per_step", "smooth", "final_frac"), out_dir="out", files=("demos",))
+    env_over = cli.env_overrides(args.env, world=args.world, robot=args.robot)
     import numpy as np
 
     import jaxnav
@@ -216,7 +222,7 @@ def main(argv=None):
     trainer.check_configs(tcfg, acfg)
 
     t_all = time.perf_counter()
-    env = jaxnav.make(args.env)
+    env = jaxnav.make(args.env, **env_over)
     demos = load(paths, env)
     names = env.outcomes.names
     print(f"compare on {args.env}: {demos.count} demonstration transitions from {', '.join(paths)}; "
@@ -332,8 +338,5 @@ def main(argv=None):
 
 
 if __name__ == "__main__":
-    try:
-        main()
-    except ValueError as e:
-        print(f"error: {e}", file=sys.stderr)
-        sys.exit(2)
+    from jaxnav import cli
+    cli.run(main)

@@ -46,9 +46,9 @@ FULL = dict(algo="ddpg", preset="hrse", num_envs=1, steps=80_000)
 
 def parse_args(argv=None):
     import jaxnav
-    from jaxnav import agents
+    from jaxnav import agents, cli
 
-    p = argparse.ArgumentParser(prog="python -m experiments.corridor", description=__doc__,
+    p = cli.ArgumentParser(prog="python -m experiments.corridor", description=__doc__,
                                 formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--algo", choices=agents.list_agents(), default=None)
     p.add_argument("--preset", default=None, help="hrse | keras_rl | parallel")
@@ -56,6 +56,8 @@ def parse_args(argv=None):
     p.add_argument("--steps", type=int, default=None, help="env transitions in total")
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--env", choices=jaxnav.list_envs(), default="corridor")
+    p.add_argument("--world", default=None, metavar="FILE", help="a study world name or an MJCF file (default: the env's)")
+    p.add_argument("--robot", default=None, metavar="NAME", help="robot model, e.g. burger (default: the env's)")
     p.add_argument("--out", default=None)
     p.add_argument("--resume", default=None, metavar="DIR",
                    help="continue the run in DIR from its checkpoint (its settings are used)")
@@ -82,6 +84,18 @@ def parse_args(argv=None):
     p.add_argument("--compare", action="store_true",
                    help="run experiments.compare (plain DDPG vs DDPG + human data) instead")
     return p.parse_args(argv)
+
+
+CLI_POSITIVE = ("num_envs", "steps", "episode_length", "chunk_steps", "eval_missions", "eval_steps")
+ENV_FILE = "env.json"  # the run's --world / --robot, read back on --resume
+
+
+def _env_file(run_dir):
+    path = os.path.join(run_dir, ENV_FILE)
+    if not os.path.exists(path):
+        return {}
+    with open(path) as f:
+        return json.load(f)
 
 
 def _finite(x):
@@ -111,6 +125,10 @@ def main(argv=None):
         from experiments import compare
         return compare.main([a for a in argv if a != "--compare"])
     args = parse_args(argv)
+    from jaxnav import cli
+    cli.check(args, positive=CLI_POSITIVE, nonnegative=("checkpoint_every", "anneal_updates"), out_dir="out",
+              resume="resume", files=("demos",))
+    env_over = cli.env_overrides(args.env, world=args.world, robot=args.robot)  # checked like jaxnav.make
     import jax
 
     import jaxnav
@@ -129,6 +147,7 @@ def main(argv=None):
         meta = trainer.read_meta(os.path.join(args.resume, trainer.CHECKPOINT))
         tcfg = trainer.TrainConfig(**meta["train_config"])
         env_name = meta.get("env") or args.env
+        env_over = _env_file(args.resume).get("overrides", {}) or env_over
         acfg = None
         out = args.out or args.resume
     else:
@@ -148,7 +167,11 @@ def main(argv=None):
     if args.eval_missions < 1 or args.eval_steps < 1:
         raise ValueError("--eval-missions and --eval-steps must be >= 1")
 
-    env = jaxnav.make(env_name)
+    env = jaxnav.make(env_name, **env_over)
+    if env_over:
+        os.makedirs(out, exist_ok=True)
+        with open(os.path.join(out, ENV_FILE), "w") as f:
+            json.dump({"env": env_name, "overrides": env_over}, f)
     demos = None
     if args.demos:
         from jaxnav.demos import load
@@ -202,8 +225,5 @@ def main(argv=None):
 
 
 if __name__ == "__main__":
-    try:
-        main()
-    except ValueError as e:
-        print(f"error: {e}", file=sys.stderr)
-        sys.exit(2)
+    from jaxnav import cli
+    cli.run(main)

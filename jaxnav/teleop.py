@@ -1,7 +1,6 @@
 """`python -m jaxnav.teleop`: the keyboard teleop lives in `jaxnav.demos.teleop` (this name keeps the command)."""
-import sys
-
 from jaxnav.demos.teleop import main
 
 if __name__ == "__main__":
-    sys.exit(main())
+    from jaxnav import cli
+    cli.run(main)

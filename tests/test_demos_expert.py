@@ -59,4 +59,4 @@ def test_expert_arrives_without_crashing_given_time(tmp_path):
 def test_cli_rejects_bad_episode_count():
     r = subprocess.run([sys.executable, "-m", "jaxnav.demos.expert", "--episodes", "0"],
                        capture_output=True, text=True, timeout=60)
-    assert r.returncode == 2 and "--episodes must be >= 1" in r.stderr
+    assert r.returncode == 2 and "--episodes 0: must be > 0" in r.stderr and "Traceback" not in r.stderr

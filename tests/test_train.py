@@ -183,7 +183,7 @@ def test_experiment_cli_rejects_bad_input_before_compile():
     from experiments import corridor
     with pytest.raises(ValueError, match="unknown TD3 preset"):
         corridor.main(["--preset", "warp9", "--out", "/nonexistent/never-written"])
-    with pytest.raises(ValueError, match="num_envs"):
+    with pytest.raises(ValueError, match="--num-envs 0"):
         corridor.main(["--num-envs", "0", "--out", "/nonexistent/never-written"])
     with pytest.raises(ValueError, match="smaller than one vector step"):
         corridor.main(["--algo", "ddpg", "--preset", "hrse", "--num-envs", "2000000",

@@ -11,7 +11,6 @@ nearest the target's bearing, and slows down near obstacles.
 from __future__ import annotations
 
 import argparse
-import sys
 import time
 from dataclasses import dataclass
 
@@ -142,8 +141,9 @@ def run(env_name: str, episodes: int, out: str | None, seed: int = 0,
 
 def main(argv=None) -> int:
     import jaxnav
+    from jaxnav import cli
 
-    p = argparse.ArgumentParser(prog="python -m jaxnav.demos.expert", description=__doc__,
+    p = cli.ArgumentParser(prog="python -m jaxnav.demos.expert", description=__doc__,
                                 formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--env", default="corridor", choices=jaxnav.list_envs())
     p.add_argument("--episodes", type=int, default=20)
@@ -153,8 +153,7 @@ def main(argv=None) -> int:
                    help="steps per episode (default: the env's episode_length)")
     p.add_argument("--quiet", action="store_true")
     a = p.parse_args(argv)
-    if a.episodes < 1:
-        p.error("--episodes must be >= 1")
+    cli.check(a, positive=("episodes", "max_steps"), out_file="out", out_suffix=".mcap")
     c = run(a.env, a.episodes, a.out, a.seed, a.max_steps, a.quiet)
     print(f"success rate {c['success_rate']:.2f} ({c['arrive']}/{c['episodes']} arrived, "
           f"{c['crash']} crashed, {c['timeout']} timed out; {c['steps']} steps in "
@@ -163,4 +162,5 @@ def main(argv=None) -> int:
 
 
 if __name__ == "__main__":
-    sys.exit(main())
+    from jaxnav import cli
+    cli.run(main)

@@ -155,8 +155,9 @@ def main(argv=None) -> int:
     import argparse
 
     import jaxnav
+    from jaxnav import cli
 
-    p = argparse.ArgumentParser(prog="python -m jaxnav.demos.mat",
+    p = cli.ArgumentParser(prog="python -m jaxnav.demos.mat",
                                 description="Convert the study's human data (.mat) to MCAP.")
     p.add_argument("src")
     p.add_argument("dst")
@@ -174,4 +175,5 @@ def main(argv=None) -> int:
 
 
 if __name__ == "__main__":
-    sys.exit(main())
+    from jaxnav import cli
+    cli.run(main)

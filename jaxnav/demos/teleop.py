@@ -256,8 +256,9 @@ def _loop(scr, env, out, env_name, seed, progress_fd=None):
 
 def main(argv=None) -> int:
     import jaxnav
+    from jaxnav import cli
 
-    p = argparse.ArgumentParser(prog="python -m jaxnav.demos.teleop", description=__doc__,
+    p = cli.ArgumentParser(prog="python -m jaxnav.demos.teleop", description=__doc__,
                                 formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--env", default="corridor", choices=jaxnav.list_envs())
     p.add_argument("--out", required=True, help="MCAP file to record into")
@@ -267,6 +268,7 @@ def main(argv=None) -> int:
                    help="append 'STEPS SIM_TIME_S' after each recorded step (for scripts "
                         "watching a session)")
     a = p.parse_args(argv)
+    cli.check(a, out_file="out", out_suffix=".mcap")
     if os.path.exists(a.out) and not a.force:
         # a human session cannot be re-run: never overwrite one by accident
         print(f"{a.out} exists; choose another --out or pass --force", file=sys.stderr)
@@ -318,4 +320,5 @@ def main(argv=None) -> int:
 
 
 if __name__ == "__main__":
-    sys.exit(main())
+    from jaxnav import cli
+    cli.run(main)

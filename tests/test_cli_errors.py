@@ -1,0 +1,158 @@
+"""Every command line: a bad path or value gives one line naming it (and what is valid) on stderr,
+exit code 2, no traceback, and nothing is built or compiled first.
+
+The cases run in-process through the same `jaxnav.cli.run` wrapper `python -m ...` uses, with
+`jaxnav.make`, `jax.jit` and the benchmarks' worker launch replaced by traps: a case that got as
+far as building an env or compiling fails the test. Subprocess runs check the real
+`python -m` entry points (rc 2, one line, no traceback; teleop's and the expert's: their own tests).
+"""
+import pathlib
+import subprocess
+import sys
+
+import jax
+import pytest
+
+import jaxnav
+from jaxnav import cli
+
+ROOT = pathlib.Path(__file__).resolve().parents[1]
+
+
+@pytest.fixture
+def paths(tmp_path):
+    (tmp_path / "afile").write_text("x")
+    (tmp_path / "run").mkdir()  # a directory without a checkpoint
+    (tmp_path / "badrun").mkdir()
+    (tmp_path / "badrun" / "checkpoint.npz").write_bytes(b"not a zip")
+    (tmp_path / "adir").mkdir()
+    return tmp_path
+
+
+@pytest.fixture
+def traps(monkeypatch):
+    def boom(*a, **k):
+        raise AssertionError("built an env or compiled before the input was checked")
+
+    monkeypatch.setattr(jaxnav, "make", boom)
+    monkeypatch.setattr(jax, "jit", boom)
+    from benchmarks import common
+    monkeypatch.setattr(common, "run_worker", boom)
+    from benchmarks import dynamic
+    monkeypatch.setattr(dynamic, "measure", boom)
+
+
+def _main(module):
+    import importlib
+    return importlib.import_module(module).main
+
+
+def _argv(case, paths):
+    return [a.replace("{tmp}", str(paths)) for a in case]
+
+
+def _fails_with_one_line(capsys, module, argv, *needles):
+    with pytest.raises(SystemExit) as ei:
+        cli.run(_main(module), argv)
+    err = capsys.readouterr().err
+    assert ei.value.code == 2, err
+    lines = err.strip().splitlines()
+    assert len(lines) == 1, err
+    assert "Traceback" not in err
+    for n in needles:
+        assert n in lines[0], (n, lines[0])
+    return lines[0]
+
+
+CASES = [
+    # module, argv, words the one line must hold (the value, what is valid)
+    ("experiments.corridor", ["--out", "{tmp}/afile"], ["--out", "afile", "existing file", "directory"]),
+    ("experiments.corridor", ["--out", "{tmp}/afile/sub"], ["--out", "afile", "is a file"]),
+    ("experiments.corridor", ["--resume", "{tmp}/run"], ["--resume", "run", "no checkpoint.npz"]),
+    ("experiments.corridor", ["--resume", "{tmp}/missing"], ["--resume", "missing", "no such directory"]),
+    ("experiments.corridor", ["--resume", "{tmp}/badrun"], ["--resume", "not a readable checkpoint"]),
+    ("experiments.corridor", ["--resume", "{tmp}/afile"], ["--resume", "is a file"]),
+    ("experiments.corridor", ["--demos", "{tmp}/nope.mcap"], ["--demos", "nope.mcap", "no such file"]),
+    ("experiments.corridor", ["--steps", "0"], ["--steps 0", "> 0"]),
+    ("experiments.corridor", ["--steps", "-5"], ["--steps -5", "> 0"]),
+    ("experiments.corridor", ["--num-envs", "0"], ["--num-envs 0", "> 0"]),
+    ("experiments.corridor", ["--chunk-steps", "0"], ["--chunk-steps 0"]),
+    ("experiments.corridor", ["--episode-length", "0"], ["--episode-length 0"]),
+    ("experiments.corridor", ["--eval-missions", "0"], ["--eval-missions 0"]),
+    ("experiments.corridor", ["--checkpoint-every", "-1"], ["--checkpoint-every -1", ">= 0"]),
+    ("experiments.corridor", ["--steps", "many"], ["--steps", "'many'", "int"]),
+    ("experiments.corridor", ["--env", "nope"], ["--env", "'nope'", "corridor", "maze"]),
+    ("experiments.corridor", ["--algo", "ppo"], ["--algo", "'ppo'", "td3"]),
+    ("experiments.corridor", ["--preset", "warp9"], ["warp9", "parallel"]),
+    ("experiments.corridor", ["--world", "{tmp}/nope.xml"], ["--world", "nope.xml", "no such file", "corridor"]),
+    ("experiments.corridor", ["--world", "moon"], ["--world moon", "corridor", ".xml"]),
+    ("experiments.corridor", ["--robot", "r2d2"], ["--robot r2d2", "burger", "waffle_pi"]),
+    ("experiments.corridor", ["--demo-replay", "fancy", "--demos", "{tmp}/afile"], ["fancy", "hrse"]),
+    ("experiments.corridor", ["--compare", "--steps", "0"], ["--steps 0"]),
+    ("experiments.corridor", ["--compare", "--out", "{tmp}/afile"], ["--out", "existing file"]),
+    ("experiments.corridor", ["--compare", "--demos", "{tmp}/nope.mat"], ["--demos", "nope.mat", "no such file"]),
+    ("experiments.corridor", ["--compare", "--world", "moon"], ["--world moon", "corridor"]),
+    ("experiments.corridor", ["--compare", "--robot", "r2d2"], ["--robot r2d2", "burger"]),
+    ("experiments.compare", ["--num-envs", "0"], ["--num-envs 0"]),
+    ("experiments.compare", ["--lr", "-1"], ["--lr -1.0", "> 0"]),
+    ("experiments.compare", ["--seeds", "1", "1"], ["seed", "[1, 1]"]),
+    ("experiments.compare", ["--env", "nope"], ["--env", "'nope'", "corridor"]),
+    ("jaxnav.demos.teleop", ["--out", "{tmp}/adir"], ["--out", "adir", "is a directory", ".mcap"]),
+    ("jaxnav.demos.teleop", ["--out", "{tmp}/me.txt"], ["--out", "me.txt", "*.mcap"]),
+    ("jaxnav.demos.teleop", ["--out", "{tmp}/afile/me.mcap"], ["--out", "afile", "is a file"]),
+    ("jaxnav.demos.teleop", ["--env", "nope", "--out", "{tmp}/x.mcap"], ["--env", "'nope'", "corridor"]),
+    ("jaxnav.demos.teleop", [], ["--out", "required"]),
+    ("jaxnav.demos.expert", ["--episodes", "0"], ["--episodes 0", "> 0"]),
+    ("jaxnav.demos.expert", ["--max-steps", "0"], ["--max-steps 0"]),
+    ("jaxnav.demos.expert", ["--out", "{tmp}/adir"], ["--out", "is a directory"]),
+    ("jaxnav.demos.expert", ["--env", "nope"], ["--env", "'nope'"]),
+    ("jaxnav.demos.mat", ["{tmp}/nope.mat", "{tmp}/out.mcap"], ["nope.mat"]),
+    ("jaxnav.demos.mat", ["{tmp}/afile", "{tmp}/adir"], ["adir", "is a directory"]),
+    ("jaxnav.demos.mat", ["{tmp}/afile", "{tmp}/out.txt"], ["out.txt", ".mcap"]),
+    ("jaxnav.demos.mat", ["{tmp}/afile"], ["dst", "required"]),
+    ("benchmarks.throughput", ["--out", "{tmp}/afile"], ["--out", "afile", "existing file"]),
+    ("benchmarks.throughput", ["--quick", "--only", "jax,gpu"], ["--only", "gpu", "native"]),
+    ("benchmarks.throughput", ["--repeats", "0"], ["--repeats 0"]),
+    ("benchmarks.throughput", ["--name", "a/b"], ["--name", "a/b"]),
+    ("benchmarks.dynamic", ["--physics", "warp"], ["--physics", "warp", "mjx", "native"]),
+    ("benchmarks.dynamic", ["--envs", "1,0"], ["--envs", "[0]"]),
+    ("benchmarks.dynamic", ["--envs", "1,x"], ["--envs", "'1,x'", "integers"]),
+    ("benchmarks.dynamic", ["--out", "{tmp}/afile"], ["--out", "existing file"]),
+    ("benchmarks.training", ["--out", "{tmp}/afile"], ["--out", "existing file"]),
+]
+
+
+@pytest.mark.parametrize("module,argv,needles", CASES, ids=[f"{m.split('.')[-1]} {' '.join(a)}" for m, a, _ in CASES])
+def test_bad_input_is_one_line_exit_2_before_anything_compiles(module, argv, needles, paths, traps, capsys):
+    _fails_with_one_line(capsys, module, _argv(argv, paths), *needles)
+
+
+def test_teleop_refuses_to_overwrite_a_recording(paths, traps, capsys):
+    (paths / "me.mcap").write_bytes(b"recorded")
+    _fails_with_one_line(capsys, "jaxnav.demos.teleop", ["--out", str(paths / "me.mcap")], "exists", "--force")
+    assert (paths / "me.mcap").read_bytes() == b"recorded"
+
+
+def test_env_overrides_are_checked_like_jaxnav_make(paths):
+    """--world / --robot go through the env's config checks (the ones jaxnav.make runs)."""
+    assert cli.env_overrides("corridor", world=None, robot=None) == {}
+    assert cli.env_overrides("corridor", world="maze", robot="burger") == {"world": "maze", "robot": "burger"}
+    world = paths / "mine.xml"
+    world.write_text("<mujoco/>")
+    got = cli.env_overrides("corridor", world=str(world))
+    assert got["world"] == str(world.resolve())   # absolute: a resumed run finds it from anywhere
+    with pytest.raises(ValueError, match="robot='r2d2' is not valid"):
+        jaxnav.default_config("corridor").__class__(robot="r2d2")   # the same check, in the Python API
+
+
+@pytest.mark.parametrize("cmd", [
+    ["experiments.corridor", "--out", "{tmp}/afile"],
+    ["benchmarks.throughput", "--quick", "--out", "{tmp}/afile"],
+])
+def test_real_entry_points_exit_2_with_one_line(cmd, paths):
+    proc = subprocess.run([sys.executable, "-m", *_argv(cmd, paths)], cwd=ROOT, capture_output=True, text=True,
+                          timeout=300)
+    assert proc.returncode == 2, proc.stderr
+    assert "Traceback" not in proc.stderr
+    assert len(proc.stderr.strip().splitlines()) == 1, proc.stderr
+    assert proc.stderr.startswith("error: --out ")
