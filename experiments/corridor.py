@@ -68,6 +68,9 @@ def parse_args(argv=None):
     p.add_argument("--chunk-steps", type=int, default=None,
                    help="vector env steps per jitted chunk (default: about 50k transitions)")
     p.add_argument("--checkpoint-every", type=int, default=10, help="chunks between checkpoints")
+    p.add_argument("--checkpoint-no-replay", action="store_true",
+                   help="checkpoints without the replay buffer: a few MB instead of up to ~120 MB, but a "
+                        "--resume from one refills the buffer and is not bit-identical")
     p.add_argument("--eval-missions", type=int, default=20)
     p.add_argument("--eval-steps", type=int, default=1000)
     p.add_argument("--no-progress", action="store_true")
@@ -182,10 +185,13 @@ def main(argv=None):
         print(f"{demos.count} demonstration transitions from {len(args.demos)} file(s)")
     t0 = time.perf_counter()
     res = trainer.train(env, tcfg, acfg, out_dir=out, resume=args.resume, progress=not args.no_progress,
-                        env_name=env_name, demos=demos, demo_cfg=demo_cfg)
+                        env_name=env_name, demos=demos, demo_cfg=demo_cfg,
+                        checkpoint_replay=False if args.checkpoint_no_replay else None)
     t_train = time.perf_counter() - t0
 
     t1 = time.perf_counter()
+    print(f"evaluating on {args.eval_missions} missions of up to {args.eval_steps} steps (compiles first) ...",
+          file=sys.stderr, flush=True)
     ev = trainer.evaluate(env, res.tcfg.algo, res.acfg, res.carry.agent,
                           jax.random.PRNGKey(10_000 + res.tcfg.seed), missions=args.eval_missions,
                           episode_length=args.eval_steps)
@@ -216,11 +222,13 @@ def main(argv=None):
                   "demo_replay": trainer.read_meta(os.path.join(out, trainer.CHECKPOINT)).get("demo_config")}
         if demos is not None else None,
         "train_config": dataclasses.asdict(res.tcfg), "agent_config": dataclasses.asdict(res.acfg),
+        "checkpoint_mb": round(os.path.getsize(os.path.join(out, trainer.CHECKPOINT)) / 2 ** 20, 1),
     }
     with open(os.path.join(out, "summary.json"), "w") as f:
         json.dump(_finite(summary), f, indent=1)
     print(f"{title}: {res.env_steps:,d} env steps in {t_train:.0f} s (compile {res.compile_s:.0f} s), "
-          f"eval {counts}, mean path {ev['mean_path_length_m']:.1f} m; wrote {out}")
+          f"eval {counts}, mean path {ev['mean_path_length_m']:.1f} m; wrote {out} "
+          f"(checkpoint {summary['checkpoint_mb']:.1f} MB)")
     return summary
 
 

@@ -82,10 +82,12 @@ def test_replay_keeps_true_next_obs_and_separate_truncation(capsys):
     # short episodes and an early policy: both time-outs and arrivals/crashes happen
     tcfg, acfg = _cfgs(num_envs=64, total=64 * 20 * 2, episode_length=12)
     res = train.train(PointEnv(goal_radius=0.15), tcfg, acfg, wrap_fn=wrap, progress=True)
-    bar = capsys.readouterr().out
-    assert bar.count("\r[") == 2 and "2,560/2,560 steps" in bar
-    for field in ("st/s", "ret", "success", "collision", "timeout"):
-        assert field in bar
+    bar = capsys.readouterr().err   # progress goes to stderr; under pytest it is not a TTY: log lines
+    assert "\r" not in bar and bar.startswith("compiling (first call) ...\ncompiled in ")
+    lines = [ln for ln in bar.splitlines() if ln.startswith("[")]
+    assert len(lines) == 2 and "2,560/2,560 steps" in lines[-1]   # the first chunk and the last
+    for field in ("st/s", "train-ep ret", "success", "collision", "timeout"):
+        assert field in lines[-1]
     d = jax.device_get(res.carry.replay.data)
     n = int(res.carry.replay.size)
     trunc, term = d.truncated[:n], d.terminated[:n]
@@ -126,6 +128,26 @@ def test_interrupted_and_resumed_run_matches_straight_run(algo, tmp_path):
     init = train.init(train.make_loop(PointEnv(), tcfg, acfg, wrap_fn=wrap), tcfg.seed)
     assert any(not np.array_equal(np.asarray(x), np.asarray(y)) for x, y in
                zip(jax.tree.leaves(straight.carry.agent.actor), jax.tree.leaves(init.agent.actor)))
+
+
+def test_checkpoint_without_replay_resumes_with_a_warning(tmp_path, capsys):
+    """The documented smaller checkpoint: no replay buffer, a resume that refills it and says it is
+    not exact; the run's output states each checkpoint's size."""
+    tcfg, acfg = _cfgs()
+    full = train.train(PointEnv(), tcfg, acfg, out_dir=str(tmp_path / "a"), wrap_fn=wrap, progress=False,
+                       stop_after_chunks=2)
+    part = train.train(PointEnv(), tcfg, acfg, out_dir=str(tmp_path / "b"), wrap_fn=wrap, progress=False,
+                       stop_after_chunks=2, checkpoint_replay=False)
+    err = capsys.readouterr().err
+    assert "MB of it the replay buffer" in err and "MB without the replay buffer" in err
+    size = lambda d: os.path.getsize(tmp_path / d / train.CHECKPOINT)  # noqa: E731
+    assert size("b") < size("a") / 3
+    with pytest.warns(UserWarning, match="not bit-identical"):
+        resumed = train.train(PointEnv(), None, None, resume=str(tmp_path / "b"), wrap_fn=wrap, progress=False)
+    assert resumed.env_steps == 32 * 20 * 4 and len(full.history) == len(part.history) == 2
+    # the buffer restarted empty at chunk 2: it holds only the last two chunks' transitions
+    assert int(resumed.carry.replay.size) == 32 * 20 * 2
+    assert train.read_meta(str(tmp_path / "b" / train.CHECKPOINT))["replay_saved"] is False
 
 
 class _ExplodingEnv(PointEnv):

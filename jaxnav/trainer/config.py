@@ -13,7 +13,7 @@ class TrainConfig:
     algo: str = "td3"
     preset: str = "parallel"
     num_envs: int = 1024
-    total_steps: int = 1_000_000  # env transitions; rounded up to whole chunks
+    total_steps: int = 1_000_000  # env transitions; rounded up to whole iterations (see schedule)
     episode_length: Optional[int] = None  # steps before the time limit; None: the task's episode_length
     chunk_steps: int = 100  # vector env steps per jitted chunk
     seed: int = 0
@@ -42,9 +42,18 @@ class Schedule(NamedTuple):
 
 
 def schedule(tcfg: TrainConfig, acfg) -> Schedule:
-    chunk_iters = max(1, tcfg.chunk_steps // acfg.update_every)
-    steps_per_chunk = chunk_iters * acfg.update_every * tcfg.num_envs
-    return Schedule(chunk_iters, steps_per_chunk, max(1, math.ceil(tcfg.total_steps / steps_per_chunk)))
+    """Equal chunks of at most `chunk_steps` vector steps covering `total_steps`, rounded up to
+    whole iterations (num_envs x update_every transitions) rather than whole chunks: of the
+    chunk counts from the fewest up to twice that, the first that splits the iterations evenly,
+    else the fewest (then at most num_chunks - 1 extra iterations). 100k steps on 512 envs with
+    97-step chunks: 4 x 49 iterations = 100,352 steps, not 3 x 97 = 148,992."""
+    per_iter = acfg.update_every * tcfg.num_envs
+    max_iters = max(1, tcfg.chunk_steps // acfg.update_every)
+    iters = max(1, math.ceil(tcfg.total_steps / per_iter))
+    fewest = math.ceil(iters / max_iters)
+    num_chunks = next((k for k in range(fewest, 2 * fewest + 1) if iters % k == 0), fewest)
+    chunk_iters = math.ceil(iters / num_chunks)
+    return Schedule(chunk_iters, chunk_iters * per_iter, num_chunks)
 
 
 def check_configs(tcfg: TrainConfig, acfg, obs_space=None, action_space=None) -> None:

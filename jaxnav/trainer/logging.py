@@ -1,4 +1,4 @@
-"""Per-chunk rows for metrics.csv, TensorBoard and the progress bar.
+"""Per-chunk rows for metrics.csv, TensorBoard and the progress output (`Progress`).
 
 A row's columns: the run's own (chunk, env_steps, updates, wall_s, steps_per_s, episodes,
 ep_return, step_reward), one `<outcome>_rate` per task outcome (share of the chunk's ended
@@ -9,10 +9,13 @@ demonstrations, `demo_frac`.
 """
 from __future__ import annotations
 
+import contextlib
 import csv
 import math
 import os
 import sys
+import threading
+import time
 from typing import Optional
 
 import numpy as np
@@ -120,9 +123,26 @@ def fmt(x, spec):
     return "-" if x is None or (isinstance(x, float) and not math.isfinite(x)) else format(x, spec)
 
 
-def progress_line(row: dict, total_steps: int, window: list, outcomes) -> str:
-    """The progress bar: steps, rate, and over the recent chunks' episodes the mean return and
-    every outcome's rate, then the agent's q_mean where it reports one."""
+def _num(x) -> str:
+    return fmt(x, ".2f" if x is not None and abs(x) < 10 else ",.1f")
+
+
+def _duration(s: float) -> str:
+    s = int(round(s))
+    return f"{s // 3600}h{s // 60 % 60:02d}m" if s >= 3600 else (f"{s // 60}m{s % 60:02d}s" if s >= 60 else f"{s}s")
+
+
+def eval_columns(row: dict) -> dict:
+    """The row's in-training evaluation columns (`eval_*`) that hold a number."""
+    return {k: v for k, v in row.items() if k.startswith("eval_") and isinstance(v, (int, float))
+            and not isinstance(v, bool) and math.isfinite(v)}
+
+
+def progress_line(row: dict, total_steps: int, window: list, outcomes, evals: Optional[dict] = None) -> str:
+    """One progress line (no carriage return): steps, rate, elapsed and remaining time; over the
+    recent chunks' training episodes (`train-ep`) the mean return and every outcome's rate; the
+    agent's q_mean where it reports one; then the latest in-training evaluation (`eval_*`
+    columns, from `evals` or the row)."""
     eps = sum(r["episodes"] for r in window)
 
     def wavg(k):
@@ -130,16 +150,103 @@ def progress_line(row: dict, total_steps: int, window: list, outcomes) -> str:
             return None
         return sum(r[k] * r["episodes"] for r in window if r["episodes"]) / eps
 
-    frac = row["env_steps"] / total_steps
+    frac = min(1.0, row["env_steps"] / total_steps)
     bar = "#" * int(24 * frac) + "." * (24 - int(24 * frac))
-    rates = "  ".join(f"{n} {fmt(wavg(f'{n}_rate'), '5.2f')}" for n in outcomes.names)
-    line = (f"\r[{bar}] {row['env_steps']:>10,d}/{total_steps:,d} steps "
-            f"{row['steps_per_s']:>8,.0f} st/s  ret {fmt(wavg('ep_return'), '8.1f')}  {rates}  ")
+    left = (total_steps - row["env_steps"]) / max(row["steps_per_s"], 1e-9)
+    rates = " ".join(f"{n} {fmt(wavg(f'{n}_rate'), '.2f')}" for n in outcomes.names)
+    line = (f"[{bar}] {row['env_steps']:>10,d}/{total_steps:,d} steps {row['steps_per_s']:>8,.0f} st/s "
+            f"{_duration(row.get('wall_s', 0.0))} (eta {_duration(left)}) | train-ep ret "
+            f"{fmt(wavg('ep_return'), '.1f')} {rates} ({eps} ep)")
     if "q_mean" in row:
-        line += f"Q {fmt(row['q_mean'], '7.2f')}  "
+        line += f" | Q {fmt(row['q_mean'], '.2f')}"
+    ev = eval_columns(row) if evals is None else evals
+    if ev:
+        line += " | eval " + " ".join(f"{k[5:]} {_num(v)}" for k, v in ev.items())
     return line
 
 
-def progress(row: dict, total_steps: int, window: list, outcomes) -> None:
-    sys.stdout.write(progress_line(row, total_steps, window, outcomes))
-    sys.stdout.flush()
+COMPILING = "compiling (first call) ..."
+
+
+def schedule_note(total_steps: int, sched, num_envs: int) -> Optional[str]:
+    """What a run will do when that is not exactly the `total_steps` asked for (None if it is)."""
+    steps = sched.num_chunks * sched.steps_per_chunk
+    if steps == total_steps:
+        return None
+    per_iter = sched.steps_per_chunk // sched.chunk_iters
+    return (f"running {steps:,d} env steps, not {total_steps:,d}: rounded up to whole iterations of "
+            f"{per_iter:,d} transitions ({num_envs} envs); {sched.num_chunks} chunks of {sched.steps_per_chunk:,d}")
+
+
+class Progress:
+    """Progress output on stderr. On a terminal: one line rewritten in place (`\\r`) after every
+    chunk. Elsewhere (a file, a pipe, a CI log): a plain log line at most every `interval_s`
+    seconds, plus the first and the last chunk, so a log stays a log.
+
+    `compiling()` wraps the first compile: a "compiling (first call) ..." line that counts the
+    seconds on a terminal and ends with the time taken."""
+
+    def __init__(self, total_steps: int, outcomes, stream=None, interval_s: float = 5.0, enabled: bool = True):
+        self.total_steps, self.outcomes, self.interval_s, self.enabled = total_steps, outcomes, interval_s, enabled
+        self.stream = stream if stream is not None else sys.stderr
+        isatty = getattr(self.stream, "isatty", None)
+        self.tty = bool(isatty and isatty())
+        self._open = False       # a \r line is on screen without its newline
+        self._last_t = None
+        self.evals: dict = {}    # the latest eval_* values seen (evaluation runs every few chunks)
+
+    def _write(self, text: str) -> None:
+        self.stream.write(text)
+        self.stream.flush()
+
+    @contextlib.contextmanager
+    def compiling(self, what: str = COMPILING):
+        if not self.enabled:
+            yield
+            return
+        t0 = time.perf_counter()
+        stop = threading.Event()
+        if self.tty:
+            def tick():
+                while not stop.wait(1.0):
+                    self._write(f"\r{what} {time.perf_counter() - t0:.0f} s")
+            self._write(what)
+            th = threading.Thread(target=tick, daemon=True)
+            th.start()
+        else:
+            self._write(what + "\n")
+        try:
+            yield
+        finally:
+            stop.set()
+            if self.tty:
+                th.join()
+                self._write(f"\r{what} done in {time.perf_counter() - t0:.1f} s\n")
+            else:
+                self._write(f"compiled in {time.perf_counter() - t0:.1f} s\n")
+
+    def note(self, text: Optional[str]) -> None:
+        """A line of its own (e.g. `schedule_note`), shown even with progress off."""
+        if text:
+            self.close()
+            self._write(text + "\n")
+
+    def update(self, row: dict, window: list) -> None:
+        self.evals.update(eval_columns(row))
+        if not self.enabled:
+            return
+        line = progress_line(row, self.total_steps, window, self.outcomes, self.evals)
+        if self.tty:
+            self._write("\r" + line + "  ")
+            self._open = True
+            return
+        now = time.perf_counter()
+        last = row["env_steps"] >= self.total_steps
+        if self._last_t is None or last or now - self._last_t >= self.interval_s:
+            self._write(line + "\n")
+            self._last_t = now
+
+    def close(self) -> None:
+        if self._open:
+            self._write("\n")
+            self._open = False

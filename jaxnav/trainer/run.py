@@ -12,7 +12,6 @@ from __future__ import annotations
 
 import dataclasses
 import os
-import sys
 import time
 from dataclasses import dataclass
 from typing import Any, Callable, Optional, Sequence
@@ -68,7 +67,7 @@ def train(env, tcfg: Optional[TrainConfig], acfg=None, out_dir: Optional[str] = 
           resume: Optional[str] = None, wrap_fn: Optional[Callable] = None,
           progress: bool = True, tensorboard: bool = True,
           stop_after_chunks: Optional[int] = None, env_name: str = "", demos=None,
-          demo_cfg: Optional[DemoConfig] = None) -> TrainResult:
+          demo_cfg: Optional[DemoConfig] = None, checkpoint_replay: Optional[bool] = None) -> TrainResult:
     """Train `tcfg.algo` on `env` (an Env or a name for `jaxnav.make`).
 
     resume: a run directory holding checkpoint.npz; its saved configurations are used (the
@@ -76,12 +75,15 @@ def train(env, tcfg: Optional[TrainConfig], acfg=None, out_dir: Optional[str] = 
     directory. stop_after_chunks simulates an interruption (checkpoint, then return) for
     tests. demos: demonstration transitions (`jaxnav.demos.load`'s, or any `Transition`
     batch) learned from with `demo_cfg` (default `DemoConfig()`: 50/50 mixed sampling).
+    checkpoint_replay: False writes checkpoints without the replay buffer (much smaller; a
+    resume from one is not bit-identical); None: True, or on resume the checkpoint's choice.
     """
     if resume is not None:
         ckpt = os.path.join(resume, checkpoint.CHECKPOINT)
         if not os.path.exists(ckpt):
             raise ValueError(f"--resume {resume}: no {checkpoint.CHECKPOINT} there")
         meta = checkpoint.read_meta(ckpt)
+        checkpoint_replay = meta.get("replay_saved", True) if checkpoint_replay is None else checkpoint_replay
         tcfg = TrainConfig(**meta["train_config"])
         acfg = agent_config_from(meta)
         out_dir = out_dir or resume
@@ -114,8 +116,11 @@ def train(env, tcfg: Optional[TrainConfig], acfg=None, out_dir: Optional[str] = 
         carry, meta = checkpoint.load(os.path.join(resume, checkpoint.CHECKPOINT), carry)
         start_chunk, prev_wall = meta["chunk"], meta.get("wall_s", 0.0)
 
+    bar = logging.Progress(num_chunks * steps_per_chunk, loop.outcomes, enabled=progress)
+    bar.note(logging.schedule_note(tcfg.total_steps, sched, n) if start_chunk == 0 else None)
     t0 = time.perf_counter()
-    chunk_fn = jax.jit(make_chunk(loop)).lower(carry).compile()
+    with bar.compiling():
+        chunk_fn = jax.jit(make_chunk(loop)).lower(carry).compile()
     compile_s = time.perf_counter() - t0
     info_cols, _, fields = _columns(loop, chunk_fn)
 
@@ -128,11 +133,16 @@ def train(env, tcfg: Optional[TrainConfig], acfg=None, out_dir: Optional[str] = 
     history, train_s = [], 0.0
     ep_window = []  # recent chunks' episode stats for a smoother progress line
     weights = dict(getattr(loop.algo, "INFO_WEIGHTS", {}))
+    saved = []
 
     def save(c, chunk_done, wall):
         if ckpt_path:
-            checkpoint.save(ckpt_path, c, {**meta_base, "chunk": chunk_done, "wall_s": wall,
-                                           "env_steps": chunk_done * steps_per_chunk})
+            sizes = checkpoint.save(ckpt_path, c, {**meta_base, "chunk": chunk_done, "wall_s": wall,
+                                                   "env_steps": chunk_done * steps_per_chunk},
+                                    replay=checkpoint_replay is not False)
+            if not saved:  # the first one: say where and how big (a few runs can fill a disk)
+                bar.note(checkpoint.describe(ckpt_path, sizes))
+            saved.append(sizes)
 
     try:
         for ci in range(start_chunk, num_chunks):
@@ -159,8 +169,7 @@ def train(env, tcfg: Optional[TrainConfig], acfg=None, out_dir: Optional[str] = 
             history.append(row)
             logger.write(row)
             ep_window = (ep_window + [row])[-10:]
-            if progress:
-                logging.progress(row, num_chunks * steps_per_chunk, ep_window, loop.outcomes)
+            bar.update(row, ep_window)
             done_chunks = ci + 1
             if tcfg.checkpoint_every and done_chunks % tcfg.checkpoint_every == 0 and done_chunks < num_chunks:
                 save(carry, done_chunks, prev_wall + train_s)
@@ -172,9 +181,7 @@ def train(env, tcfg: Optional[TrainConfig], acfg=None, out_dir: Optional[str] = 
             save(carry, num_chunks, prev_wall + train_s)
     finally:
         logger.close()
-        if progress:
-            sys.stdout.write("\n")
-            sys.stdout.flush()
+        bar.close()
     return TrainResult(carry, history, tcfg, acfg, compile_s, train_s, int(carry.vsteps) * n, out_dir, loop,
                        fields)
 
