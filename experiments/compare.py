@@ -114,8 +114,10 @@ def run_method(env, acfg, tcfg, seeds, num_chunks, demos=None, demo_cfg=None, la
             log(f"  {label:>12s} chunk {ci + 1:>3d}/{n} {rows[0]['env_steps']:>8,d} steps  "
                 f"reward/step {sr:8.2f}  Q {q:8.2f}  ({seconds:.0f} s)")
 
+    log(f"  {label:>12s} compiling (first call) ...")
     res = trainer.run_seeds(env, tcfg, acfg, list(seeds), demos=demos, demo_cfg=demo_cfg,
                             num_chunks=num_chunks, label=label, on_chunk=report)
+    log(f"  {label:>12s} compiled in {res.compile_s:.1f} s, {len(seeds)} seeds in {res.chunks_s:.0f} s")
     return res.rows, res.compile_s, res.chunks_s, res.columns
 
 

@@ -156,3 +156,26 @@ def test_real_entry_points_exit_2_with_one_line(cmd, paths):
     assert "Traceback" not in proc.stderr
     assert len(proc.stderr.strip().splitlines()) == 1, proc.stderr
     assert proc.stderr.startswith("error: --out ")
+
+
+class _Built(Exception):
+    pass
+
+
+@pytest.mark.parametrize("argv", [[], ["--compare"]])
+def test_world_and_robot_reach_jaxnav_make(argv, paths, monkeypatch):
+    """A valid --world / --robot is what the experiment builds its env with."""
+    seen = []
+
+    def record(name, **kw):
+        seen.append((name, kw))
+        raise _Built
+
+    monkeypatch.setattr(jaxnav, "make", record)
+    world = paths / "mine.xml"
+    world.write_text("<mujoco/>")
+    demos = ["--demos", str(paths / "afile")] if argv else []
+    from experiments import corridor
+    with pytest.raises(_Built):
+        corridor.main(argv + ["--world", str(world), "--robot", "burger", "--out", str(paths / "o")] + demos)
+    assert seen == [("corridor", {"world": str(world.resolve()), "robot": "burger"})]
