@@ -37,6 +37,14 @@ class _Entry(NamedTuple):
 
 
 _REGISTRY: dict[str, _Entry] = {}
+# called as listener(name, registered) after every register / unregister (jaxnav.gym keeps gymnasium's registry in step)
+_LISTENERS: list[Callable[[str, bool], None]] = []
+
+
+def add_listener(listener: Callable[[str, bool], None]) -> None:
+    """Call `listener(name, True)` after each `register` and `listener(name, False)` after each `unregister`."""
+    if listener not in _LISTENERS:
+        _LISTENERS.append(listener)
 
 
 def _resolve(obj):
@@ -58,10 +66,14 @@ def register(name: str, factory: Union[Callable, str], default_config: Any = Non
     if not (callable(factory) or isinstance(factory, str)):
         raise ValueError(f"factory for {name!r} must be callable or 'module:attribute', got {factory!r}")
     _REGISTRY[name] = _Entry(factory, default_config, dict(defaults))
+    for listener in _LISTENERS:
+        listener(name, True)
 
 
 def unregister(name: str) -> None:
-    _REGISTRY.pop(name, None)
+    if _REGISTRY.pop(name, None) is not None:
+        for listener in _LISTENERS:
+            listener(name, False)
 
 
 def list_envs() -> list[str]:
