@@ -137,21 +137,33 @@ class _Program:
         self.timed = TimeLimit(inner, self.episode_length)
         probe = jax.eval_shape(env.reset, jax.random.PRNGKey(0))
         self.metric_names = tuple(sorted(probe.metrics))
-        self._fields = base.unwrapped(env).reset_fields() if hasattr(base.unwrapped(env), "reset_fields") else None
-        self._template = None   # the pipeline_state fields left out of the carried state (constants)
-        if self._fields is not None and probe.pipeline_state is not None and hasattr(probe.pipeline_state, "replace"):
-            self._template = jax.jit(env.reset)(jax.random.PRNGKey(0)).pipeline_state
-        self.reset = jax.jit(self._reset)
+        u = base.unwrapped(env)
+        self._fields = u.reset_fields() if hasattr(u, "reset_fields") else None
+        self._packing = self._fields is not None and hasattr(probe.pipeline_state, "replace")
+        self._template = None   # the pipeline_state fields a step leaves alone: constants of the step
+        self._reset_full = jax.jit(self._reset)
         self.step = jax.jit(self._step)
 
-    # the carried state: pipeline_state cut down to the fields a step changes
-    def _pack(self, state):
+    def reset(self, key):
+        state, obs, block = self._reset_full(key)
+        return self.adopt(state), obs, block
+
+    def adopt(self, state):
+        """A full state cut down to what a step changes (the first one seen gives the constants)."""
+        if not self._packing:
+            return state
         if self._template is None:
+            data = state.pipeline_state
+            self._template = data if self.num_envs is None else jax.tree.map(lambda a: a[0], data)
+        return self._pack(state)
+
+    def _pack(self, state):
+        if not self._packing:
             return state
         return state.replace(pipeline_state={f: getattr(state.pipeline_state, f) for f in self._fields})
 
     def _unpack(self, state):
-        if self._template is None:
+        if not self._packing:
             return state
         data = self._template
         if self.num_envs is not None:   # the constants, broadcast over the batch
@@ -174,7 +186,7 @@ class _Program:
     def _reset(self, key):
         state = self.timed.reset(key)
         obs, block = self._outputs(state)
-        return self._pack(state), obs, block
+        return state, obs, block
 
     def _step(self, packed, action, pending=None):
         stepped = self._pack(self.timed.step(self._unpack(packed), action))
@@ -231,10 +243,10 @@ def _check_action(action, space: spaces.Space, gym_space: gymnasium.Space, batch
     low, high = gym_space.low, gym_space.high
     bad = ~(np.isfinite(arr) & (arr >= low) & (arr <= high))
     if bad.any():
-        first = np.argwhere(bad)[0]
-        raise InvalidAction(f"action {action!r} is outside the action space {gym_space}: element {tuple(first)} "
-                            f"= {arr[tuple(first)]} is not within [{np.broadcast_to(low, arr.shape)[tuple(first)]}, "
-                            f"{np.broadcast_to(high, arr.shape)[tuple(first)]}] (clip it, e.g. np.clip(action, "
+        first = tuple(int(i) for i in np.argwhere(bad)[0])
+        raise InvalidAction(f"action {action!r} is outside the action space {gym_space}: element {first} "
+                            f"= {arr[first]} is not within [{np.broadcast_to(low, arr.shape)[first]}, "
+                            f"{np.broadcast_to(high, arr.shape)[first]}] (clip it, e.g. np.clip(action, "
                             f"env.action_space.low, env.action_space.high))")
     return arr
 
@@ -461,7 +473,7 @@ def _sb3_class():
             def reset(key):
                 state = auto.reset(key)
                 obs, block = prog._outputs(state)
-                return prog._pack(state), obs, block
+                return state, obs, block
 
             def step(packed, action):
                 state = auto.step(prog._unpack(packed), action)
@@ -482,7 +494,8 @@ def _sb3_class():
                 key = jax.random.split(seed_key(int(np.random.default_rng().integers(0, 2 ** 63))), self.num_envs)
             self._reset_seeds()
             self._reset_options()
-            self._state, obs, block = self._reset_fn(key)
+            state, obs, block = self._reset_fn(key)
+            self._state = self._program.adopt(state)
             self.reset_infos = [{} for _ in range(self.num_envs)]
             return np.array(obs)
 
