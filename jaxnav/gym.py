@@ -59,6 +59,7 @@ corridor-v0")` imports this module first).
 """
 from __future__ import annotations
 
+import weakref
 from typing import Any, Optional, Sequence
 
 import numpy as np
@@ -202,6 +203,17 @@ class _Program:
         return out, obs, block, out.done > 0
 
 
+_PROGRAMS: "weakref.WeakKeyDictionary" = weakref.WeakKeyDictionary()
+
+
+def _program(env, num_envs: Optional[int]) -> _Program:
+    """One _Program per (env, batch size): adapters over the same env object share its compiled steps."""
+    per_env = _PROGRAMS.setdefault(env, {})
+    if num_envs not in per_env:
+        per_env[num_envs] = _Program(env, num_envs)
+    return per_env[num_envs]
+
+
 def _select(mask, new, cur):
     def where(a, b):
         m = jnp.reshape(mask, mask.shape + (1,) * (b.ndim - mask.ndim))
@@ -262,7 +274,7 @@ class JaxnavGymEnv(gymnasium.Env):
         self._space = base.action_space(env)
         self.observation_space = to_gymnasium_space(base.observation_space(env))
         self.action_space = to_gymnasium_space(self._space)
-        self._program = _Program(env, None)
+        self._program = _program(env, None)
         self.outcomes = self._program.outcomes
         self.episode_length = self._program.episode_length
         from jaxnav import render
@@ -369,7 +381,7 @@ class JaxnavVectorEnv(VectorEnv):
         self.metadata = {"autoreset_mode": AutoresetMode.NEXT_STEP, "render_modes": [],
                          "render_fps": max(1, round(1.0 / float(env.dt)))}
         self.render_mode = None
-        self._program = _Program(env, self.num_envs)
+        self._program = _program(env, self.num_envs)
         self.outcomes = self._program.outcomes
         self.episode_length = self._program.episode_length
         self._names = np.array(self.outcomes.names, dtype=object)
@@ -465,7 +477,7 @@ def _sb3_class():
             self._space, self.outcomes = vec._space, vec.outcomes
             self.episode_length = vec.episode_length
             self._names = vec._names
-            prog = _Program(env, self.num_envs)
+            prog = _program(env, self.num_envs)
             self._program = prog
             from jaxnav.envs.wrappers import FreshAutoReset
             auto = FreshAutoReset(prog.timed)

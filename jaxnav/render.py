@@ -85,6 +85,7 @@ class TopDown:
         cx, cy = 0.5 * (x0 + x1), 0.5 * (y0 + y1)            # exact pixel aspect: widen the view to w x h
         half_w, half_h = 0.5 * w / scale, 0.5 * h / scale
         self.size = (h, w)
+        self.scale, self._corner = scale, (cx - half_w, cy + half_h)   # pixels per metre; top-left in metres
         dpi = 100
         self.figure = fig = Figure(figsize=(w / dpi, h / dpi), dpi=dpi, facecolor="white")
         self.canvas = FigureCanvasAgg(fig)
@@ -113,8 +114,9 @@ class TopDown:
         robot_shape = self._footprint if self._footprint is not None else np.zeros((4, 2))
         self.robot = Polygon(robot_shape, closed=True, color=ROBOT_COLOR, animated=True)
         self.heading, = ax.plot([], [], color="white", lw=1.5, animated=True)
-        self.dot = Circle((0, 0), max(0.15, 4 / scale), color=ROBOT_COLOR, animated=True,
-                          visible=self._footprint is None)
+        # a halo a few pixels wide keeps a small robot visible in a big world
+        self.dot = Circle((0, 0), max(0.15, 6 / scale), color=ROBOT_COLOR, animated=True,
+                          alpha=0.35 if self._footprint is not None else 1.0)
         for artist in (self.target_zone, self.target, self.robot, self.dot):
             ax.add_patch(artist)
         self.canvas.draw()
@@ -140,8 +142,7 @@ class TopDown:
         else:
             self.robot.set_visible(False)
             self.heading.set_data([], [])
-            self.dot.set_visible(True)
-            self.dot.center = (x, y)
+        self.dot.center = (x, y)
         target = self.env.target_position(state)
         if target is not None:
             t = (float(target[0]), float(target[1]))
@@ -157,10 +158,14 @@ class TopDown:
         else:
             self.beams.set_segments([])
         self.canvas.restore_region(self._background)
-        for artist in (self.beams, self.target_zone, self.target, self.robot, self.heading, self.dot):
+        for artist in (self.beams, self.target_zone, self.target, self.dot, self.robot, self.heading):
             if artist.get_visible():
                 self.ax.draw_artist(artist)
         return np.asarray(self.canvas.buffer_rgba())[..., :3].copy()
+
+    def pixel(self, x: float, y: float) -> tuple[float, float]:
+        """(column, row) of the world point (x, y) in a frame."""
+        return (x - self._corner[0]) * self.scale, (self._corner[1] - y) * self.scale
 
     def close(self) -> None:
         self.figure.clear()

@@ -235,3 +235,38 @@ def test_missing_gymnasium_names_the_extra(monkeypatch):
     monkeypatch.delitem(sys.modules, "jaxnav.gym")
     with pytest.raises(ImportError, match=r"pip install 'jaxnav\[gym\]'"):
         import jaxnav.gym  # noqa: F401
+
+
+# ------------------------------------------------------------------ rendering
+def _robot_centroid(frame):
+    """Mean (column, row) of the pixels drawn in the robot's colour."""
+    from jaxnav.render import ROBOT_COLOR
+    near = np.abs(frame.astype(np.float32) - np.array(ROBOT_COLOR) * 255).max(-1) < 40
+    rows, cols = np.nonzero(near)
+    assert len(rows) > 0, "no robot pixel in the frame"
+    return np.array([cols.mean(), rows.mean()])
+
+
+def test_rgb_array_frames_follow_the_robot(corridor):
+    # a second adapter over the same jaxnav env shares its compiled step
+    env = gymnasium.wrappers.RenderCollection(jgym.JaxnavGymEnv(corridor.unwrapped.env, render_mode="rgb_array"))
+    env.reset(seed=0)
+    for _ in range(25):   # straight ahead at full speed: 0.65 m toward -x (the start pose faces pi)
+        env.step(np.array([0.0, 1.0], np.float32))
+    frames = env.render()
+    assert len(frames) == 26
+    first, last = frames[0], frames[-1]
+    assert first.dtype == np.uint8 and first.ndim == 3 and first.shape[2] == 3
+    assert first.shape[0] % 16 == 0 and first.shape[1] % 16 == 0 and max(first.shape) == 640
+    renderer = env.unwrapped._renderer
+    state = env.unwrapped.state
+    x, y = (float(v) for v in env.unwrapped.env.position(state))
+    assert x == pytest.approx(-0.65, abs=0.01)
+    for frame, (px, py) in ((first, renderer.pixel(0.0, 0.0)), (last, renderer.pixel(x, y))):
+        np.testing.assert_allclose(_robot_centroid(frame), [px, py], atol=2.0)
+    moved = _robot_centroid(first) - _robot_centroid(last)
+    assert moved[0] == pytest.approx(0.65 * renderer.scale, abs=2.0) and abs(moved[1]) < 2.0
+    # the beams (green, thin: antialiased onto white) and the target (red) are drawn too
+    r, g, b = (last[..., i].astype(np.int32) for i in range(3))
+    assert ((g > r + 40) & (g > b + 40)).sum() > 100 and ((r > g + 80) & (r > b + 80)).sum() > 10
+    env.close()
