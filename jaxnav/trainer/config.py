@@ -18,6 +18,13 @@ class TrainConfig:
     chunk_steps: int = 100  # vector env steps per jitted chunk
     seed: int = 0
     checkpoint_every: int = 0  # chunks between checkpoints (0: only at the end)
+    # in-training evaluation: the deterministic policy on `eval_missions` fixed missions of up to
+    # `eval_steps` steps (None: the task's episode_length) every `eval_every` chunks (0: off)
+    eval_every: int = 0
+    eval_missions: int = 20
+    eval_steps: Optional[int] = None
+    eval_seed: Optional[int] = None  # key of the fixed missions (None: 10_000 + seed)
+    until_solved: bool = False  # stop at the first evaluation where every mission reaches the goal
 
     def validate(self):
         if self.algo not in agents.list_agents():
@@ -32,6 +39,14 @@ class TrainConfig:
             raise ValueError(f"chunk_steps must be > 0, got {self.chunk_steps}")
         if self.checkpoint_every < 0:
             raise ValueError(f"checkpoint_every must be >= 0, got {self.checkpoint_every}")
+        if self.eval_every < 0:
+            raise ValueError(f"eval_every must be >= 0 (0: off), got {self.eval_every}")
+        if self.eval_missions < 1:
+            raise ValueError(f"eval_missions must be >= 1, got {self.eval_missions}")
+        if self.eval_steps is not None and self.eval_steps < 1:
+            raise ValueError(f"eval_steps must be >= 1, got {self.eval_steps}")
+        if self.until_solved and self.eval_every == 0:
+            raise ValueError("until_solved needs in-training evaluation: set eval_every > 0")
         return self
 
 

@@ -95,3 +95,46 @@ def evaluate(env, algo, acfg, agent_state, key, missions: int = 20,
     res["_trajectories"] = trajs
     res["_targets"] = None if tgt0 is None else np.asarray(tgt0)
     return res
+
+
+def make_evaluator(env, algo, acfg, missions: int, episode_length: int, key, example_agent):
+    """In-training evaluation: a compiled `fn(agent_state) -> (outcome counts, mean steps)` that runs the
+    deterministic policy on `missions` fixed missions (drawn once from `key`) until every mission has met
+    its first event or `episode_length` steps passed (a while loop: a good policy ends early).
+
+    Outcome counts are per name of `env.outcomes` (first event wins, like `evaluate`), as an int32
+    vector in `outcomes.names` order. With the same key and length the outcomes equal `evaluate`'s.
+    Compiled here, once, for `example_agent`'s shapes.
+    """
+    algo = agents.get(algo) if isinstance(algo, str) else algo
+    outcomes = env_base.outcomes(env)
+    n_events = len(outcomes.events)
+    s0 = jax.vmap(env.reset)(jax.random.split(key, missions))
+    other = list(outcomes.names).index(outcomes.otherwise)
+    event_pos = [list(outcomes.names).index(name) for name in outcomes.event_names]
+
+    def run(agent_state):
+        def cond(c):
+            _, alive, _, _, t = c
+            return jnp.any(alive) & (t < episode_length)
+
+        def body(c):
+            s, alive, outcome, steps, t = c
+            ns = jax.vmap(env.step)(s, algo.policy(acfg, agent_state, s.obs))
+            ev = jnp.where(ns.done > 0, n_events + 1, 0)
+            for k in reversed(range(n_events)):
+                ev = jnp.where(ns.metrics[outcomes.events[k][1]] > 0, k + 1, ev)
+            outcome = jnp.where(alive & (ev > 0), ev, outcome)
+            return ns, alive & (ev == 0), outcome, steps + alive.astype(jnp.int32), t + 1
+
+        init = (s0, jnp.ones((missions,), bool), jnp.zeros((missions,), jnp.int32),
+                jnp.zeros((missions,), jnp.int32), jnp.zeros((), jnp.int32))
+        _, _, outcome, steps, _ = jax.lax.while_loop(cond, body, init)
+        # code 0 (still running) and n_events + 1 (ended otherwise) both count as `otherwise`
+        counts = jnp.zeros((len(outcomes.names),), jnp.int32)
+        counts = counts.at[other].add(jnp.sum((outcome == 0) | (outcome == n_events + 1)))
+        for k, pos in enumerate(event_pos):
+            counts = counts.at[pos].add(jnp.sum(outcome == k + 1))
+        return counts, jnp.mean(steps.astype(jnp.float32))
+
+    return jax.jit(run).lower(example_agent).compile()

@@ -134,9 +134,12 @@ def progress_line(row: dict, total_steps: int, window: list, outcomes) -> str:
     bar = "#" * int(24 * frac) + "." * (24 - int(24 * frac))
     rates = "  ".join(f"{n} {fmt(wavg(f'{n}_rate'), '5.2f')}" for n in outcomes.names)
     line = (f"\r[{bar}] {row['env_steps']:>10,d}/{total_steps:,d} steps "
-            f"{row['steps_per_s']:>8,.0f} st/s  ret {fmt(wavg('ep_return'), '8.1f')}  {rates}  ")
+            f"{row['steps_per_s']:>8,.0f} st/s  train-ep ret {fmt(wavg('ep_return'), '8.1f')}  {rates}  ")
     if "q_mean" in row:
         line += f"Q {fmt(row['q_mean'], '7.2f')}  "
+    if "eval_missions" in row:  # the latest in-training evaluation (counts of missions)
+        line += "eval " + " ".join(f"{n} {row[f'eval_{n}']}" for n in outcomes.names
+                                   if f"eval_{n}" in row) + f" /{row['eval_missions']}  "
     return line
 
 

@@ -40,6 +40,11 @@ class TrainResult:
     out_dir: Optional[str]
     loop: Loop
     columns: list
+    # in-training evaluation (TrainConfig.eval_every): the first evaluation where every mission reached
+    # the goal as {"env_steps", "wall_s" (since train() was called, compile included), "chunk"}, else None
+    time_to_solve: Optional[dict] = None
+    wall_s: float = 0.0   # train() from call to return: env build, compile, chunks, evaluations
+    eval_s: float = 0.0   # in-training evaluations (compile included)
 
 
 def _tuplify(d: dict) -> dict:
@@ -71,12 +76,19 @@ def train(env, tcfg: Optional[TrainConfig], acfg=None, out_dir: Optional[str] = 
           demo_cfg: Optional[DemoConfig] = None) -> TrainResult:
     """Train `tcfg.algo` on `env` (an Env or a name for `jaxnav.make`).
 
+    With `tcfg.eval_every` > 0 the deterministic policy is evaluated every that many chunks (and
+    after the last) on `tcfg.eval_missions` fixed missions (`evaluate.make_evaluator`, compiled
+    once); each evaluation adds `eval_<outcome>` counts, `eval_missions` and `eval_s` to that
+    chunk's row. `tcfg.until_solved` stops at the first evaluation where every mission reached
+    the task's goal (`TrainResult.time_to_solve`).
+
     resume: a run directory holding checkpoint.npz; its saved configurations are used (the
     ones passed here are ignored) and output goes to `out_dir` or, if None, back into that
     directory. stop_after_chunks simulates an interruption (checkpoint, then return) for
     tests. demos: demonstration transitions (`jaxnav.demos.load`'s, or any `Transition`
     batch) learned from with `demo_cfg` (default `DemoConfig()`: 50/50 mixed sampling).
     """
+    t_call = time.perf_counter()
     if resume is not None:
         ckpt = os.path.join(resume, checkpoint.CHECKPOINT)
         if not os.path.exists(ckpt):
@@ -118,6 +130,19 @@ def train(env, tcfg: Optional[TrainConfig], acfg=None, out_dir: Optional[str] = 
     chunk_fn = jax.jit(make_chunk(loop)).lower(carry).compile()
     compile_s = time.perf_counter() - t0
     info_cols, _, fields = _columns(loop, chunk_fn)
+    evaluator, eval_s = None, 0.0
+    if tcfg.eval_every:
+        from jaxnav.envs import base as env_base
+        from jaxnav.trainer.evaluate import make_evaluator
+        t_e = time.perf_counter()
+        eval_steps = tcfg.eval_steps or env_base.episode_length(env) or loop.episode_length
+        eval_seed = 10_000 + tcfg.seed if tcfg.eval_seed is None else tcfg.eval_seed
+        evaluator = make_evaluator(env, loop.algo, acfg, tcfg.eval_missions, int(eval_steps),
+                                   jax.random.PRNGKey(eval_seed), carry.agent)
+        eval_s += time.perf_counter() - t_e
+        fields = fields + [f"eval_{n}" for n in loop.outcomes.names] + ["eval_missions", "eval_s"]
+    goal = loop.outcomes.goal
+    time_to_solve, last_eval = None, {}
 
     meta_base = {"train_config": dataclasses.asdict(tcfg), "agent_config": dataclasses.asdict(acfg),
                  "algo": tcfg.algo, "env": env_name, "num_chunks": num_chunks,
@@ -156,12 +181,28 @@ def train(env, tcfg: Optional[TrainConfig], acfg=None, out_dir: Optional[str] = 
                                     int(loop.replay.size(carry.replay)),
                                     jax.device_get(loop.algo.metrics(carry.agent)), loop.outcomes, info_cols,
                                     weights)
+            done_chunks = ci + 1
+            solved = False
+            if evaluator is not None and (done_chunks % tcfg.eval_every == 0 or done_chunks == num_chunks):
+                t_e = time.perf_counter()
+                counts, _ = jax.device_get(evaluator(carry.agent))
+                dt_e = time.perf_counter() - t_e
+                eval_s += dt_e
+                last_eval = {f"eval_{n}": int(c) for n, c in zip(loop.outcomes.names, counts)}
+                last_eval.update(eval_missions=tcfg.eval_missions, eval_s=round(dt_e, 3))
+                row.update(last_eval)
+                solved = goal is not None and last_eval[f"eval_{goal}"] == tcfg.eval_missions
+                if solved and time_to_solve is None:
+                    time_to_solve = {"env_steps": row["env_steps"], "chunk": ci,
+                                     "wall_s": round(time.perf_counter() - t_call, 1)}
             history.append(row)
             logger.write(row)
             ep_window = (ep_window + [row])[-10:]
             if progress:
-                logging.progress(row, num_chunks * steps_per_chunk, ep_window, loop.outcomes)
-            done_chunks = ci + 1
+                logging.progress({**last_eval, **row}, num_chunks * steps_per_chunk, ep_window, loop.outcomes)
+            if solved and tcfg.until_solved and done_chunks < num_chunks:
+                save(carry, done_chunks, prev_wall + train_s)
+                break
             if tcfg.checkpoint_every and done_chunks % tcfg.checkpoint_every == 0 and done_chunks < num_chunks:
                 save(carry, done_chunks, prev_wall + train_s)
             if stop_after_chunks is not None and done_chunks - start_chunk >= stop_after_chunks \
@@ -176,7 +217,7 @@ def train(env, tcfg: Optional[TrainConfig], acfg=None, out_dir: Optional[str] = 
             sys.stdout.write("\n")
             sys.stdout.flush()
     return TrainResult(carry, history, tcfg, acfg, compile_s, train_s, int(carry.vsteps) * n, out_dir, loop,
-                       fields)
+                       fields, time_to_solve, time.perf_counter() - t_call, eval_s)
 
 
 @dataclass
