@@ -159,17 +159,18 @@ def plot(path, steps, curves, metric, title, ratio_text):
     import matplotlib.pyplot as plt
     import numpy as np
 
-    colors = {"DDPG": "tab:blue", "DDPG + human experience": "tab:orange"}
     fig, ax = plt.subplots(1, 2, figsize=(12, 4.5))
-    for name, c in curves.items():
+    for i, (name, c) in enumerate(curves.items()):
+        color = ("tab:blue", "tab:orange")[i] if i < 2 else f"C{i}"  # plain, then with human data
         for j, key in enumerate(("reward", "q")):
             y = np.asarray(c[key])  # [seeds, chunks]
             m = np.nanmean(y, 0)
-            ax[j].plot(steps, m, color=colors[name], label=f"{name} (mean of {y.shape[0]} seeds)")
-            ax[j].fill_between(steps, np.nanmin(y, 0), np.nanmax(y, 0), color=colors[name], alpha=0.2,
-                               lw=0)
-    ax[0].set_ylabel(("mean reward per step" if metric == "step_reward" else "episode return")
+            ax[j].plot(steps, m, color=color, label=f"{name} (mean of {y.shape[0]} seeds; band: min-max)")
+            ax[j].fill_between(steps, np.nanmin(y, 0), np.nanmax(y, 0), color=color, alpha=0.2, lw=0)
+    ax[0].set_ylabel(("mean reward per step" if metric == "step_reward" else "mean reward per episode")
                      + " (smoothed)")
+    ax[0].set_title("reward (cf. the study's figures 6 / 7)", fontsize=9)
+    ax[1].set_title("Q value", fontsize=9)
     ax[1].set_ylabel("mean Q of sampled batches (smoothed;\nprioritized: importance-weighted)")
     for a in ax:
         a.set_xlabel("training env steps")

@@ -1,6 +1,7 @@
 """Train DDPG / TD3 on the study's corridor (or maze), evaluate, plot.
 
-    python -m experiments.corridor                      # default: a few minutes on 2 CPU cores
+    python -m experiments.corridor                      # default: solves it in about 2-3 min on 2 CPU cores
+    python -m experiments.corridor --env maze           # the maze (budget about 10 min)
     python -m experiments.corridor --algo ddpg --preset hrse --num-envs 64
     python -m experiments.corridor --full               # the study's own run (see --full)
     python -m experiments.corridor --resume runs/corridor-td3-parallel-s0
@@ -37,11 +38,18 @@ import os
 import sys
 import time
 
-# Defaults measured on this project's 2-core CPU (see the README's Training section).
-DEFAULTS = dict(algo="td3", preset="parallel", num_envs=512, steps=1_000_000)
+# Defaults measured on this project's 2-core CPU (README: "Solving the corridor and the maze"): TD3
+# with n-step returns, 512 robots, training episodes of 1000 steps (the study's 500 are too short for
+# targets 11-16 m away at 0.26 m/s), evaluated every 2 chunks (~100k transitions) on the 20 fixed
+# missions, stopping at the first 20/20; the step budgets cap a run that does not solve at about
+# 5 min (corridor) / 10 min (maze) on 2 cores.
+DEFAULTS = dict(algo="td3", preset="parallel_nstep", num_envs=512, steps=2_000_000, episode_length=1000,
+                eval_every=2, until_solved=True)
+STEPS = {"maze": 4_000_000}  # per-env default budgets where they differ
 # --full: the study's run (hrse_corridor.md): plain DDPG, its nets and schedule,
 # one robot, 80k steps (160 trials x 500 steps).
-FULL = dict(algo="ddpg", preset="hrse", num_envs=1, steps=80_000)
+FULL = dict(algo="ddpg", preset="hrse", num_envs=1, steps=80_000, episode_length=None, eval_every=0,
+            until_solved=False)
 
 
 def parse_args(argv=None):
@@ -51,7 +59,7 @@ def parse_args(argv=None):
     p = argparse.ArgumentParser(prog="python -m experiments.corridor", description=__doc__,
                                 formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--algo", choices=agents.list_agents(), default=None)
-    p.add_argument("--preset", default=None, help="hrse | keras_rl | parallel")
+    p.add_argument("--preset", default=None, help="hrse | keras_rl | parallel | parallel_nstep (default)")
     p.add_argument("--num-envs", type=int, default=None)
     p.add_argument("--steps", type=int, default=None, help="env transitions in total")
     p.add_argument("--seed", type=int, default=0)
@@ -62,7 +70,13 @@ def parse_args(argv=None):
     p.add_argument("--full", action="store_true",
                    help="the study's scale: DDPG, preset hrse, 1 env, 80k steps (explicit flags win)")
     p.add_argument("--episode-length", type=int, default=None,
-                   help="steps per training episode (default: the task's, 500 for the study's worlds)")
+                   help="steps per training episode (default 1000; --full: the task's, 500 for the study's worlds)")
+    p.add_argument("--eval-every", type=int, default=None,
+                   help="chunks between in-training evaluations on the --eval-missions fixed missions "
+                        "(0: off; default 2, --full: 0)")
+    p.add_argument("--until-solved", action=argparse.BooleanOptionalAction, default=None,
+                   help="stop at the first evaluation where every mission reaches its target "
+                        "(default on; --full: off)")
     p.add_argument("--chunk-steps", type=int, default=None,
                    help="vector env steps per jitted chunk (default: about 50k transitions)")
     p.add_argument("--checkpoint-every", type=int, default=10, help="chunks between checkpoints")
@@ -120,7 +134,13 @@ def main(argv=None):
     algo = args.algo or base["algo"]
     preset = args.preset or base["preset"]
     num_envs = args.num_envs if args.num_envs is not None else base["num_envs"]
-    steps = args.steps if args.steps is not None else base["steps"]
+    steps = args.steps if args.steps is not None else (base["steps"] if args.full
+                                                        else STEPS.get(args.env, base["steps"]))
+    episode_length = args.episode_length if args.episode_length is not None else base["episode_length"]
+    eval_every = args.eval_every if args.eval_every is not None else base["eval_every"]
+    until_solved = args.until_solved if args.until_solved is not None else base["until_solved"]
+    if until_solved and not eval_every:
+        eval_every = 2
     chunk = args.chunk_steps or max(1, 50_000 // max(num_envs, 1))
     if args.full and args.chunk_steps is None:
         chunk = 5000
@@ -133,8 +153,10 @@ def main(argv=None):
         out = args.out or args.resume
     else:
         tcfg = trainer.TrainConfig(algo=algo, preset=preset, num_envs=num_envs, total_steps=steps,
-                                   episode_length=args.episode_length, chunk_steps=chunk, seed=args.seed,
-                                   checkpoint_every=args.checkpoint_every)
+                                   episode_length=episode_length, chunk_steps=chunk, seed=args.seed,
+                                   checkpoint_every=args.checkpoint_every, eval_every=eval_every,
+                                   eval_missions=args.eval_missions, eval_steps=args.eval_steps,
+                                   until_solved=until_solved)
         over = {} if args.bc_weight is None else {"bc_weight": args.bc_weight}
         acfg = agents.make_config(algo, preset, **over)  # ValueError on a bad preset, before any compile
         trainer.check_configs(tcfg, acfg)
@@ -183,7 +205,13 @@ def main(argv=None):
         "num_envs": res.tcfg.num_envs, "seed": res.tcfg.seed, "env_steps": res.env_steps,
         "updates": int(res.carry.updates), "outcomes": list(names),
         "wall_s": {"train_and_compile": round(t_train, 1), "compile": round(res.compile_s, 1),
-                   "chunks": round(res.train_s, 1), "eval": round(t_eval, 1)},
+                   "chunks": round(res.train_s, 1), "in_training_eval": round(res.eval_s, 1),
+                   "eval": round(t_eval, 1)},
+        # the first in-training evaluation with every mission at its target (null: not solved)
+        "time_to_solve": ({"env_steps": res.time_to_solve["env_steps"], "wall_s": res.time_to_solve["wall_s"]}
+                          if res.time_to_solve else None),
+        "evaluations": [{"env_steps": r["env_steps"], "wall_s": r["eval_elapsed_s"],
+                         **{n: r[f"eval_{n}"] for n in names}} for r in hist if "eval_missions" in r],
         "env_steps_per_s": round(sorted(sps)[len(sps) // 2], 1) if sps else None,
         "final_chunk": {k: hist[-1][k] for k in ("ep_return", *(f"{n}_rate" for n in names), "q_mean")
                         if k in hist[-1]} if hist else None,
@@ -196,8 +224,11 @@ def main(argv=None):
     }
     with open(os.path.join(out, "summary.json"), "w") as f:
         json.dump(_finite(summary), f, indent=1)
+    tts = res.time_to_solve
+    solved = (f"solved at {tts['env_steps']:,d} env steps, {tts['wall_s']:.0f} s" if tts
+              else "not solved" if res.tcfg.eval_every else "")
     print(f"{title}: {res.env_steps:,d} env steps in {t_train:.0f} s (compile {res.compile_s:.0f} s), "
-          f"eval {counts}, mean path {ev['mean_path_length_m']:.1f} m; wrote {out}")
+          f"{solved + '; ' if solved else ''}eval {counts}, mean path {ev['mean_path_length_m']:.1f} m; wrote {out}")
     return summary
 
 

@@ -57,7 +57,7 @@ def test_in_training_evaluation_equals_the_final_evaluation(solved_run):
     untrained = agents.get("td3").init(res.acfg, jax.random.PRNGKey(1), env.observation_space,
                                        env.action_space, 64)
     fn = make_evaluator(env, "td3", res.acfg, 20, 50, jax.random.PRNGKey(10_000), untrained)
-    counts, _ = jax.device_get(fn(untrained))
+    counts, _ = jax.device_get(fn(untrained, jax.random.PRNGKey(10_000)))
     assert int(np.sum(counts)) == 20 and int(counts[0]) <= 5
 
 
@@ -79,3 +79,70 @@ def test_eval_settings_are_checked():
         train.TrainConfig(until_solved=True).validate()
     with pytest.raises(ValueError, match="eval_missions"):
         train.TrainConfig(eval_every=1, eval_missions=0).validate()
+
+
+def _ring(vector_steps):
+    """A uniform ring of capacity 8 holding 2 envs per vector step: (reward, terminated, truncated) per env."""
+    from jaxnav.replay import Transition, uniform
+    import jax.numpy as jnp
+    ex = Transition(obs=jnp.zeros(1), action=jnp.zeros(1), reward=jnp.zeros(()), next_obs=jnp.zeros(1),
+                    terminated=jnp.zeros(()), truncated=jnp.zeros(()))
+    st = uniform.init(ex, 8)
+    for t, envs in enumerate(vector_steps):
+        r, te, tr = (jnp.array(v, jnp.float32) for v in zip(*envs))
+        nxt = jnp.array([[100.0 * t + e] for e in range(2)])
+        st = uniform.add_batch(st, Transition(obs=nxt - 1, action=jnp.zeros((2, 1)), reward=r, next_obs=nxt,
+                                              terminated=te, truncated=tr))
+    return st
+
+
+def test_nstep_returns_by_hand():
+    """gamma 0.5, n 3: stop after a truncation (bootstrap from its s') or a termination, and at the newest
+    transition; the same env's next transition is one vector step (2 slots) on, across the ring's wrap."""
+    import jax.numpy as jnp
+    from jaxnav.replay import uniform
+    steps = [[(1, 0, 0), (10, 0, 0)], [(2, 0, 1), (20, 1, 0)], [(4, 0, 0), (40, 0, 0)], [(8, 0, 0), (80, 0, 0)]]
+    st = _ring(steps)
+    b, disc = uniform.nstep_gather(st, jnp.array([0, 1, 2, 4, 6, 5]), 3, 2, 0.5)
+    np.testing.assert_allclose(b.reward, [1 + 0.5 * 2, 10 + 0.5 * 20, 2, 4 + 0.5 * 8, 8, 40 + 0.5 * 80])
+    np.testing.assert_allclose(disc, [0.25, 0.25, 0.5, 0.25, 0.5, 0.25])
+    np.testing.assert_allclose(b.terminated, [0, 1, 0, 0, 0, 0])
+    np.testing.assert_allclose(b.truncated, [1, 0, 1, 0, 0, 0])
+    np.testing.assert_allclose(b.next_obs[:, 0], [100, 101, 100, 300, 300, 301])
+    # one more vector step overwrites slots 0-1 (the ring wraps): env 0's t2 now sees t3 and t4
+    st = _ring(steps + [[(16, 0, 0), (160, 0, 0)]])
+    b, disc = uniform.nstep_gather(st, jnp.array([4, 6, 0]), 3, 2, 0.5)
+    np.testing.assert_allclose(b.reward, [4 + 0.5 * 8 + 0.25 * 16, 8 + 0.5 * 16, 16])
+    np.testing.assert_allclose(disc, [0.125, 0.25, 0.5])
+    np.testing.assert_allclose(b.next_obs[:, 0], [400, 400, 400])
+    # n = 1 is the plain transition
+    b1, d1 = uniform.nstep_gather(st, jnp.array([4]), 1, 2, 0.5)
+    assert float(b1.reward[0]) == 4 and float(d1[0]) == 0.5
+
+
+def test_td3_mean_of_target_critics_and_per_sample_discount():
+    import dataclasses
+    import jax.numpy as jnp
+    from jaxnav import spaces
+    from jaxnav.agents import td3
+    from jaxnav.replay import Transition
+    cfg = td3.make_config("parallel", actor_hidden=(8,), critic_hidden=(8,), target_noise=0.0)
+    obs_space, act_space = spaces.Box(-1, 1, (3,)), spaces.Box(-1, 1, (2,))
+    st = td3.init(cfg, jax.random.PRNGKey(0), obs_space, act_space, 4)
+    k = jax.random.PRNGKey(1)
+    b = Transition(obs=jax.random.normal(k, (5, 3)), action=jnp.zeros((5, 2)), reward=jnp.arange(5.0),
+                   next_obs=jax.random.normal(jax.random.PRNGKey(2), (5, 3)), terminated=jnp.zeros(5),
+                   truncated=jnp.zeros(5))
+    actor, critic = td3.ddpg.networks(cfg, 3, 2)
+    nobs = td3.ddpg._obs(cfg, st, b.next_obs)
+    q = td3._q_both(critic, st.target_critic, nobs, actor.apply(st.target_actor, nobs))
+    r = b.reward * cfg.reward_scale
+    y_min = td3.td_target(cfg, st, b, k)
+    y_mean = td3.td_target(dataclasses.replace(cfg, clipped_double_q=False), st, b, k)
+    np.testing.assert_allclose(y_min, r + cfg.gamma * q.min(0), rtol=1e-5)
+    np.testing.assert_allclose(y_mean, r + cfg.gamma * q.mean(0), rtol=1e-5)
+    assert float(jnp.max(jnp.abs(y_mean - y_min))) > 0
+    disc = jnp.array([0.9, 0.81, 0.729, 1.0, 0.5])
+    np.testing.assert_allclose(td3.td_target(cfg, st, b, k, disc), r + disc * q.min(0), rtol=1e-5)
+    assert td3.make_config("parallel_nstep").clipped_double_q is False
+    assert td3.make_config("parallel").clipped_double_q is True and td3.make_config("parallel").n_step == 1

@@ -196,7 +196,7 @@ def test_experiment_cli_end_to_end_on_the_real_corridor(tmp_path):
     out = tmp_path / "run"
     s = corridor.main(["--algo", "ddpg", "--preset", "keras_rl", "--num-envs", "8", "--steps", "800",
                        "--chunk-steps", "50", "--eval-missions", "3", "--eval-steps", "40",
-                       "--out", str(out), "--no-progress"])
+                       "--eval-every", "1", "--out", str(out), "--no-progress"])
     for name in ("metrics.csv", "reward_curve.png", "q_curve.png", "trajectories.png", "summary.json",
                  "checkpoint.npz"):
         assert (out / name).exists(), name
@@ -206,3 +206,20 @@ def test_experiment_cli_end_to_end_on_the_real_corridor(tmp_path):
     assert ev["success"] + ev["collision"] + ev["timeout"] == 3
     assert summary["world_drawn"] is True
     assert np.isfinite(ev["mean_path_length_m"])
+    # issue 9's summary keys: in-training evaluations (every chunk: 2), time to solve (null unless
+    # the first evaluation with 3/3 successes came), the wall-clock of training with its compile
+    assert ev["missions"] == 3 and {"success", "collision"} <= set(ev)
+    assert summary["wall_s"]["train_and_compile"] > 0
+    assert "time_to_solve" in summary
+    evals = summary["evaluations"]
+    assert [e["env_steps"] for e in evals] == [400, 800]
+    assert all(e["success"] + e["collision"] + e["timeout"] == 3 for e in evals)
+    solved = [e["success"] == 3 for e in evals]
+    if summary["time_to_solve"] is None:
+        assert not any(solved)
+    else:
+        assert summary["time_to_solve"]["env_steps"] == evals[solved.index(True)]["env_steps"]
+    # the last in-training evaluation used the same missions as the final one
+    assert (evals[-1]["success"], evals[-1]["collision"]) == (ev["success"], ev["collision"])
+    with open(out / "metrics.csv") as f:
+        assert "eval_success" in f.readline()

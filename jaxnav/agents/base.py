@@ -20,7 +20,8 @@ also holds, per sample, `td_error` (Q(s, a) - y), `q_sa` (Q(s, a)) and `q_pi` (Q
 greedy for a value-based agent), in the critic's units, for prioritized replay. A scalar
 `q_mean` in reward units is what the progress bar shows. `weights` are importance weights
 on the critic loss, `demo_mask` marks demonstrations (for an agent's optional behaviour
-cloning).
+cloning). `discount` ([B], with `n_step` > 1) replaces gamma per sample: the bootstrap factor
+gamma^k of an n-step return over k steps.
 
 The trainer's schedule comes from the `OffPolicyConfig` fields every agent config has.
 An agent rejects an action space it cannot act in before anything compiles: the trainer
@@ -51,6 +52,7 @@ class OffPolicyConfig:
     random_steps: int = 0                # transitions of warm-up actions (`warmup_action`) at the start
     update_every: int = 1                # vector steps between bursts of updates
     updates_per_step: int = 1            # gradient updates per burst
+    n_step: int = 1                      # n-step returns sampled from replay (1: one-step TD targets)
 
     def validate(self):
         if not 0 <= self.gamma < 1:
@@ -63,6 +65,8 @@ class OffPolicyConfig:
             raise ValueError("update_every and updates_per_step must be >= 1")
         if self.learning_starts < 0 or self.random_steps < 0:
             raise ValueError("learning_starts and random_steps must be >= 0")
+        if self.n_step < 1:
+            raise ValueError(f"n_step must be >= 1, got {self.n_step}")
         return self
 
 
@@ -80,7 +84,7 @@ class Agent(Protocol):
     def act(self, cfg, st, obs, key, new_episode) -> tuple[jax.Array, PyTree]: ...
     def observe(self, cfg, st, obs) -> PyTree: ...
     def update(self, cfg, st, batch, key, weights=None, demo_mask=None,
-               per_sample: bool = False) -> tuple[PyTree, dict]: ...
+               per_sample: bool = False, discount=None) -> tuple[PyTree, dict]: ...
     def warmup_action(self, cfg, key, action_space, n: int) -> jax.Array: ...
     def metrics(self, st) -> dict: ...
 

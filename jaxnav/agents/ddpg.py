@@ -179,13 +179,18 @@ def observe(cfg, st: AgentState, obs) -> AgentState:
     return st._replace(norm=nets.norm_update(st.norm, obs))
 
 
-def td_target(cfg: DDPGConfig, st: AgentState, batch: Transition, key=None):
-    """y = r + gamma (1 - terminated) Q'(s', mu'(s')), in reward_scale units."""
+def bootstrap_discount(cfg, discount=None):
+    """gamma, or the per-sample gamma^k of n-step returns (`jaxnav.replay.uniform.nstep_gather`)."""
+    return cfg.gamma if discount is None else discount
+
+
+def td_target(cfg: DDPGConfig, st: AgentState, batch: Transition, key=None, discount=None):
+    """y = r + gamma (1 - terminated) Q'(s', mu'(s')), in reward_scale units (n-step: `discount` = gamma^k)."""
     actor, critic = networks(cfg, batch.obs.shape[-1], batch.action.shape[-1])
     next_obs = _obs(cfg, st, batch.next_obs)
     q_next = critic.apply(st.target_critic, next_obs, actor.apply(st.target_actor, next_obs))
     # Bootstrap through truncation (time limits), never through termination.
-    y = batch.reward * cfg.reward_scale + cfg.gamma * (1.0 - batch.terminated) * q_next
+    y = batch.reward * cfg.reward_scale + bootstrap_discount(cfg, discount) * (1.0 - batch.terminated) * q_next
     return jax.lax.stop_gradient(y)
 
 
@@ -194,11 +199,11 @@ def weighted_mean(x, weights=None):
 
 
 def update(cfg: DDPGConfig, st: AgentState, batch: Transition, key, weights=None,
-           demo_mask=None, per_sample: bool = False):
+           demo_mask=None, per_sample: bool = False, discount=None):
     actor, critic = networks(cfg, batch.obs.shape[-1], batch.action.shape[-1])
     opt_a, opt_c = optimisers(cfg)
     obs = _obs(cfg, st, batch.obs)
-    y = td_target(cfg, st, batch, key)
+    y = td_target(cfg, st, batch, key, discount)
     use_bc = cfg.bc_weight > 0 and demo_mask is not None
 
     def critic_loss(pc):

@@ -42,6 +42,10 @@ class TD3Config(ddpg.DDPGConfig):
     target_noise: float = 0.2  # target policy smoothing, times max action (1)
     target_noise_clip: float = 0.5
     use_target_actor: bool = True  # FastTD3 drops it and takes a' from the online actor
+    # the min of the two target critics (TD3); False: their mean. On the corridor the min's
+    # pessimism with narrow nets flattened Q and froze the actor (FastTD3's README: if stuck, try
+    # turning clipped double Q off)
+    clipped_double_q: bool = True
 
     def validate(self):
         super().validate()
@@ -54,6 +58,7 @@ class TD3Config(ddpg.DDPGConfig):
 
 # the studies' settings with TD3's three changes at their defaults (presets.py)
 PRESETS = {name: TD3Config(**values) for name, values in presets.ACTOR_CRITIC.items()}
+PRESETS.update({name: TD3Config(**values) for name, values in presets.TD3_ONLY.items()})
 
 
 def make_config(preset: str, **overrides) -> TD3Config:
@@ -84,8 +89,9 @@ policy = ddpg.policy
 act = ddpg.act
 
 
-def td_target(cfg: TD3Config, st: AgentState, batch: Transition, key):
-    """y = r + gamma (1 - terminated) min_i Q'_i(s', smoothed mu'(s'))."""
+def td_target(cfg: TD3Config, st: AgentState, batch: Transition, key, discount=None):
+    """y = r + gamma (1 - terminated) min_i Q'_i(s', smoothed mu'(s')) (mean_i with
+    `clipped_double_q=False`; n-step: `discount` = gamma^k)."""
     actor, critic = ddpg.networks(cfg, batch.obs.shape[-1], batch.action.shape[-1])
     next_obs = ddpg._obs(cfg, st, batch.next_obs)
     # Target policy smoothing: a' = clip(mu'(s') + clip(N(0, 0.2), -0.5, 0.5)).
@@ -95,17 +101,18 @@ def td_target(cfg: TD3Config, st: AgentState, batch: Transition, key):
                      -cfg.target_noise_clip, cfg.target_noise_clip)
     a_next = jnp.clip(a_next + noise, -1.0, 1.0)
     # Clipped double Q; bootstrap through truncation, never through termination.
-    q_next = jnp.min(_q_both(critic, st.target_critic, next_obs, a_next), axis=0)
-    y = batch.reward * cfg.reward_scale + cfg.gamma * (1.0 - batch.terminated) * q_next
+    q_both = _q_both(critic, st.target_critic, next_obs, a_next)
+    q_next = jnp.min(q_both, axis=0) if cfg.clipped_double_q else jnp.mean(q_both, axis=0)
+    y = batch.reward * cfg.reward_scale + ddpg.bootstrap_discount(cfg, discount) * (1.0 - batch.terminated) * q_next
     return jax.lax.stop_gradient(y)
 
 
 def update(cfg: TD3Config, st: AgentState, batch: Transition, key, weights=None,
-           demo_mask=None, per_sample: bool = False):
+           demo_mask=None, per_sample: bool = False, discount=None):
     actor, critic = ddpg.networks(cfg, batch.obs.shape[-1], batch.action.shape[-1])
     opt_a, opt_c = ddpg.optimisers(cfg)
     obs = ddpg._obs(cfg, st, batch.obs)
-    y = td_target(cfg, st, batch, key)
+    y = td_target(cfg, st, batch, key, discount)
     use_bc = cfg.bc_weight > 0 and demo_mask is not None
     zero = jnp.zeros((), jnp.float32)
 

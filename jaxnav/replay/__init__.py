@@ -23,12 +23,16 @@ from jaxnav.replay.demos import DemoConfig
 from jaxnav.replay.uniform import ReplayState
 
 
-def make(agent_cfg, demos=None, demo_cfg: Optional[DemoConfig] = None) -> Replay:
+def make(agent_cfg, demos=None, demo_cfg: Optional[DemoConfig] = None, num_envs: int = 1) -> Replay:
     """The trainer's replay: uniform over `agent_cfg.buffer_size` transitions, or with `demos`
-    the `demo_cfg` kind (default: mixed, half of every batch from the demonstrations)."""
+    the `demo_cfg` kind (default: mixed, half of every batch from the demonstrations).
+    `agent_cfg.n_step` > 1 samples n-step returns of the agent's transitions (`num_envs`
+    transitions per vector step; `uniform.nstep_gather`)."""
+    n = int(getattr(agent_cfg, "n_step", 1))
+    nkw = dict(n_step=n, stride=int(num_envs), gamma=float(agent_cfg.gamma)) if n > 1 else {}
     if demos is None:
-        return uniform.make(agent_cfg.buffer_size, agent_cfg.batch_size)
-    return demo_replay.make(demo_cfg or DemoConfig(), agent_cfg.buffer_size, agent_cfg.batch_size, demos)
+        return uniform.make(agent_cfg.buffer_size, agent_cfg.batch_size, **nkw)
+    return demo_replay.make(demo_cfg or DemoConfig(), agent_cfg.buffer_size, agent_cfg.batch_size, demos, **nkw)
 
 
 __all__ = ["Transition", "Sampled", "Replay", "ReplayState", "DemoConfig", "make", "as_transition",

@@ -77,6 +77,9 @@ class Sampled(NamedTuple):
     index: jax.Array    # [B] int32: slot of each sample (mixed: into its own buffer)
     is_demo: jax.Array  # [B] float32 0/1
     weight: jax.Array   # [B] float32 importance weight (1 where unweighted)
+    # [B] float32 bootstrap discount of each sample (gamma^k of an n-step return over k steps), or None:
+    # 1-step transitions, the agent's own gamma
+    discount: Any = None
 
 
 @dataclass(frozen=True)

@@ -96,14 +96,19 @@ def make_config(preset: str = "hrse", **overrides) -> DemoConfig:
     return dataclasses.replace(PRESETS[preset], **overrides).validate()
 
 
-def make(cfg: DemoConfig, capacity: int, batch_size: int, demos) -> Replay:
-    """The replay bundle of `cfg.mode` holding `demos` (checked against the example at `init`)."""
+def make(cfg: DemoConfig, capacity: int, batch_size: int, demos, n_step: int = 1, stride: int = 1,
+         gamma: float = 0.99) -> Replay:
+    """The replay bundle of `cfg.mode` holding `demos` (checked against the example at `init`);
+    `n_step` > 1 (n-step returns of the agent's samples) only with the mixed mode."""
     cfg.validate()
     if capacity <= 0:
         raise ValueError(f"agent replay capacity must be > 0, got {capacity}")
     demos = as_transition(demos)
     if cfg.mode == "mixed":
-        return mixed.make(cfg, capacity, batch_size, demos)
+        return mixed.make(cfg, capacity, batch_size, demos, n_step, stride, gamma)
+    if n_step > 1:
+        raise ValueError(f"n_step={n_step} needs uniform or mixed replay; demo replay mode {cfg.mode!r} "
+                         "samples 1-step transitions only (use n_step=1 or mode 'mixed')")
     return prioritized.make(cfg, capacity, batch_size, demos)
 
 

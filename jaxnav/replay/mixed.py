@@ -61,12 +61,38 @@ def sample(cfg, state: MixedState, key, batch_size: int, step=0):
     return batch, Sampled(idx, is_demo.astype(jnp.float32), jnp.ones((batch_size,), jnp.float32))
 
 
-def make(cfg, capacity: int, batch_size: int, demos: Transition) -> Replay:
-    """Mixed replay as a `Replay` bundle (`capacity`: the agent's ring; the demonstrations come on top)."""
+def sample_nstep(cfg, state: MixedState, key, batch_size: int, step, n: int, stride: int, gamma: float):
+    """`sample` with n-step returns on the agent's samples (`uniform.nstep_gather`); demonstrations
+    stay 1-step (discount gamma)."""
+    kd, ka = jax.random.split(key)
+    f = jnp.where(state.agent.size > 0, demo_fraction(cfg, step), 1.0)
+    n_demo = jnp.round(f * batch_size).astype(jnp.int32)
+    i_d = jax.random.randint(kd, (batch_size,), 0, jnp.maximum(state.demo.size, 1))
+    i_a = jax.random.randint(ka, (batch_size,), 0, jnp.maximum(state.agent.size, 1))
+    is_demo = jnp.arange(batch_size) < n_demo
+    agent_batch, agent_disc = uniform.nstep_gather(state.agent, i_a, n, stride, gamma)
+    batch = jax.tree.map(lambda d, a: jnp.where(is_demo.reshape((-1,) + (1,) * (a.ndim - 1)), d[i_d], a),
+                         state.demo.data, agent_batch)
+    disc = jnp.where(is_demo, jnp.float32(gamma), agent_disc)
+    idx = jnp.where(is_demo, i_d, i_a).astype(jnp.int32)
+    return batch, Sampled(idx, is_demo.astype(jnp.float32), jnp.ones((batch_size,), jnp.float32), disc)
+
+
+def make(cfg, capacity: int, batch_size: int, demos: Transition, n_step: int = 1, stride: int = 1,
+         gamma: float = 0.99) -> Replay:
+    """Mixed replay as a `Replay` bundle (`capacity`: the agent's ring; the demonstrations come on top).
+    With `n_step` > 1 the agent's samples are n-step returns (`sample_nstep`)."""
+    if n_step > 1:
+        capacity = uniform.nstep_capacity(capacity, stride)
+
+        def smp(state, key, step=0):
+            return sample_nstep(cfg, state, key, batch_size, step, int(n_step), int(stride), float(gamma))
+    else:
+        def smp(state, key, step=0):
+            return sample(cfg, state, key, batch_size, step)
     return Replay(name="mixed", batch_size=int(batch_size),
                   init=lambda example: init(example, capacity, prepare_demos(example, demos)), add=add_batch,
-                  sample=lambda state, key, step=0: sample(cfg, state, key, batch_size, step),
-                  can_sample=has_at_least, update_priorities=no_priorities, size=state_size, demos=True)
+                  sample=smp, can_sample=has_at_least, update_priorities=no_priorities, size=state_size, demos=True)
 
 
-__all__ = ["MixedState", "init", "add_batch", "demo_fraction", "sample", "make"]
+__all__ = ["MixedState", "init", "add_batch", "demo_fraction", "sample", "sample_nstep", "make"]

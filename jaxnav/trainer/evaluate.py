@@ -97,23 +97,26 @@ def evaluate(env, algo, acfg, agent_state, key, missions: int = 20,
     return res
 
 
-def make_evaluator(env, algo, acfg, missions: int, episode_length: int, key, example_agent):
-    """In-training evaluation: a compiled `fn(agent_state) -> (outcome counts, mean steps)` that runs the
-    deterministic policy on `missions` fixed missions (drawn once from `key`) until every mission has met
-    its first event or `episode_length` steps passed (a while loop: a good policy ends early).
+def make_evaluator(env, algo, acfg, missions: int, episode_length: int, key, example_agent,
+                   batched: bool = False):
+    """In-training evaluation: a compiled `fn(agent_state, key) -> (outcome counts, mean steps)` that runs
+    the deterministic policy on the `missions` missions drawn from `key` until every mission has met its
+    first event or `episode_length` steps passed (a while loop: a good policy ends early).
 
     Outcome counts are per name of `env.outcomes` (first event wins, like `evaluate`), as an int32
-    vector in `outcomes.names` order. With the same key and length the outcomes equal `evaluate`'s.
-    Compiled here, once, for `example_agent`'s shapes.
+    vector in `outcomes.names` order; with the same key and length they equal `evaluate`'s. Compiled
+    here, once, for `example_agent`'s shapes and `key`'s; `batched=True`: for agents and keys stacked on
+    a leading seed axis (`jaxnav.trainer.run_seeds`), counts [S, outcomes].
     """
     algo = agents.get(algo) if isinstance(algo, str) else algo
     outcomes = env_base.outcomes(env)
     n_events = len(outcomes.events)
-    s0 = jax.vmap(env.reset)(jax.random.split(key, missions))
     other = list(outcomes.names).index(outcomes.otherwise)
     event_pos = [list(outcomes.names).index(name) for name in outcomes.event_names]
 
-    def run(agent_state):
+    def run(agent_state, key):
+        s0 = jax.vmap(env.reset)(jax.random.split(key, missions))
+
         def cond(c):
             _, alive, _, _, t = c
             return jnp.any(alive) & (t < episode_length)
@@ -137,4 +140,5 @@ def make_evaluator(env, algo, acfg, missions: int, episode_length: int, key, exa
             counts = counts.at[pos].add(jnp.sum(outcome == k + 1))
         return counts, jnp.mean(steps.astype(jnp.float32))
 
-    return jax.jit(run).lower(example_agent).compile()
+    fn = jax.vmap(run) if batched else run
+    return jax.jit(fn).lower(example_agent, key).compile()

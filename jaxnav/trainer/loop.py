@@ -81,7 +81,7 @@ def make_loop(env, tcfg: TrainConfig, acfg, demos=None, demo_cfg=None,
         demo_cfg.validate()
     benv = (wrap_fn or default_wrap)(env, tcfg.num_envs, episode_length)
     return Loop(benv=benv, algo=agents.get(tcfg.algo), acfg=acfg,
-                replay=replay_lib.make(acfg, demos, demo_cfg), outcomes=env_base.outcomes(env),
+                replay=replay_lib.make(acfg, demos, demo_cfg, tcfg.num_envs), outcomes=env_base.outcomes(env),
                 obs_space=obs_space, action_space=action_space, num_envs=tcfg.num_envs,
                 chunk_iters=schedule(tcfg, acfg).chunk_iters, episode_length=int(episode_length))
 
@@ -118,6 +118,8 @@ def update_step(algo, acfg, rp: Replay, agent, rstate, updates, key):
         kwargs["demo_mask"] = smp.is_demo
     if rp.per_sample:
         kwargs["per_sample"] = True
+    if smp.discount is not None:  # n-step returns: each sample's own gamma^k
+        kwargs["discount"] = smp.discount
     agent, info = algo.update(acfg, agent, batch, k_u, **kwargs)
     info = dict(info)
     if rp.per_sample:

@@ -77,6 +77,10 @@ def plot_trajectories(env, result: dict, path: str, title: str = "") -> bool:
         ax.plot(tr[:, 0], tr[:, 1], color=colors[oc], lw=1.2, alpha=0.9)
         # x: an event that is not the goal (a collision, a fall); the last name is the "otherwise" outcome
         ax.plot(tr[-1, 0], tr[-1, 1], "x" if oc not in (goal, names[-1]) else ".", color=colors[oc])
+    for n in names:  # one legend entry per outcome, with its count (x: ended by a non-goal event)
+        count = sum(oc == n for oc in result["outcomes"])
+        marker = "x" if n not in (goal, names[-1]) else "."
+        ax.plot([], [], color=colors[n], lw=1.2, marker=marker, label=f"{n} ({count})")
     if trajs:
         ax.plot(trajs[0][0, 0], trajs[0][0, 1], "ko", ms=6, label="start")
     tg = result.get("_targets")

@@ -78,8 +78,8 @@ def train(env, tcfg: Optional[TrainConfig], acfg=None, out_dir: Optional[str] = 
 
     With `tcfg.eval_every` > 0 the deterministic policy is evaluated every that many chunks (and
     after the last) on `tcfg.eval_missions` fixed missions (`evaluate.make_evaluator`, compiled
-    once); each evaluation adds `eval_<outcome>` counts, `eval_missions` and `eval_s` to that
-    chunk's row. `tcfg.until_solved` stops at the first evaluation where every mission reached
+    once); each evaluation adds `eval_<outcome>` counts, `eval_missions`, `eval_s` and
+    `eval_elapsed_s` (seconds since train() was called) to that chunk's row. `tcfg.until_solved` stops at the first evaluation where every mission reached
     the task's goal (`TrainResult.time_to_solve`).
 
     resume: a run directory holding checkpoint.npz; its saved configurations are used (the
@@ -88,7 +88,7 @@ def train(env, tcfg: Optional[TrainConfig], acfg=None, out_dir: Optional[str] = 
     tests. demos: demonstration transitions (`jaxnav.demos.load`'s, or any `Transition`
     batch) learned from with `demo_cfg` (default `DemoConfig()`: 50/50 mixed sampling).
     """
-    t_call = time.perf_counter()
+    t_call, cpu_call = time.perf_counter(), time.process_time()
     if resume is not None:
         ckpt = os.path.join(resume, checkpoint.CHECKPOINT)
         if not os.path.exists(ckpt):
@@ -137,10 +137,11 @@ def train(env, tcfg: Optional[TrainConfig], acfg=None, out_dir: Optional[str] = 
         t_e = time.perf_counter()
         eval_steps = tcfg.eval_steps or env_base.episode_length(env) or loop.episode_length
         eval_seed = 10_000 + tcfg.seed if tcfg.eval_seed is None else tcfg.eval_seed
-        evaluator = make_evaluator(env, loop.algo, acfg, tcfg.eval_missions, int(eval_steps),
-                                   jax.random.PRNGKey(eval_seed), carry.agent)
+        eval_key = jax.random.PRNGKey(eval_seed)
+        evaluator = make_evaluator(env, loop.algo, acfg, tcfg.eval_missions, int(eval_steps), eval_key,
+                                   carry.agent)
         eval_s += time.perf_counter() - t_e
-        fields = fields + [f"eval_{n}" for n in loop.outcomes.names] + ["eval_missions", "eval_s"]
+        fields = fields + [f"eval_{n}" for n in loop.outcomes.names] + ["eval_missions", "eval_s", "eval_elapsed_s"]
     goal = loop.outcomes.goal
     time_to_solve, last_eval = None, {}
 
@@ -185,16 +186,19 @@ def train(env, tcfg: Optional[TrainConfig], acfg=None, out_dir: Optional[str] = 
             solved = False
             if evaluator is not None and (done_chunks % tcfg.eval_every == 0 or done_chunks == num_chunks):
                 t_e = time.perf_counter()
-                counts, _ = jax.device_get(evaluator(carry.agent))
+                counts, _ = jax.device_get(evaluator(carry.agent, eval_key))
                 dt_e = time.perf_counter() - t_e
                 eval_s += dt_e
                 last_eval = {f"eval_{n}": int(c) for n, c in zip(loop.outcomes.names, counts)}
-                last_eval.update(eval_missions=tcfg.eval_missions, eval_s=round(dt_e, 3))
+                last_eval.update(eval_missions=tcfg.eval_missions, eval_s=round(dt_e, 3),
+                                 eval_elapsed_s=round(time.perf_counter() - t_call, 1))
                 row.update(last_eval)
                 solved = goal is not None and last_eval[f"eval_{goal}"] == tcfg.eval_missions
                 if solved and time_to_solve is None:
                     time_to_solve = {"env_steps": row["env_steps"], "chunk": ci,
-                                     "wall_s": round(time.perf_counter() - t_call, 1)}
+                                     "wall_s": round(time.perf_counter() - t_call, 1),
+                                     # CPU seconds of this process (all threads): a load-independent cost
+                                     "cpu_s": round(time.process_time() - cpu_call, 1)}
             history.append(row)
             logger.write(row)
             ep_window = (ep_window + [row])[-10:]
@@ -228,6 +232,9 @@ class SeedsResult:
     chunks_s: float
     loop: Loop
     columns: list
+    # per seed (with tcfg.eval_every): the first all-goal evaluation {"env_steps", "wall_s", "chunk"}
+    # (wall_s: since run_seeds was called, all seeds sharing the machine), or None
+    time_to_solve: Optional[list] = None
 
 
 def run_seeds(env, tcfg: TrainConfig, acfg, seeds: Sequence[int], demos=None,
@@ -240,6 +247,9 @@ def run_seeds(env, tcfg: TrainConfig, acfg, seeds: Sequence[int], demos=None,
     num_chunks: default from `tcfg.total_steps`. on_chunk(ci, num_chunks, rows of this
     chunk per seed, seconds so far) is called after every chunk (progress output). No files
     are written; a non-finite loss raises FloatingPointError naming the seed and chunk.
+    `tcfg.eval_every` evaluates every seed on its own fixed missions (key 10_000 + seed, or
+    `tcfg.eval_seed`) as in `train` (one vmapped evaluator); `tcfg.until_solved` stops once every
+    seed has solved (a solved seed keeps training until then).
     """
     if len(seeds) < 1 or len(set(seeds)) != len(seeds):
         raise ValueError(f"need one or more distinct seeds, got {list(seeds)}")
@@ -257,6 +267,19 @@ def run_seeds(env, tcfg: TrainConfig, acfg, seeds: Sequence[int], demos=None,
     metric_cols = list(jax.eval_shape(jax.vmap(loop.algo.metrics), fn.out_info[0].agent))
     fields = logging.columns(loop.outcomes, info_cols, metric_cols, loop.replay.demos)
     weights = dict(getattr(loop.algo, "INFO_WEIGHTS", {}))
+    evaluator = None
+    if tcfg.eval_every:
+        from jaxnav.envs import base as env_base
+        from jaxnav.trainer.evaluate import make_evaluator
+        eval_steps = int(tcfg.eval_steps or env_base.episode_length(env) or loop.episode_length)
+        eval_keys = jnp.stack([jax.random.PRNGKey(10_000 + s if tcfg.eval_seed is None else tcfg.eval_seed)
+                               for s in seeds])
+        evaluator = make_evaluator(env, loop.algo, acfg, tcfg.eval_missions, eval_steps, eval_keys,
+                                   carry.agent, batched=True)
+        fields = fields + [f"eval_{n}" for n in loop.outcomes.names] + ["eval_missions", "eval_s",
+                                                                         "eval_elapsed_s"]
+    goal = loop.outcomes.goal
+    solved_at = [None for _ in seeds]
     rows = [[] for _ in seeds]
     t_chunks = 0.0
     for ci in range(num_chunks):
@@ -275,9 +298,22 @@ def run_seeds(env, tcfg: TrainConfig, acfg, seeds: Sequence[int], demos=None,
             rows[i].append(logging.summarise(o, ci, sched.steps_per_chunk, dt, t_chunks, int(upd[i]), int(size[i]),
                                              {k: v[i] for k, v in metrics.items()}, loop.outcomes, info_cols,
                                              weights))
+        if evaluator is not None and ((ci + 1) % tcfg.eval_every == 0 or ci + 1 == num_chunks):
+            t_e = time.perf_counter()
+            counts = np.asarray(jax.device_get(evaluator(carry.agent, eval_keys)[0]))
+            dt_e = round(time.perf_counter() - t_e, 3)
+            elapsed = round(time.perf_counter() - t0, 1)
+            for i in range(len(seeds)):
+                ev = {f"eval_{n}": int(c) for n, c in zip(loop.outcomes.names, counts[i])}
+                rows[i][-1].update(ev, eval_missions=tcfg.eval_missions, eval_s=dt_e, eval_elapsed_s=elapsed)
+                if goal is not None and solved_at[i] is None and ev[f"eval_{goal}"] == tcfg.eval_missions:
+                    solved_at[i] = {"env_steps": rows[i][-1]["env_steps"], "chunk": ci, "wall_s": elapsed}
         if on_chunk is not None:
             on_chunk(ci, num_chunks, [r[-1] for r in rows], t_chunks)
-    return SeedsResult(rows, carry, compile_s, t_chunks, loop, fields)
+        if tcfg.until_solved and all(x is not None for x in solved_at):
+            break
+    return SeedsResult(rows, carry, compile_s, t_chunks, loop, fields,
+                       solved_at if evaluator is not None else None)
 
 
 __all__ = ["TrainResult", "train", "SeedsResult", "run_seeds", "agent_config_from"]

@@ -1,0 +1,194 @@
+"""Time to solve the corridor (or the maze) over seeds, with and without the study's human data.
+
+    python -m experiments.solve                       # corridor, seeds 0-4, with and without human data
+    python -m experiments.solve --env maze --seeds 0 1 2 3 4
+    python -m experiments.solve --no-demos --seeds 0 1
+
+Runs experiments.corridor's default recipe (TD3, preset parallel_nstep, 512 robots, 1000-step
+training episodes, in-training evaluation on the 20 fixed missions of each seed every
+--eval-every chunks) for every seed side by side as one vmapped, jitted chunk function
+(`jaxnav.trainer.run_seeds`: one compile per method), until every seed has solved (20/20
+missions, no collision) or the step budget ends. The time to solve of a seed is the env steps
+of its first all-success evaluation; with all seeds sharing the machine its wall-clock is
+that of the whole batch, so the single-seed wall-clock comes from `python -m
+experiments.corridor --seed S` (summary.json's time_to_solve), and here the comparison is
+in env steps (the same recipe steps at the same speed with and without demonstrations).
+The demonstrations go into mixed replay (--demo-fraction of every batch, 1-step returns).
+
+Writes into --out (default runs/compare-<env>, where --compare writes): solve.json,
+solve_curves.png (mean reward per episode and mean Q against env steps, TD3 vs TD3 + human
+data, mean and band over seeds, like the study's figures 6 and 7), solve_eval.png
+(evaluation success against env steps and wall-clock, every seed) and solve_curves.csv.
+"""
+from __future__ import annotations
+
+import argparse
+import csv
+import json
+import os
+import sys
+import time
+
+
+def parse_args(argv=None):
+    import jaxnav
+    p = argparse.ArgumentParser(prog="python -m experiments.solve", description=__doc__,
+                                formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("--env", choices=jaxnav.list_envs(), default="corridor")
+    p.add_argument("--seeds", type=int, nargs="+", default=[0, 1, 2, 3, 4])
+    p.add_argument("--steps", type=int, default=None, help="env steps per seed (default: experiments.corridor's)")
+    p.add_argument("--num-envs", type=int, default=512)
+    p.add_argument("--eval-every", type=int, default=2, help="chunks between evaluations")
+    p.add_argument("--demos", nargs="+", default=None,
+                   help="demonstrations (default: the study's human_data_1000.mat)")
+    p.add_argument("--no-demos", action="store_true", help="only the run without demonstrations")
+    p.add_argument("--only-demos", action="store_true", help="only the run with demonstrations")
+    p.add_argument("--demo-fraction", type=float, default=0.25,
+                   help="mixed replay: share of every batch from the demonstrations")
+    p.add_argument("--smooth", type=int, default=4, help="chunks in the moving average of the curves")
+    p.add_argument("--out", default=None)
+    return p.parse_args(argv)
+
+
+def _median_range(xs):
+    import numpy as np
+    xs = [x for x in xs if x is not None]
+    if not xs:
+        return None
+    return {"median": float(np.median(xs)), "min": float(np.min(xs)), "max": float(np.max(xs))}
+
+
+def plot_eval(path, runs, title):
+    """Evaluation success (missions reached of 20) against env steps and wall-clock, every seed."""
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    colors = {"TD3": "tab:blue", "TD3 + human data": "tab:orange"}
+    fig, ax = plt.subplots(1, 2, figsize=(12, 4.5))
+    for name, rec in runs.items():
+        for j, seed_rows in enumerate(rec["rows"]):
+            ev = [r for r in seed_rows if "eval_missions" in r]
+            if not ev:
+                continue
+            kw = dict(color=colors.get(name), alpha=0.8, lw=1.2, label=name if j == 0 else None)
+            ax[0].plot([r["env_steps"] for r in ev], [r["eval_success"] for r in ev], **kw)
+            ax[1].plot([r["eval_elapsed_s"] for r in ev], [r["eval_success"] for r in ev], **kw)
+    ax[0].set_xlabel("training env steps (per seed)")
+    ax[1].set_xlabel("wall-clock s since start, compile included (all seeds of a method share the CPU)")
+    for a in ax:
+        a.set_ylabel("evaluation: missions reached (of 20)")
+        a.axhline(20, color="k", lw=0.6, ls=":")
+        a.grid(alpha=0.3)
+        a.legend(fontsize=8, loc="lower right")
+    fig.suptitle(title, fontsize=10)
+    fig.tight_layout()
+    fig.savefig(path, dpi=100)
+    plt.close(fig)
+
+
+def main(argv=None):
+    args = parse_args(argv)
+    import numpy as np
+
+    import jaxnav
+    from experiments import compare, corridor
+    from jaxnav import agents, trainer
+    from jaxnav.replay import demos as demo_replay
+
+    if args.no_demos and args.only_demos:
+        raise ValueError("--no-demos and --only-demos exclude each other")
+    if len(set(args.seeds)) != len(args.seeds) or not args.seeds:
+        raise ValueError(f"need one or more distinct seeds, got {args.seeds}")
+    d = corridor.DEFAULTS
+    steps = args.steps or corridor.STEPS.get(args.env, d["steps"])
+    chunk = max(1, 50_000 // args.num_envs)
+    tcfg = trainer.TrainConfig(algo=d["algo"], preset=d["preset"], num_envs=args.num_envs, total_steps=steps,
+                               episode_length=d["episode_length"], chunk_steps=chunk, eval_every=args.eval_every,
+                               eval_missions=20, eval_steps=1000, until_solved=True)
+    acfg = agents.make_config(d["algo"], d["preset"])
+    trainer.check_configs(tcfg, acfg)
+    dcfg = demo_replay.make_config("mixed", demo_fraction=args.demo_fraction)
+    paths = args.demos or [compare.default_demo_path()]
+    out = args.out or os.path.join("runs", f"compare-{args.env}")
+    env = jaxnav.make(args.env)
+    methods = []
+    if not args.only_demos:
+        methods.append(("TD3", None))
+    if not args.no_demos:
+        from jaxnav.demos import load
+        for pth in paths:
+            if not os.path.exists(pth):
+                raise ValueError(f"demonstration file {pth} not found (pass --demos)")
+        methods.append(("TD3 + human data", load(paths, env)))
+    os.makedirs(out, exist_ok=True)
+    runs = {}
+    for name, demos in methods:
+        t0 = time.perf_counter()
+
+        def report(ci, n, rows, seconds, name=name):
+            ev = [r.get("eval_success") for r in rows]
+            if ev[0] is not None:
+                print(f"  {name:>16s} {rows[0]['env_steps']:>10,d} steps  eval success per seed {ev}  "
+                      f"({time.perf_counter() - t0:.0f} s)", flush=True)
+
+        res = trainer.run_seeds(env, tcfg, acfg, args.seeds, demos=demos, demo_cfg=dcfg if demos is not None else None,
+                                label=name, on_chunk=report)
+        wall = time.perf_counter() - t0
+        tts = res.time_to_solve
+        runs[name] = {"rows": res.rows, "time_to_solve": tts, "wall_s": round(wall, 1),
+                      "compile_s": round(res.compile_s, 1), "columns": res.columns,
+                      "demos": None if demos is None else {"paths": paths, "transitions": demos.count}}
+        print(f"{name}: time to solve (env steps) per seed "
+              f"{[t['env_steps'] if t else None for t in tts]}; {wall:.0f} s", flush=True)
+
+    summary = {"env": args.env, "seeds": args.seeds, "num_envs": args.num_envs, "budget_env_steps": steps,
+               "eval_every_chunks": args.eval_every, "demo_replay": {"mode": "mixed", "demo_fraction": args.demo_fraction},
+               "train_config": {k: v for k, v in tcfg.__dict__.items()}, "preset": d["preset"],
+               "load_average": os.getloadavg()}
+    for name, rec in runs.items():
+        st = [t["env_steps"] if t else None for t in rec["time_to_solve"]]
+        summary[name] = {"time_to_solve_env_steps": st, "solved": sum(x is not None for x in st),
+                         "env_steps": _median_range(st), "wall_s_batch": rec["wall_s"],
+                         "compile_s": rec["compile_s"], "demos": rec["demos"],
+                         "final_eval_success": [r[-1].get("eval_success") for r in rec["rows"]]}
+    if len(runs) == 2:
+        a, b = (summary[n]["time_to_solve_env_steps"] for n in ("TD3", "TD3 + human data"))
+        ratios = [y / x for x, y in zip(a, b) if x and y]
+        summary["ratio_human_over_plain"] = {"per_seed": [y / x if x and y else None for x, y in zip(a, b)],
+                                             **(_median_range(ratios) or {})}
+        ma, mb = summary["TD3"]["env_steps"], summary["TD3 + human data"]["env_steps"]
+        summary["ratio_of_medians"] = mb["median"] / ma["median"] if ma and mb else None
+    with open(os.path.join(out, "solve.json"), "w") as f:
+        json.dump(summary, f, indent=1)
+    fields = ["method", "seed"] + list(runs[next(iter(runs))]["columns"])
+    with open(os.path.join(out, "solve_curves.csv"), "w", newline="") as f:
+        w = csv.DictWriter(f, fields, extrasaction="ignore")
+        w.writeheader()
+        for name, rec in runs.items():
+            for s, seed_rows in zip(args.seeds, rec["rows"]):
+                for r in seed_rows:
+                    w.writerow({"method": name, "seed": s, **{k: r.get(k, "") for k in fields[2:]}})
+    title = f"{args.env}: TD3 ({d['preset']}, {args.num_envs} robots) seeds {args.seeds}"
+    plot_eval(os.path.join(out, "solve_eval.png"), runs, title + ": in-training evaluation on 20 fixed missions")
+    # reward / Q curves over the steps every seed of both methods ran (until the last solved)
+    n = min(len(r) for rec in runs.values() for r in rec["rows"])
+    steps_axis = np.array([r["env_steps"] for r in runs[next(iter(runs))]["rows"][0][:n]])
+    curves = {name: {
+        "reward": [compare.smooth([r["ep_return"] for r in seed_rows[:n]], args.smooth) for seed_rows in rec["rows"]],
+        "q": [compare.smooth([r["q_mean"] for r in seed_rows[:n]], args.smooth) for seed_rows in rec["rows"]]}
+        for name, rec in runs.items()}
+    rt = "; ".join(f"{name}: solved {summary[name]['solved']}/{len(args.seeds)} seeds, median "
+                   + (f"{summary[name]['env_steps']['median'] / 1e6:.2f}M" if summary[name]["env_steps"] else "-")
+                   + " env steps" for name in runs)
+    compare.plot(os.path.join(out, "solve_curves.png"), steps_axis, curves, "ep_return", title, rt)
+    print(rt)
+    print(f"wrote {out}/solve.json, solve_eval.png, solve_curves.png, solve_curves.csv")
+    return summary
+
+
+if __name__ == "__main__":
+    try:
+        main()
+    except ValueError as e:
+        print(f"error: {e}", file=sys.stderr)
+        sys.exit(2)
