@@ -56,6 +56,7 @@ from jaxnav import spaces
 from jaxnav.envs import keys
 from jaxnav.envs.base import NAVIGATION, JaxnavEnv
 from jaxnav.sim import diffdrive, footprint, lidar, native, world
+from jaxnav.sim import noise as noise_lib
 
 SEMANTICS = ("episodic", "trial")
 CRASH_SOURCES = ("lidar", "overlap", "either")
@@ -237,20 +238,21 @@ def _hash32(x):
     return x ^ (x >> 16)
 
 
-def _draws(rng, num_beams: int):
+def _draws(rng, num_beams: int, noise_draw: str = "exact"):
     """One key -> (next key, N(0, 1) noise per beam, 4 uniforms for a target).
 
     The key is split once per step (threefry); the per-beam numbers come from hashing
     the fresh key's words with the beam index. In a batch of thousands of envs, drawing
-    them through threefry cost about a third of the whole step.
+    them through threefry cost about a third of the whole step. `noise_draw`: how the
+    beams' bits become N(0, 1) (`jaxnav.sim.noise`).
     """
     k_draw, k_next = jax.random.split(rng)
     words = jax.random.key_data(k_draw) if jnp.issubdtype(k_draw.dtype, jax.dtypes.prng_key) else k_draw
     counter = jnp.arange(num_beams + 4, dtype=jnp.uint32) * jnp.uint32(0x9E3779B9)
     bits = _hash32(_hash32(words[0].astype(jnp.uint32) ^ counter) ^ words[1].astype(jnp.uint32))
     # 24 high bits -> a uniform in the open interval (0, 1), so the inverse normal CDF stays finite
-    u = ((bits >> 8).astype(jnp.float32) + 0.5) * np.float32(2.0 ** -24)
-    return k_next, jax.scipy.special.ndtri(u[:num_beams]), u[num_beams:]
+    u = noise_lib.uniform_open(bits[num_beams:])
+    return k_next, noise_lib.standard_normal(bits[:num_beams], noise_draw), u
 
 
 def _quat_to_mat(q):
@@ -318,7 +320,7 @@ class NavEnv(JaxnavEnv):
 
     def reset(self, rng: jax.Array) -> State:
         cfg = self.config
-        k_next, noise, uniform = _draws(rng, self.lidar_config.num_beams)
+        k_next, noise, uniform = _draws(rng, self.lidar_config.num_beams, self.lidar_config.noise_draw)
         target = target_from_uniform(uniform, self.target_rule)
         data = self._data0.replace(mocap_pos=self._data0.mocap_pos.at[self._target_mocap, :2].set(target))
         x, y, yaw = (jnp.float32(v) for v in self.start_pose)
@@ -339,7 +341,8 @@ class NavEnv(JaxnavEnv):
         if jnp.shape(action)[-1:] != (2,):
             raise ValueError(f"action must have shape (2,) = (angular, linear) in [-1, 1], got {jnp.shape(action)}")
         info = state.info
-        k_next, noise, uniform = _draws(info[keys.RNG], self.lidar_config.num_beams)
+        k_next, noise, uniform = _draws(info[keys.RNG], self.lidar_config.num_beams,
+                                        self.lidar_config.noise_draw)
         linear, angular, sigmoid = action_to_command(action, cfg)
         linear = jnp.clip(linear, -self.robot.max_linear, self.robot.max_linear)
         angular = jnp.clip(angular, -self.robot.max_angular, self.robot.max_angular)

@@ -23,6 +23,7 @@ import jax.numpy as jnp
 import mujoco
 import numpy as np
 
+from jaxnav.sim import noise
 from jaxnav.sim.world import StaticGeoms
 
 PLANE, SPHERE, CAPSULE, ELLIPSOID, CYLINDER, BOX = (int(t) for t in (
@@ -42,6 +43,7 @@ class LidarConfig:
     range_max: float = 3.5
     noise_sigma: float = 0.01
     reverse: bool = False   # beam order: False = from angle_min (right) counterclockwise
+    noise_draw: str = "exact"  # how hashed bits become N(0, 1): "exact" | "table" (jaxnav.sim.noise)
 
     def __post_init__(self):
         if self.num_beams < 1:
@@ -52,6 +54,11 @@ class LidarConfig:
             raise ValueError(f"lidar noise_sigma must be >= 0, got {self.noise_sigma}")
         if self.angle_max < self.angle_min:
             raise ValueError("lidar angle_max must be >= angle_min")
+        noise.check_draw(self.noise_draw)
+
+    def standard_normal(self, bits: jax.Array) -> jax.Array:
+        """uint32 hashed bits -> the N(0, 1) draws for `finalize`, by `noise_draw`."""
+        return noise.standard_normal(bits, self.noise_draw)
 
     @property
     def angles(self) -> np.ndarray:
