@@ -68,7 +68,7 @@ def train(env, tcfg: Optional[TrainConfig], acfg=None, out_dir: Optional[str] = 
           resume: Optional[str] = None, wrap_fn: Optional[Callable] = None,
           progress: bool = True, tensorboard: bool = True,
           stop_after_chunks: Optional[int] = None, env_name: str = "", demos=None,
-          demo_cfg: Optional[DemoConfig] = None) -> TrainResult:
+          demo_cfg: Optional[DemoConfig] = None, devices: Any = None) -> TrainResult:
     """Train `tcfg.algo` on `env` (an Env or a name for `jaxnav.make`).
 
     resume: a run directory holding checkpoint.npz; its saved configurations are used (the
@@ -76,6 +76,7 @@ def train(env, tcfg: Optional[TrainConfig], acfg=None, out_dir: Optional[str] = 
     directory. stop_after_chunks simulates an interruption (checkpoint, then return) for
     tests. demos: demonstration transitions (`jaxnav.demos.load`'s, or any `Transition`
     batch) learned from with `demo_cfg` (default `DemoConfig()`: 50/50 mixed sampling).
+    devices: data-parallel over a device mesh (an int, devices or a Mesh; `jaxnav.trainer.distributed`).
     """
     if resume is not None:
         ckpt = os.path.join(resume, checkpoint.CHECKPOINT)
@@ -115,7 +116,11 @@ def train(env, tcfg: Optional[TrainConfig], acfg=None, out_dir: Optional[str] = 
         start_chunk, prev_wall = meta["chunk"], meta.get("wall_s", 0.0)
 
     t0 = time.perf_counter()
-    chunk_fn = jax.jit(make_chunk(loop)).lower(carry).compile()
+    if devices is None:
+        chunk_fn = jax.jit(make_chunk(loop)).lower(carry).compile()
+    else:  # env batch, replay and learner batch split over the devices (GSPMD)
+        from jaxnav.trainer import distributed
+        loop, carry, chunk_fn = distributed.compile_chunk(loop, carry, devices)
     compile_s = time.perf_counter() - t0
     info_cols, _, fields = _columns(loop, chunk_fn)
 
