@@ -79,6 +79,8 @@ def parse_args(argv=None):
     p.add_argument("--anneal-updates", type=int, default=0, help="... over this many gradient updates")
     p.add_argument("--bc-weight", type=float, default=None,
                    help="Q-filtered behaviour cloning on demonstration samples (default 0: off)")
+    p.add_argument("--devices", type=int, default=None, metavar="N",
+                   help="data-parallel over N devices (on CPU: N forced host devices; README 'Scaling')")
     p.add_argument("--compare", action="store_true",
                    help="run experiments.compare (plain DDPG vs DDPG + human data) instead")
     return p.parse_args(argv)
@@ -110,6 +112,9 @@ def main(argv=None):
     if "--compare" in argv:
         from experiments import compare
         return compare.main([a for a in argv if a != "--compare"])
+    from jaxnav.trainer import distributed
+    distributed.prepare_cpu_devices(argv)  # before JAX starts; then jax.distributed from the environment
+    distributed.initialize()
     args = parse_args(argv)
     import jax
 
@@ -159,7 +164,7 @@ def main(argv=None):
         print(f"{demos.count} demonstration transitions from {len(args.demos)} file(s)")
     t0 = time.perf_counter()
     res = trainer.train(env, tcfg, acfg, out_dir=out, resume=args.resume, progress=not args.no_progress,
-                        env_name=env_name, demos=demos, demo_cfg=demo_cfg)
+                        env_name=env_name, demos=demos, demo_cfg=demo_cfg, devices=args.devices)
     t_train = time.perf_counter() - t0
 
     t1 = time.perf_counter()

@@ -1,0 +1,317 @@
+"""Scaling over devices (and processes): env steps/s of the corridor env and of the whole TD3 loop.
+
+    python -m benchmarks.scaling [--devices 1,2] [--num-envs 4096] [--out DIR] [--name NAME]
+                                 [--draws exact,table] [--no-train] [--processes 2] [--quick]
+
+Every row runs in a fresh process, because the number of CPU devices
+(`--xla_force_host_platform_device_count`, set by `jaxnav.trainer.distributed.set_host_device_count`)
+is fixed when JAX starts. The rows alternate over device counts (1, 2, 1, 2, ... with --rounds) so a
+change of machine load hits both sides; ratios are taken within one run.
+
+* ``env``: `wrap_for_training(jaxnav.make("corridor", mode="kinematic"), num_envs=N)` with the lidar
+  noise on (`noise_draw` exact or table), the state split over a 1-D mesh of D devices
+  (NamedSharding), one jitted `lax.scan` of T steps with random actions drawn inside; median over
+  repeats after a warm-up call; compile time apart.
+* ``train``: `jaxnav.trainer.train(..., devices=D)`, TD3 preset `parallel` (batch 1024, 2 updates per
+  vector step) at N envs: the trainer's per-chunk env steps/s over chunks in which every iteration
+  already updated (replay past `learning_starts`).
+* ``--processes P``: an extra env row (and train row unless --no-train) from P local processes over
+  loopback (`jax.distributed`, gloo), one device each; the rate is the global one (all processes' envs).
+
+Writes NAME.json ({"rows": [...]}: kind, devices, processes, num_envs, env_steps_per_s, min/max,
+load averages, versions) and NAME.md into --out (default benchmarks/results/).
+"""
+from __future__ import annotations
+
+import argparse
+import datetime
+import json
+import math
+import os
+import pathlib
+import socket
+import subprocess
+import sys
+import time
+
+from benchmarks import common
+
+MODULE = "benchmarks.scaling"
+
+
+# ============================================================== workers (one per row, in a fresh process)
+
+def _start(p: dict):
+    """Before JAX starts: the device count, then jax.distributed for multi-process rows."""
+    from jaxnav.trainer import distributed
+    if os.environ.get("JAX_PLATFORMS", "cpu").split(",")[0] in ("", "cpu"):
+        distributed.set_host_device_count(p["local_devices"])
+    if p.get("processes", 1) > 1:
+        distributed.initialize(f"127.0.0.1:{p['port']}", p["processes"], p["process_id"])
+    return distributed
+
+
+def env_worker(p: dict) -> dict:
+    distributed = _start(p)
+    import jax
+    import jax.numpy as jnp
+    from jax.sharding import NamedSharding, PartitionSpec as P
+
+    import jaxnav
+    from jaxnav.envs import wrap_for_training
+
+    n, T, repeats = p["num_envs"], p["T"], p["repeats"]
+    env = jaxnav.make("corridor", mode="kinematic", **{"lidar.noise_draw": p["noise_draw"]})
+    benv = wrap_for_training(env, num_envs=n)
+    mesh = distributed.make_mesh(p["devices"])
+    split = NamedSharding(mesh, P(distributed.AXIS))
+
+    def constrain(tree):
+        return jax.tree.map(lambda x: jax.lax.with_sharding_constraint(x, split)
+                            if getattr(x, "ndim", 0) >= 1 and x.shape[0] == n else x, tree)
+
+    def rollout(state, key):
+        def body(carry, k):
+            s, ret = carry
+            a = constrain(jax.random.uniform(k, (n, 2), minval=-1.0, maxval=1.0))
+            s = constrain(benv.step(s, a))
+            return (s, ret + jnp.sum(s.reward)), None
+        (state, ret), _ = jax.lax.scan(body, (state, jnp.zeros(())), jax.random.split(key, T))
+        return state, ret
+
+    state = jax.jit(benv.reset)(jax.random.PRNGKey(0))
+    shardings = jax.tree.map(lambda x: split if getattr(x, "ndim", 0) >= 1 and x.shape[0] == n
+                             else NamedSharding(mesh, P()), state)
+    state = distributed.place(state, shardings)
+    key = distributed.place(jax.random.PRNGKey(1), NamedSharding(mesh, P()))
+    t = time.perf_counter()
+    fn = jax.jit(rollout, in_shardings=(shardings, NamedSharding(mesh, P())),
+                 out_shardings=(shardings, NamedSharding(mesh, P())), donate_argnums=0).lower(state, key).compile()
+    compile_s = time.perf_counter() - t
+    state, ret = fn(state, key)
+    jax.block_until_ready(ret)
+    times = []
+    for r in range(repeats):
+        k = distributed.place(jax.random.PRNGKey(2 + r), NamedSharding(mesh, P()))
+        t = time.perf_counter()
+        state, ret = fn(state, k)
+        jax.block_until_ready((state, ret))
+        times.append(time.perf_counter() - t)
+    rates = [n * T / x for x in times]
+    return {**p, "env_steps_per_s": common.stats(rates), "compile_s": compile_s, "T": T,
+            "devices": len(jax.devices()), "device": str(jax.devices()[0]), "peak_rss_mb": common.peak_rss_mb()}
+
+
+def train_worker(p: dict) -> dict:
+    distributed = _start(p)
+    import jax
+
+    import jaxnav
+    from jaxnav import agents
+    from jaxnav.trainer import TrainConfig, train
+
+    n, chunk_steps, measure = p["num_envs"], p["chunk_steps"], p["measure_chunks"]
+    acfg = agents.make_config("td3", p["preset"], **p.get("agent_overrides", {}))
+    env = jaxnav.make("corridor", mode="kinematic", **{"lidar.noise_draw": p["noise_draw"]})
+    per_chunk = chunk_steps * n
+    warm = math.ceil((acfg.learning_starts + acfg.update_every * n) / per_chunk) + 1
+    tcfg = TrainConfig(algo="td3", preset=p["preset"], num_envs=n, chunk_steps=chunk_steps,
+                       total_steps=(warm + measure) * per_chunk, seed=0)
+    res = train(env, tcfg, acfg, out_dir=None, progress=False, tensorboard=False, devices=p["devices"])
+    full = max(1, chunk_steps // acfg.update_every) * acfg.updates_per_step
+    rows, prev = [], 0
+    for row in res.history:
+        if row["updates"] - prev == full:
+            rows.append(row)
+        prev = row["updates"]
+    rates = [r["steps_per_s"] for r in rows[-measure:]] or [res.history[-1]["steps_per_s"]]
+    return {**p, "env_steps_per_s": common.stats(rates), "compile_s": res.compile_s, "warmup_chunks": warm,
+            "measured_chunks": len(rates), "updates": int(res.carry.updates), "batch_size": acfg.batch_size,
+            "devices": len(jax.devices()), "device": str(jax.devices()[0]), "peak_rss_mb": common.peak_rss_mb()}
+
+
+# ============================================================== driver
+
+def _free_port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+def run_processes(job: dict, processes: int, timeout: float) -> dict:
+    """Start `processes` workers over loopback; the row is process 0's (rates are global)."""
+    port = _free_port()
+    env = dict(os.environ, PYTHONWARNINGS="ignore")
+    procs = []
+    for i in range(processes):
+        p = dict(job, processes=processes, process_id=i, port=port)
+        procs.append(subprocess.Popen([sys.executable, "-m", MODULE, "--worker", json.dumps(p)], env=env,
+                                      cwd=str(common.RESULTS_DIR.parents[1]), stdout=subprocess.PIPE,
+                                      stderr=subprocess.STDOUT, text=True))
+    outs = []
+    try:
+        for pr in procs:
+            outs.append(pr.communicate(timeout=timeout)[0])
+    except subprocess.TimeoutExpired:
+        for pr in procs:
+            pr.kill()
+        return {**job, "processes": processes, "error": f"timed out after {timeout:.0f} s"}
+    for line in outs[0].splitlines():
+        if line.startswith(common.RESULT_TAG):
+            return json.loads(line[len(common.RESULT_TAG):])
+    return {**job, "processes": processes, "error": f"process 0 gave no result: {outs[0][-1500:]}"}
+
+
+def plan(args) -> list[dict]:
+    devices = [int(d) for d in args.devices.split(",")]
+    draws = args.draws.split(",")
+    env_T = 10 if args.quick else 50
+    jobs = []
+    for _ in range(args.rounds):
+        for draw in draws:
+            for d in devices:
+                jobs.append(dict(kind="env", devices=d, local_devices=d, processes=1, num_envs=args.num_envs,
+                                 noise_draw=draw, T=env_T, repeats=2 if args.quick else 5))
+        if not args.no_train:
+            for d in devices:
+                jobs.append(dict(kind="train", devices=d, local_devices=d, processes=1, num_envs=args.num_envs,
+                                 noise_draw=draws[-1], preset="parallel", chunk_steps=2 if args.quick else 10,
+                                 measure_chunks=1 if args.quick else 3,
+                                 agent_overrides=dict(learning_starts=args.num_envs) if args.quick else {}))
+    if args.processes > 1:
+        kinds = ["env"] + ([] if args.no_train else ["train"])
+        for kind in kinds:
+            base = next(j for j in jobs if j["kind"] == kind)
+            jobs.append(dict(base, devices=args.processes, local_devices=1, processes=args.processes))
+    return jobs
+
+
+def _label(r: dict) -> str:
+    return f"{r['kind']} devices={r['devices']} processes={r['processes']} draw={r.get('noise_draw')}"
+
+
+def summarise(rows: list[dict]) -> list[dict]:
+    """Median over rounds per (kind, draw, devices, processes), with the ratio to 1 device of the same kind."""
+    groups: dict = {}
+    for r in rows:
+        if "error" not in r:
+            groups.setdefault((r["kind"], r.get("noise_draw"), r["devices"], r["processes"]), []).append(r)
+    table = []
+    for (kind, draw, d, p), rs in sorted(groups.items()):
+        med = sorted(x["env_steps_per_s"]["median"] for x in rs)[len(rs) // 2]
+        table.append(dict(kind=kind, noise_draw=draw, devices=d, processes=p, num_envs=rs[0]["num_envs"],
+                          env_steps_per_s=med, rounds=len(rs),
+                          load=[x.get("load_average_after") for x in rs]))
+    for t in table:
+        one = next((u for u in table if u["kind"] == t["kind"] and u["noise_draw"] == t["noise_draw"]
+                    and u["devices"] == 1 and u["processes"] == 1), None)
+        t["vs_one_device"] = t["env_steps_per_s"] / one["env_steps_per_s"] if one else None
+    return table
+
+
+GOALS = (("env", 2e6, 1.8, "corridor kinematic, noise on, >= 4096 envs: >= 2M env steps/s and >= 1.8x one device"),
+         ("train", None, 1.6, "whole TD3 loop at 4096 envs: >= 1.6x one device"))
+
+
+def markdown(doc: dict) -> str:
+    m = doc["machine"]
+    lines = [f"# Scaling over devices and processes: {doc['name']}", "",
+             f"{doc['timestamp']} | {m['cpu_model']} | {m['logical_cores']} logical cores | load average "
+             f"{doc['load_average_start']} (start) -> {doc['load_average_end']} (end) | jax "
+             f"{doc['versions'].get('jax')} | `{doc['command']}`", "",
+             "Median over rounds of each row's median rate; ratio to one device of the same kind and noise draw "
+             "in the same run. Load = 1-min load average after each round's row.", "",
+             "| kind | noise draw | devices | processes | envs | env steps/s | vs 1 device | load |",
+             "|---|---|---:|---:|---:|---:|---:|---|"]
+    for t in doc["table"]:
+        ratio = f"{t['vs_one_device']:.2f}x" if t["vs_one_device"] else "-"
+        load = ", ".join(f"{x[0]:.1f}" for x in t["load"] if x)
+        lines.append(f"| {t['kind']} | {t['noise_draw']} | {t['devices']} | {t['processes']} | {t['num_envs']} | "
+                     f"{common.fmt_rate(t['env_steps_per_s'])} | {ratio} | {load} |")
+    errors = [r for r in doc["rows"] if "error" in r]
+    for r in errors:
+        lines.append(f"\nerror in {_label(r)}: {r['error'][-300:]}")
+    lines += ["", "Goals (this 2-core CPU):"]
+    for kind, rate, ratio, text in GOALS:
+        best = [t for t in doc["table"] if t["kind"] == kind and t["processes"] == 1 and t["devices"] > 1
+                and t["num_envs"] >= 4096]
+        if not best:
+            lines.append(f"- {text}: not measured in this run")
+            continue
+        b = max(best, key=lambda t: t["env_steps_per_s"])
+        ok = (rate is None or b["env_steps_per_s"] >= rate) and (b["vs_one_device"] or 0) >= ratio
+        lines.append(f"- {text}: {'reached' if ok else 'not reached'} ({common.fmt_rate(b['env_steps_per_s'])} "
+                     f"env steps/s, {b['vs_one_device']:.2f}x, {b['devices']} devices, draw {b['noise_draw']})")
+    return "\n".join(lines) + "\n"
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    ap.add_argument("--devices", default="1,2", help="comma-separated device counts (default 1,2)")
+    ap.add_argument("--num-envs", type=int, default=4096)
+    ap.add_argument("--draws", default="exact,table", help="lidar noise draws for the env rows (jaxnav.sim.noise)")
+    ap.add_argument("--rounds", type=int, default=1, help="repeat the sweep (alternating device counts)")
+    ap.add_argument("--processes", type=int, default=1, help="add rows from P local processes x 1 device")
+    ap.add_argument("--no-train", action="store_true", help="env rows only")
+    ap.add_argument("--quick", action="store_true", help="tiny rows for a smoke test (< 1 min on a quiet machine)")
+    ap.add_argument("--name", default=None, help="results name (default scaling-cpu-2core, scaling-quick)")
+    ap.add_argument("--out", default=str(common.RESULTS_DIR), help="output directory")
+    ap.add_argument("--worker", default=None, help=argparse.SUPPRESS)
+    args = ap.parse_args(argv)
+    if args.worker is not None:
+        p = json.loads(args.worker)
+        common.emit((env_worker if p["kind"] == "env" else train_worker)(p))
+        return 0
+    try:
+        devices = [int(d) for d in args.devices.split(",")]
+    except ValueError:
+        devices = [0]
+    if min(devices) < 1 or args.num_envs < 1 or args.rounds < 1 or args.processes < 1:
+        print("error: --devices, --num-envs, --rounds and --processes take integers >= 1", file=sys.stderr)
+        return 2
+    if any(args.num_envs % d for d in devices + [args.processes]):
+        print(f"error: --num-envs {args.num_envs} must be a multiple of every device count {devices}",
+              file=sys.stderr)
+        return 2
+    bad = [d for d in args.draws.split(",") if d not in ("exact", "table")]
+    if bad:
+        print(f"error: --draws takes exact,table; got {bad}", file=sys.stderr)
+        return 2
+    name = args.name or ("scaling-quick" if args.quick else "scaling-cpu-2core")
+    out = pathlib.Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    doc = {"name": name, "command": "python -m benchmarks.scaling " + " ".join(argv if argv is not None
+                                                                                 else sys.argv[1:]),
+           "timestamp": datetime.datetime.now(datetime.timezone.utc).isoformat(timespec="seconds"),
+           "machine": common.machine(), "versions": common.versions(), "load_average_start": common.load_average(),
+           "uptime_start": common.uptime_line(), "rows": []}
+    t0 = time.perf_counter()
+    timeout = 300 if args.quick else 600
+    for job in plan(args):
+        t = time.perf_counter()
+        if job["processes"] > 1:
+            res = run_processes(job, job["processes"], timeout)
+        else:
+            res = common.run_worker(MODULE, job, timeout=timeout)
+        res["load_average_after"] = common.load_average()
+        res["versions"] = doc["versions"]
+        doc["rows"].append(res)
+        if "error" in res:
+            print(f"{_label(job)}: ERROR {res['error'][-500:]}", flush=True)
+        else:
+            s = res["env_steps_per_s"]
+            print(f"{_label(res)} envs={res['num_envs']}: {common.fmt_rate(s['median'])} env steps/s "
+                  f"[{common.fmt_rate(s['min'])}-{common.fmt_rate(s['max'])}] compile {res['compile_s']:.1f}s "
+                  f"({time.perf_counter() - t:.0f}s, load {res['load_average_after']})", flush=True)
+    doc["wall_s"] = time.perf_counter() - t0
+    doc["load_average_end"] = common.load_average()
+    doc["table"] = summarise(doc["rows"])
+    (out / f"{name}.json").write_text(json.dumps(doc, indent=2, default=float) + "\n")
+    (out / f"{name}.md").write_text(markdown(doc))
+    print(markdown(doc))
+    print(f"wrote {out / name}.json/.md in {doc['wall_s']:.0f} s")
+    return 0 if all("error" not in r for r in doc["rows"]) else 1
+
+
+if __name__ == "__main__":
+    sys.exit(main())
