@@ -1,4 +1,4 @@
-"""Adam / AdamW with bias correction and clip-by-global-norm, over any pytree.
+"""Adam / AdamW with bias correction, RMSprop, and clip-by-global-norm, over any pytree.
 
 Pure functions: an optimiser is a frozen (hashable) dataclass holding only
 hyper-parameters, so it can be a static argument of a jitted function; its
@@ -11,6 +11,12 @@ Equations (the ones optax implements, see shared/spec/algorithms.md):
     m_hat = m / (1 - b1^t);   v_hat = v / (1 - b2^t)
     Adam:  update = -lr * m_hat / (sqrt(v_hat + eps_root) + eps)
     AdamW: update = -lr * (m_hat / (sqrt(v_hat + eps_root) + eps) + wd * param)
+
+    RMSprop (optax.rmsprop without momentum / centring; Keras' and PyTorch's with
+    eps_in_sqrt=False, the ROBOTIS DQN's optimiser):
+    nu <- rho nu + (1 - rho) g^2       (nu starts at initial_scale)
+    update = -lr * g / (sqrt(nu) + eps)          eps_in_sqrt=False
+    update = -lr * g / sqrt(nu + eps)            eps_in_sqrt=True (optax's default)
 """
 from __future__ import annotations
 
@@ -91,6 +97,52 @@ class Adam:
 
         updates = jax.tree.map(leaf, mu, nu, params)
         return updates, AdamState(count=count, mu=mu, nu=nu)
+
+
+class RMSpropState(NamedTuple):
+    count: jax.Array  # int32 scalar: number of updates applied so far
+    nu: PyTree
+
+
+@dataclass(frozen=True)
+class RMSprop:
+    lr: float = 1e-3
+    rho: float = 0.9             # optax's `decay`
+    eps: float = 1e-6
+    eps_in_sqrt: bool = False    # False: Keras / PyTorch (eps outside the root); True: optax's default
+    initial_scale: float = 0.0
+    max_grad_norm: Optional[float] = None
+
+    def __post_init__(self):
+        if not self.lr > 0:
+            raise ValueError(f"learning rate must be > 0, got {self.lr}")
+        if not 0.0 <= self.rho < 1.0:
+            raise ValueError(f"rho must be in [0, 1), got {self.rho}")
+        if not self.eps >= 0:
+            raise ValueError(f"eps must be >= 0, got {self.eps}")
+        if self.max_grad_norm is not None and not self.max_grad_norm > 0:
+            raise ValueError(f"max_grad_norm must be > 0, got {self.max_grad_norm}")
+
+    def init(self, params: PyTree) -> RMSpropState:
+        return RMSpropState(count=jnp.zeros((), jnp.int32),
+                            nu=jax.tree.map(lambda p: jnp.full_like(p, self.initial_scale), params))
+
+    def update(self, grads: PyTree, state: RMSpropState, params: PyTree):
+        """Returns (updates, new_state); apply with `apply_updates`."""
+        if self.max_grad_norm is not None:
+            grads = clip_by_global_norm(grads, self.max_grad_norm)
+        rho = self.rho
+        nu = jax.tree.map(lambda v, g: rho * v + (1 - rho) * jnp.square(g), state.nu, grads)
+
+        def leaf(g, v, p):
+            denom = jnp.sqrt(v + self.eps) if self.eps_in_sqrt else jnp.sqrt(v) + self.eps
+            return (-self.lr * g / denom).astype(p.dtype)
+
+        return jax.tree.map(leaf, grads, nu, params), RMSpropState(count=state.count + 1, nu=nu)
+
+
+def rmsprop(lr: float, **kw) -> RMSprop:
+    return RMSprop(lr=lr, **kw)
 
 
 def adam(lr: float, **kw) -> Adam:

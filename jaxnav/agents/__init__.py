@@ -4,6 +4,8 @@
 |--------|------------------------|--------------|----------------------------|
 | `ddpg` | `jaxnav.agents.ddpg`   | Box [-1, 1]  | hrse, keras_rl, parallel   |
 | `td3`  | `jaxnav.agents.td3`    | Box [-1, 1]  | hrse, keras_rl, parallel   |
+| `dqn`  | `jaxnav.agents.dqn`    | Discrete     | robotis, sb3, parallel     |
+| `qrdqn`| `jaxnav.agents.qrdqn`  | Discrete     | robotis, sb3, parallel     |
 
 Every module follows `jaxnav.agents.base.Agent`. Adding an agent is one file and one
 `register(name, "module.path")` line here (a module path is imported on first use).
@@ -60,4 +62,6 @@ def check_spaces(algo: str, obs_space, action_space) -> None:
 
 register("ddpg", "jaxnav.agents.ddpg")
 register("td3", "jaxnav.agents.td3")
+register("dqn", "jaxnav.agents.dqn")
+register("qrdqn", "jaxnav.agents.qrdqn")
 

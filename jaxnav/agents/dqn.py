@@ -1,0 +1,328 @@
+"""DQN (Mnih et al. 2015) as pure functions over pytrees: the `jaxnav.agents.base.Agent` protocol.
+
+Reads top to bottom: config and presets, the Q-network, exploration (`act`), the TD target
+and the update. It acts in a `Discrete(n)` action space; `jaxnav.agents.qrdqn` reuses
+everything here but the network head and the loss.
+
+Presets (`PRESETS`):
+
+* ``robotis``: the ROBOTIS TurtleBot3 stages' Keras agent (robotis_dqn.md): 64 relu -> 64
+  relu -> dropout 0.2 -> linear; RMSprop lr 2.5e-4, rho 0.9, eps 1e-6 (Keras: eps outside
+  the root); gamma 0.99, batch 64, training from 64 transitions, one update per step, 1e6
+  memory; the target net copied whenever an episode ends and, for the first 2000 steps,
+  the online net bootstraps itself; epsilon 1.0 times 0.99 per finished episode down to
+  0.05. Keras' `mse` over the 5 outputs, with the untaken actions' targets set to the
+  prediction, is (Q(s, a) - y)^2 / 5: `loss="mse"` with `loss_scale=1/5`.
+* ``sb3``: stable-baselines3's DQN defaults (the reward-shaping study): 64-64 relu, Adam lr
+  1e-4, buffer 1e6, learning_starts 100, batch 32, gamma 0.99, train every 4 steps, target
+  copied every 10k steps, epsilon 1 -> 0.05 linearly over `exploration_steps` (SB3: the
+  first 10 % of training; an experiment sets it from its budget), Huber loss, gradient
+  norm clipped at 10.
+* ``parallel``: thousands of envs: per-env epsilon floors spread as in Ape-X
+  (eps_i = 0.4 ** (1 + 7 i / (N - 1)), after a linear decay from 1), batch 1024, 2 updates
+  per vector step, Polyak target (tau 0.05), Double DQN, LayerNorm, Adam 3e-4.
+
+`double=True` is Double DQN (van Hasselt 2016): the online net picks a' and the target net
+values it. Time limits are not terminal: y bootstraps through truncation.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Any, NamedTuple, Optional, Tuple
+
+import jax
+import jax.numpy as jnp
+
+from jaxnav import networks as nets
+from jaxnav import optim, spaces
+from jaxnav.agents import base
+from jaxnav.replay import Transition
+
+PyTree = Any
+
+NAME = "dqn"
+ACTION_SPACE = spaces.Discrete
+INFO_KEYS = ("loss", "q_mean", "q_max")
+INFO_WEIGHTS: dict = {}
+
+EPS_SCHEDULES = ("episode", "linear")
+TARGET_UPDATES = ("episode", "steps", "polyak")
+LOSSES = ("huber", "mse")
+OPTIMIZERS = ("adam", "rmsprop")
+
+
+@dataclass(frozen=True)
+class DQNConfig(base.OffPolicyConfig):
+    # network
+    hidden: Tuple[int, ...] = (64, 64)
+    activation: str = "relu"
+    dropout: float = 0.0                 # after the last hidden layer, in updates only (Keras)
+    layer_norm: bool = False             # PQN-style LayerNorm before each hidden activation
+    # optimisation
+    optimizer: str = "adam"
+    lr: float = 1e-4
+    adam_eps: float = 1e-8
+    rms_rho: float = 0.9
+    rms_eps: float = 1e-6
+    max_grad_norm: Optional[float] = None
+    loss: str = "huber"                  # "huber" (SB3's smooth L1, delta 1) or "mse"
+    loss_scale: float = 1.0
+    double: bool = False
+    # target network
+    target_update: str = "steps"         # "episode": copy when an episode ends; "steps": every N transitions
+    target_update_every: int = 10_000    # transitions between copies ("steps")
+    tau: float = 0.005                   # "polyak"
+    online_bootstrap_steps: int = 0      # bootstrap from the online net for the first N transitions
+    # exploration
+    eps_schedule: str = "linear"
+    eps_start: float = 1.0
+    eps_end: float = 0.05
+    eps_decay: float = 0.99              # per finished episode ("episode")
+    exploration_steps: int = 100_000     # transitions of linear decay ("linear")
+    eps_spread: bool = False             # Ape-X per-env floors eps_i = base ** (1 + alpha i / (N - 1))
+    spread_base: float = 0.4
+    spread_alpha: float = 7.0
+
+    def validate(self):
+        base.OffPolicyConfig.validate(self)
+        for name, value, options in (("eps_schedule", self.eps_schedule, EPS_SCHEDULES),
+                                     ("target_update", self.target_update, TARGET_UPDATES),
+                                     ("loss", self.loss, LOSSES), ("optimizer", self.optimizer, OPTIMIZERS)):
+            if value not in options:
+                raise ValueError(f"{name}={value!r} is not valid: use one of {list(options)}")
+        if not self.lr > 0:
+            raise ValueError(f"lr must be > 0, got {self.lr}")
+        if not 0 <= self.dropout < 1:
+            raise ValueError(f"dropout must be in [0, 1), got {self.dropout}")
+        if not 0 <= self.eps_end <= self.eps_start <= 1:
+            raise ValueError(f"need 0 <= eps_end <= eps_start <= 1, got {self.eps_end}, {self.eps_start}")
+        if not 0 < self.eps_decay <= 1:
+            raise ValueError(f"eps_decay must be in (0, 1], got {self.eps_decay}")
+        if self.exploration_steps < 1 or self.target_update_every < 1:
+            raise ValueError("exploration_steps and target_update_every must be >= 1")
+        if not 0 < self.tau <= 1:
+            raise ValueError(f"tau must be in (0, 1], got {self.tau}")
+        return self
+
+
+ROBOTIS = dict(hidden=(64, 64), dropout=0.2, optimizer="rmsprop", lr=2.5e-4, rms_rho=0.9, rms_eps=1e-6,
+               loss="mse", loss_scale=0.2, gamma=0.99, batch_size=64, learning_starts=64,
+               buffer_size=1_000_000, update_every=1, updates_per_step=1, target_update="episode",
+               online_bootstrap_steps=2000, eps_schedule="episode", eps_start=1.0, eps_decay=0.99, eps_end=0.05)
+SB3 = dict(hidden=(64, 64), optimizer="adam", lr=1e-4, adam_eps=1e-8, max_grad_norm=10.0, loss="huber",
+           gamma=0.99, batch_size=32, learning_starts=100, random_steps=100, buffer_size=1_000_000,
+           update_every=4, updates_per_step=1, target_update="steps", target_update_every=10_000,
+           eps_schedule="linear", eps_start=1.0, eps_end=0.05, exploration_steps=100_000)
+PARALLEL = dict(hidden=(256, 256), layer_norm=True, optimizer="adam", lr=3e-4, max_grad_norm=10.0, loss="huber",
+                double=True, gamma=0.99, batch_size=1024, learning_starts=8192, buffer_size=1_000_000,
+                update_every=1, updates_per_step=2, target_update="polyak", tau=0.05, eps_schedule="linear",
+                eps_start=1.0, eps_end=0.01, exploration_steps=200_000, eps_spread=True)
+PRESETS = {name: DQNConfig(**values) for name, values in
+           (("robotis", ROBOTIS), ("sb3", SB3), ("parallel", PARALLEL))}
+
+
+def make_config(preset: str, **overrides) -> DQNConfig:
+    return base.make_config(PRESETS, "DQN", preset, overrides)
+
+
+def check_spaces(obs_space, action_space, name: str = NAME) -> None:
+    """ValueError before anything compiles when a Q-learner cannot work with these spaces."""
+    base.check_action_space(name, ACTION_SPACE, action_space)
+    if len(getattr(obs_space, "shape", ())) != 1:
+        raise ValueError(f"{name} needs flat observations (an MLP); this env has {obs_space.describe()}")
+
+
+# ---------------------------------------------------------------------------
+# Q-network: obs -> [n_actions * heads] (heads = 1 for DQN, the quantiles for QR-DQN)
+
+@dataclass(frozen=True)
+class QNet:
+    obs_size: int
+    n_actions: int
+    hidden: Tuple[int, ...]
+    activation: str = "relu"
+    layer_norm: bool = False
+    dropout: float = 0.0
+    heads: int = 1
+
+    def _mlp(self):
+        # Glorot-uniform output layer (Keras' and a torch Linear's scale), not DDPG's tiny one
+        return nets.MLP(self.obs_size, tuple(self.hidden), self.n_actions * self.heads, self.activation,
+                        "linear", self.layer_norm, final_scale=None)
+
+    def init(self, key):
+        return self._mlp().init(key)
+
+    def apply(self, params, obs, dropout_key=None):
+        """[..., n_actions] (heads = 1) or [..., n_actions, heads]. With `dropout_key`, the
+        last hidden layer's units are dropped with probability `dropout` (inverted scaling)."""
+        act = nets._act(self.activation)
+        x = obs
+        for layer in params[:-1]:
+            x = nets.dense(layer, x)
+            if "ln" in layer:
+                x = nets.layer_norm(layer["ln"], x)
+            x = act(x)
+        if dropout_key is not None and self.dropout > 0:
+            keep = jax.random.bernoulli(dropout_key, 1.0 - self.dropout, x.shape)
+            x = jnp.where(keep, x / (1.0 - self.dropout), 0.0)
+        out = nets.dense(params[-1], x)
+        if self.heads == 1:
+            return out
+        return out.reshape(out.shape[:-1] + (self.n_actions, self.heads))
+
+
+def network(cfg, obs_size: int, n_actions: int) -> QNet:
+    return QNet(obs_size, n_actions, tuple(cfg.hidden), cfg.activation, cfg.layer_norm, cfg.dropout,
+                int(getattr(cfg, "n_quantiles", 1)))
+
+
+def q_values(cfg, params, obs, n_actions: int, dropout_key=None):
+    """Q(s, .) [..., n_actions]: the mean over quantiles for QR-DQN."""
+    out = network(cfg, obs.shape[-1], n_actions).apply(params, obs, dropout_key)
+    return out if out.ndim == obs.ndim else jnp.mean(out, -1)
+
+
+def optimiser(cfg):
+    if cfg.optimizer == "rmsprop":
+        return optim.RMSprop(cfg.lr, rho=cfg.rms_rho, eps=cfg.rms_eps, max_grad_norm=cfg.max_grad_norm)
+    return optim.Adam(cfg.lr, eps=cfg.adam_eps, max_grad_norm=cfg.max_grad_norm)
+
+
+# ---------------------------------------------------------------------------
+# Agent state, acting
+
+class AgentState(NamedTuple):
+    q: PyTree
+    target_q: PyTree
+    opt: PyTree
+    eps: jax.Array          # scalar: the schedule's epsilon now
+    eps_floor: jax.Array    # [num_envs]: per-env floor (Ape-X spread), eps_end otherwise
+    steps: jax.Array        # int32: transitions acted
+    episodes: jax.Array     # int32: episodes finished
+    synced: jax.Array       # int32: episodes / copy blocks at the last target copy
+    n_actions: jax.Array    # int32 [n_actions] zeros: carries the action count as a shape
+    updates: jax.Array      # int32: gradient updates done
+
+
+def init(cfg: DQNConfig, key, obs_space, action_space, num_envs: int) -> AgentState:
+    check_spaces(obs_space, action_space)
+    params = network(cfg, obs_space.size, action_space.n).init(key)
+    if cfg.eps_spread and num_envs > 1:
+        i = jnp.arange(num_envs, dtype=jnp.float32)
+        floor = cfg.spread_base ** (1.0 + cfg.spread_alpha * i / (num_envs - 1))
+    else:
+        floor = jnp.full((num_envs,), cfg.eps_end, jnp.float32)
+    zero = jnp.zeros((), jnp.int32)
+    return AgentState(params, params, optimiser(cfg).init(params), jnp.asarray(cfg.eps_start, jnp.float32),
+                      floor.astype(jnp.float32), zero, zero, zero, jnp.zeros((action_space.n,), jnp.int32), zero)
+
+
+def _n_actions(st: AgentState) -> int:
+    return st.n_actions.shape[-1]
+
+
+def policy(cfg, st: AgentState, obs):
+    """Greedy actions (no dropout: Keras' predict)."""
+    return jnp.argmax(q_values(cfg, st.q, obs, _n_actions(st)), -1).astype(jnp.int32)
+
+
+def epsilon(cfg, st: AgentState, finished):
+    """The schedule's epsilon after `finished` more episodes and the transitions acted so far."""
+    if cfg.eps_schedule == "episode":
+        return jnp.maximum(st.eps * cfg.eps_decay ** finished, cfg.eps_end)
+    frac = jnp.minimum(st.steps.astype(jnp.float32) / cfg.exploration_steps, 1.0)
+    return cfg.eps_start + frac * (cfg.eps_end - cfg.eps_start)
+
+
+def act(cfg, st: AgentState, obs, key, new_episode):
+    """Vectorised epsilon-greedy over a batch [N, obs]; `new_episode` [N] marks envs whose
+    previous episode just ended (the first call's all-True start is not an ending)."""
+    n = obs.shape[0]
+    finished = jnp.where(st.steps > 0, jnp.sum(new_episode.astype(jnp.int32)), 0)
+    eps = epsilon(cfg, st, finished.astype(jnp.float32))
+    eps_env = jnp.maximum(eps, st.eps_floor) if cfg.eps_spread else jnp.full((n,), eps)
+    k_pick, k_coin = jax.random.split(key)
+    greedy = policy(cfg, st, obs)
+    rand = jax.random.randint(k_pick, (n,), 0, _n_actions(st), jnp.int32)
+    action = jnp.where(jax.random.uniform(k_coin, (n,)) < eps_env, rand, greedy)
+    return action, st._replace(eps=eps, steps=st.steps + n, episodes=st.episodes + finished)
+
+
+def observe(cfg, st, obs):
+    return st
+
+
+warmup_action = base.warmup_action
+
+
+def metrics(st: AgentState) -> dict:
+    return {"eps": st.eps}
+
+
+# ---------------------------------------------------------------------------
+# Target network, TD target, update
+
+def sync_target(cfg, st: AgentState) -> AgentState:
+    """Copy (or Polyak-average) the online net into the target net as `target_update` says."""
+    if cfg.target_update == "polyak":
+        return st._replace(target_q=nets.polyak(st.target_q, st.q, cfg.tau))
+    mark = st.episodes if cfg.target_update == "episode" else st.steps // cfg.target_update_every
+    copy = mark != st.synced
+    target = jax.tree.map(lambda t, q: jnp.where(copy, q, t), st.target_q, st.q)
+    return st._replace(target_q=target, synced=mark)
+
+
+def bootstrap_params(cfg, st: AgentState):
+    """The net the TD target bootstraps from: the online one for the first `online_bootstrap_steps`."""
+    if cfg.online_bootstrap_steps <= 0:
+        return st.target_q
+    early = st.steps <= cfg.online_bootstrap_steps
+    return jax.tree.map(lambda q, t: jnp.where(early, q, t), st.q, st.target_q)
+
+
+def next_action(cfg, st: AgentState, next_obs, target_params):
+    """a' = argmax Q_online(s') (Double DQN) or argmax Q_target(s')."""
+    params = st.q if cfg.double else target_params
+    return jnp.argmax(q_values(cfg, params, next_obs, _n_actions(st)), -1)
+
+
+def td_target(cfg, st: AgentState, batch: Transition):
+    """y = r + gamma (1 - terminated) Q_bootstrap(s', a'), in reward_scale units."""
+    tp = bootstrap_params(cfg, st)
+    a_next = next_action(cfg, st, batch.next_obs, tp)
+    q_next = jnp.take_along_axis(q_values(cfg, tp, batch.next_obs, _n_actions(st)), a_next[:, None], 1)[:, 0]
+    y = batch.reward * cfg.reward_scale + cfg.gamma * (1.0 - batch.terminated) * q_next
+    return jax.lax.stop_gradient(y)
+
+
+def td_loss(cfg, td):
+    """Per-sample loss of td = Q(s, a) - y: Huber (delta 1, SB3's smooth L1) or squared."""
+    if cfg.loss == "huber":
+        a = jnp.abs(td)
+        return cfg.loss_scale * jnp.where(a <= 1.0, 0.5 * td * td, a - 0.5)
+    return cfg.loss_scale * td * td
+
+
+def update(cfg: DQNConfig, st: AgentState, batch: Transition, key, weights=None, demo_mask=None,
+           per_sample: bool = False):
+    st = sync_target(cfg, st)
+    y = td_target(cfg, st, batch)
+    n_act = _n_actions(st)
+    drop_key = key if cfg.dropout > 0 else None
+
+    def loss_fn(params):
+        q = q_values(cfg, params, batch.obs, n_act, drop_key)
+        q_sa = jnp.take_along_axis(q, batch.action[:, None].astype(jnp.int32), 1)[:, 0]
+        per = td_loss(cfg, q_sa - y)
+        return (jnp.mean(per) if weights is None else jnp.mean(weights * per)), (q, q_sa)
+
+    (loss, (q, q_sa)), grads = jax.value_and_grad(loss_fn, has_aux=True)(st.q)
+    upd, opt = optimiser(cfg).update(grads, st.opt, st.q)
+    st = st._replace(q=optim.apply_updates(st.q, upd), opt=opt, updates=st.updates + 1)
+    info = {"loss": loss, "q_mean": jnp.mean(q_sa) / cfg.reward_scale,
+            "q_max": jnp.mean(jnp.max(q, -1)) / cfg.reward_scale}
+    if per_sample:
+        info.update(td_error=jax.lax.stop_gradient(q_sa - y), q_sa=jax.lax.stop_gradient(q_sa),
+                    q_pi=jax.lax.stop_gradient(jnp.max(q, -1)))
+    return st, info

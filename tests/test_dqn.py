@@ -1,0 +1,239 @@
+"""DQN / QR-DQN: RMSprop against optax, losses on hand-computed cases, exploration and target
+schedules, training through the real trainer with exact resume, and the space checks."""
+import csv
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+from brax.envs.base import State
+
+import jaxnav
+from jaxnav import agents, optim, spaces, trainer
+from jaxnav.agents import dqn, qrdqn
+from jaxnav.envs.base import JaxnavEnv, TaskOutcomes
+from jaxnav.replay import Transition
+
+
+# ------------------------------------------------------------------ RMSprop
+
+@pytest.mark.parametrize("eps_in_sqrt", [False, True])
+def test_rmsprop_agrees_with_optax_over_100_steps(eps_in_sqrt):
+    import optax  # test-only oracle
+    k = jax.random.split(jax.random.PRNGKey(0), 3)
+    params = {"w": jax.random.normal(k[0], (5, 3)), "b": jax.random.normal(k[1], (3,))}
+    lr, rho, eps = 1e-2, 0.9, 1e-6
+    ours = optim.rmsprop(lr, rho=rho, eps=eps, eps_in_sqrt=eps_in_sqrt)
+    theirs = optax.rmsprop(lr, decay=rho, eps=eps, eps_in_sqrt=eps_in_sqrt)
+
+    def loss(p, key):
+        t = jax.random.normal(key, (5, 3))
+        return jnp.sum((p["w"] - 3 * t) ** 2) + jnp.sum(jnp.sin(p["b"]) * t[0])
+
+    @jax.jit
+    def step(p1, s1, p2, s2, key):
+        u1, s1 = ours.update(jax.grad(loss)(p1, key), s1, p1)
+        u2, s2 = theirs.update(jax.grad(loss)(p2, key), s2, p2)
+        return optim.apply_updates(p1, u1), s1, optax.apply_updates(p2, u2), s2
+
+    p1, p2 = params, params
+    s1, s2 = ours.init(p1), theirs.init(p2)
+    for i in range(100):
+        p1, s1, p2, s2 = step(p1, s1, p2, s2, jax.random.PRNGKey(i))
+    assert max(float(jnp.max(jnp.abs(a - b))) for a, b in zip(jax.tree.leaves(p1), jax.tree.leaves(params))) > 0.3
+    for a, b in zip(jax.tree.leaves(p1), jax.tree.leaves(p2)):
+        np.testing.assert_allclose(np.asarray(a), np.asarray(b), rtol=1e-5, atol=1e-5)
+    assert int(s1.count) == 100
+
+
+def test_rmsprop_first_step_by_hand_and_bad_values():
+    opt = optim.RMSprop(0.1, rho=0.9, eps=1e-6)
+    u, st = opt.update({"x": jnp.array([2.0])}, opt.init({"x": jnp.array([1.0])}), {"x": jnp.array([1.0])})
+    # nu = 0.1 * 4 = 0.4; update = -0.1 * 2 / (sqrt(0.4) + 1e-6)
+    np.testing.assert_allclose(float(u["x"][0]), -0.2 / (0.4 ** 0.5 + 1e-6), rtol=1e-6)
+    for bad in (dict(lr=0.0), dict(rho=1.0), dict(eps=-1.0)):
+        with pytest.raises(ValueError):
+            optim.RMSprop(**{"lr": 0.1, **bad})
+
+
+# ------------------------------------------------------------------ losses by hand
+
+def _linear_state(cfg, w, w_target, n_actions=2):
+    st = dqn.init(cfg, jax.random.PRNGKey(0), spaces.Box(0, 1, (2,)), spaces.Discrete(n_actions), 1)
+    layer = lambda m: [{"w": jnp.asarray(m, jnp.float32), "b": jnp.zeros(np.shape(m)[1])}]
+    return st._replace(q=layer(w), target_q=layer(w_target), steps=jnp.int32(5_000))  # past the online bootstrap, before a copy
+
+
+def _batch(term=0.0, obs=(1.0, 0.0), action=1, reward=0.5, next_obs=(0.0, 1.0)):
+    return Transition(obs=jnp.array([obs]), action=jnp.array([action], jnp.int32), reward=jnp.array([reward]),
+                      next_obs=jnp.array([next_obs]), terminated=jnp.array([term]), truncated=jnp.zeros(1))
+
+
+@pytest.mark.parametrize("double, term, loss, want_y, want_loss", [
+    # Q(s) = [1, 2] (a = 1: 2); target Q'(s') = [5, 1], online Q(s') = [3, 4]
+    (False, 0.0, "huber", 0.5 + 0.9 * 5, 5.0 - 2.0 - 0.5),   # |td| = 3 > 1: |td| - 0.5
+    (True, 0.0, "huber", 0.5 + 0.9 * 1, 0.5 * 0.6 ** 2),     # online picks a' = 1, the target values it 1
+    (False, 1.0, "mse", 0.5, 1.5 ** 2),                     # terminal: y = r
+])
+def test_dqn_td_target_and_loss_by_hand(double, term, loss, want_y, want_loss):
+    cfg = dqn.make_config("sb3", hidden=(), gamma=0.9, double=double, loss=loss, max_grad_norm=None)
+    st = _linear_state(cfg, [[1.0, 2.0], [3.0, 4.0]], [[0.0, 0.0], [5.0, 1.0]])
+    batch = _batch(term)
+    np.testing.assert_allclose(float(dqn.td_target(cfg, st, batch)[0]), want_y, rtol=1e-6)
+    _, info = dqn.update(cfg, st, batch, jax.random.PRNGKey(0))
+    np.testing.assert_allclose(float(info["loss"]), want_loss, rtol=1e-5)
+    np.testing.assert_allclose(float(info["q_mean"]), 2.0)
+    np.testing.assert_allclose(float(info["q_max"]), 2.0)
+
+
+def test_robotis_preset_bootstraps_from_online_net_first_and_scales_mse():
+    cfg = dqn.make_config("robotis", hidden=(), dropout=0.0, gamma=0.9)
+    st = _linear_state(cfg, [[1.0, 2.0], [3.0, 4.0]], [[0.0, 0.0], [5.0, 1.0]])
+    early = st._replace(steps=jnp.int32(100))   # <= 2000 steps: the online net, max Q(s') = 4
+    np.testing.assert_allclose(float(dqn.td_target(cfg, early, _batch())[0]), 0.5 + 0.9 * 4, rtol=1e-6)
+    np.testing.assert_allclose(float(dqn.td_target(cfg, st, _batch())[0]), 0.5 + 0.9 * 5, rtol=1e-6)
+    _, info = dqn.update(cfg, st, _batch(), jax.random.PRNGKey(0))
+    np.testing.assert_allclose(float(info["loss"]), 3.0 ** 2 / 5, rtol=1e-5)   # Keras mse over 5 outputs
+
+
+def test_quantile_huber_loss_by_hand_and_against_sb3_contrib():
+    # current quantiles [0, 2] at taus [0.25, 0.75], target [1, 3]:
+    # i=0: u=1 -> .25*.5, u=3 -> .25*2.5; i=1: u=-1 -> .25*.5, u=1 -> .75*.5; sum over i, mean over j
+    got = qrdqn.quantile_huber_loss(jnp.array([[0.0, 2.0]]), jnp.array([[1.0, 3.0]]))
+    np.testing.assert_allclose(float(got[0]), ((0.125 + 0.125) + (0.625 + 0.375)) / 2, rtol=1e-6)
+    torch = pytest.importorskip("torch")
+    from sb3_contrib.common.utils import quantile_huber_loss as theirs
+    cur = np.random.default_rng(0).normal(size=(8, 20)).astype(np.float32)
+    tgt = np.random.default_rng(1).normal(size=(8, 20)).astype(np.float32) * 2
+    ref = float(theirs(torch.tensor(cur), torch.tensor(tgt), sum_over_quantiles=True))
+    np.testing.assert_allclose(float(jnp.mean(qrdqn.quantile_huber_loss(jnp.asarray(cur), jnp.asarray(tgt)))),
+                               ref, rtol=1e-5)
+
+
+def test_qrdqn_update_by_hand_on_a_linear_quantile_head():
+    cfg = qrdqn.make_config("sb3", hidden=(), n_quantiles=2, gamma=0.5, max_grad_norm=None)
+    st = qrdqn.init(cfg, jax.random.PRNGKey(0), spaces.Box(0, 1, (2,)), spaces.Discrete(2), 1)
+    # outputs [a0q0, a0q1, a1q0, a1q1]; s = [1, 0]: action 1 quantiles [0, 2]
+    w = jnp.array([[9.0, 9.0, 0.0, 2.0], [0.0, 0.0, 1.0, 3.0]])
+    wt = jnp.array([[0.0, 0.0, 0.0, 0.0], [0.0, 0.0, 1.0, 3.0]])   # target at s' = [0, 1]: a' = 1, [1, 3]
+    st = st._replace(q=[{"w": w, "b": jnp.zeros(4)}], target_q=[{"w": wt, "b": jnp.zeros(4)}],
+                     steps=jnp.int32(100))
+    batch = _batch(reward=0.5)
+    np.testing.assert_allclose(np.asarray(qrdqn.target_quantiles(cfg, st, batch)[0]), [1.0, 2.0])
+    _, info = qrdqn.update(cfg, st, batch, jax.random.PRNGKey(0))
+    # current [0, 2], target [1, 2]: i=0: u=1 -> .25*.5, u=2 -> .25*1.5; i=1: u=-1 -> .25*.5, u=0 -> 0
+    np.testing.assert_allclose(float(info["loss"]), ((0.125 + 0.125) + (0.375 + 0.0)) / 2, rtol=1e-5)
+    np.testing.assert_allclose(float(info["q_mean"]), 1.0)
+
+
+# ------------------------------------------------------------------ schedules
+
+def test_epsilon_decays_per_finished_episode_and_target_copies_per_episode():
+    cfg = dqn.make_config("robotis")
+    st = dqn.init(cfg, jax.random.PRNGKey(0), spaces.Box(0, 1, (3,)), spaces.Discrete(5), 2)
+    obs = jnp.zeros((2, 3))
+    _, st = dqn.act(cfg, st, obs, jax.random.PRNGKey(1), jnp.array([True, True]))   # the start: no ending
+    assert float(st.eps) == 1.0 and int(st.episodes) == 0
+    _, st = dqn.act(cfg, st, obs, jax.random.PRNGKey(2), jnp.array([True, False]))
+    _, st = dqn.act(cfg, st, obs, jax.random.PRNGKey(3), jnp.array([True, True]))
+    np.testing.assert_allclose(float(st.eps), 0.99 ** 3, rtol=1e-6)
+    assert int(st.episodes) == 3
+    moved = st._replace(q=jax.tree.map(lambda x: x + 1.0, st.q))
+    synced = dqn.sync_target(cfg, moved)
+    assert all(np.allclose(a, b) for a, b in zip(jax.tree.leaves(synced.target_q), jax.tree.leaves(moved.q)))
+    again = dqn.sync_target(cfg, synced._replace(q=jax.tree.map(lambda x: x + 1.0, synced.q)))
+    assert all(np.allclose(a, b) for a, b in zip(jax.tree.leaves(again.target_q), jax.tree.leaves(synced.q)))
+    floor = st._replace(eps=jnp.float32(0.0501))
+    _, floor = dqn.act(cfg, floor, obs, jax.random.PRNGKey(4), jnp.array([True, True]))
+    assert float(floor.eps) == pytest.approx(0.05)
+
+
+def test_linear_epsilon_and_apex_spread():
+    cfg = dqn.make_config("parallel", exploration_steps=100, eps_end=0.1)
+    st = dqn.init(cfg, jax.random.PRNGKey(0), spaces.Box(0, 1, (3,)), spaces.Discrete(4), 10)
+    np.testing.assert_allclose(np.asarray(st.eps_floor)[[0, -1]], [0.4, 0.4 ** 8], rtol=1e-5)
+    st = st._replace(steps=jnp.int32(50))
+    _, st = dqn.act(cfg, st, jnp.zeros((10, 3)), jax.random.PRNGKey(1), jnp.zeros(10, bool))
+    np.testing.assert_allclose(float(st.eps), 1.0 - 0.5 * 0.9, rtol=1e-6)
+    # all-greedy floors: a greedy net on identical states always picks the same action
+    cfg0 = dqn.make_config("sb3", eps_start=0.0, eps_end=0.0)
+    st0 = dqn.init(cfg0, jax.random.PRNGKey(0), spaces.Box(0, 1, (3,)), spaces.Discrete(4), 64)
+    a, _ = dqn.act(cfg0, st0, jnp.ones((64, 3)), jax.random.PRNGKey(1), jnp.zeros(64, bool))
+    assert len(set(np.asarray(a).tolist())) == 1
+    cfg1 = dqn.make_config("sb3", eps_start=1.0, eps_end=1.0)
+    a, _ = dqn.act(cfg1, dqn.init(cfg1, jax.random.PRNGKey(0), spaces.Box(0, 1, (3,)), spaces.Discrete(4), 400),
+                   jnp.ones((400, 3)), jax.random.PRNGKey(1), jnp.zeros(400, bool))
+    assert np.all(np.abs(np.bincount(np.asarray(a), minlength=4) / 400 - 0.25) < 0.08)
+
+
+# ------------------------------------------------------------------ the trainer
+
+class Chain(JaxnavEnv):
+    """Cells 0..6, start at 3, actions left / stay / right; cell 6 is the goal (+1), cell 0 a fall (-1)."""
+    outcomes = TaskOutcomes(events=(("reached", "at_goal"), ("fell", "off_edge")), goal="reached")
+    observation_space = property(lambda self: spaces.Box(0.0, 1.0, (7,)))
+    action_space = property(lambda self: spaces.Discrete(3))
+    dt = property(lambda self: 1.0)
+    episode_length = property(lambda self: 20)
+
+    def reset(self, rng):
+        z = jnp.zeros(())
+        return State(None, jax.nn.one_hot(3, 7), z, z, {"at_goal": z, "off_edge": z},
+                     {"cell": jnp.int32(3), "rng": rng, "terminated": z, "truncated": z})
+
+    def step(self, state, action):
+        cell = jnp.clip(state.info["cell"] + action - 1, 0, 6)
+        goal, fall = (cell == 6).astype(jnp.float32), (cell == 0).astype(jnp.float32)
+        done = jnp.maximum(goal, fall)
+        return state.replace(obs=jax.nn.one_hot(cell, 7), reward=goal - fall - 0.01, done=done,
+                             metrics={"at_goal": goal, "off_edge": fall},
+                             info=dict(state.info, cell=cell, terminated=done))
+
+
+@pytest.mark.parametrize("algo", ["dqn", "qrdqn"])
+def test_learns_chain_through_trainer_and_resumes_exactly(algo, tmp_path):
+    acfg = agents.make_config(algo, "sb3", hidden=(32,), lr=1e-3, gamma=0.9, batch_size=64,
+                              buffer_size=10_000, learning_starts=256, random_steps=256, update_every=1,
+                              target_update_every=200, exploration_steps=1500, eps_end=0.05,
+                              **({"n_quantiles": 16, "adam_eps": 1e-6} if algo == "qrdqn" else {}))
+    tcfg = trainer.TrainConfig(algo=algo, preset="sb3", num_envs=8, total_steps=8 * 25 * 12, chunk_steps=25,
+                               seed=1)
+    straight = trainer.train(Chain(), tcfg, acfg, out_dir=str(tmp_path / "a"), progress=False)
+    ev = trainer.evaluate(Chain(), algo, acfg, straight.carry.agent, jax.random.PRNGKey(0), missions=4)
+    assert ev["reached"] == 4, ev["outcomes"]
+    assert straight.history[-1]["reached_rate"] > 0.8
+    part = trainer.train(Chain(), tcfg, acfg, out_dir=str(tmp_path / "b"), progress=False, stop_after_chunks=5)
+    assert len(part.history) == 5
+    resumed = trainer.train(Chain(), None, None, resume=str(tmp_path / "b"), progress=False)
+    for x, y in zip(jax.tree.leaves(straight.carry), jax.tree.leaves(resumed.carry)):
+        np.testing.assert_array_equal(np.asarray(x), np.asarray(y))
+    with open(tmp_path / "b" / "metrics.csv") as f:
+        row = next(csv.DictReader(f))
+    assert {"loss", "q_mean", "q_max", "eps"} <= set(row)
+
+
+def test_discrete_agent_on_continuous_env_and_reverse_fail_before_compile():
+    tcfg = trainer.TrainConfig(algo="dqn", preset="sb3", num_envs=4, total_steps=100, chunk_steps=5)
+    with pytest.raises(ValueError, match=r"dqn needs a discrete \(Discrete\).*continuous.*Box"):
+        trainer.train(jaxnav.make("corridor"), tcfg, progress=False)
+    tcfg = trainer.TrainConfig(algo="qrdqn", preset="sb3", num_envs=4, total_steps=100, chunk_steps=5)
+    with pytest.raises(ValueError, match=r"qrdqn needs a discrete \(Discrete\).*Box"):
+        trainer.train(jaxnav.make("corridor"), tcfg, progress=False)
+
+    class Boom(Chain):
+        def reset(self, rng):
+            raise AssertionError("env used before the spaces were checked")
+
+    tcfg = trainer.TrainConfig(algo="td3", preset="parallel", num_envs=4, total_steps=100, chunk_steps=5)
+    with pytest.raises(ValueError, match=r"td3 needs a continuous \(Box\).*Discrete\(3\)"):
+        trainer.train(Boom(), tcfg, agents.make_config("td3", "parallel", buffer_size=1000, batch_size=8,
+                                                       learning_starts=8), progress=False)
+
+
+def test_bad_dqn_config_values_raise():
+    for bad in (dict(eps_schedule="cosine"), dict(target_update="never"), dict(dropout=1.0), dict(lr=0.0),
+                dict(eps_end=2.0)):
+        with pytest.raises(ValueError, match=next(iter(bad)) if "eps_end" not in bad else "eps_end"):
+            dqn.make_config("robotis", **bad)
+    with pytest.raises(ValueError, match="n_quantiles"):
+        qrdqn.make_config("sb3", n_quantiles=0)
