@@ -247,8 +247,11 @@ class Lidar:
         self._circles = jnp.asarray(np.array(circles, np.float64).reshape(-1, 3), d)
         self._fallback = _group_3d(g, np.array(fallback, dtype=int), d)
 
-    def cast_planar(self, x: jax.Array, y: jax.Array, yaw: jax.Array) -> jax.Array:
-        """Raw distances (inf = miss) from a horizontal scan at (x, y, scan_height) facing yaw."""
+    def cast_planar(self, x: jax.Array, y: jax.Array, yaw: jax.Array, circles: jax.Array | None = None) -> jax.Array:
+        """Raw distances (inf = miss) from a horizontal scan at (x, y, scan_height) facing yaw.
+
+        `circles` (M, 3): this step's extra upright round obstacles as (cx, cy, r^2) in the scan
+        plane, e.g. moving cylinders (mocap bodies) posed per step by the task."""
         if self.scan_height is None:
             raise ValueError("this Lidar was built without scan_height: use cast_3d")
         heading = yaw + self._angles
@@ -267,8 +270,9 @@ class Lidar:
             far = jnp.minimum(jnp.maximum(tx1, tx2), jnp.maximum(ty1, ty2))
             t = jnp.where((near <= far) & (far >= 0), jnp.where(near >= 0, near, far), jnp.inf)
             best = jnp.minimum(best, jnp.min(t, axis=0))
-        if self._circles.shape[0]:
-            cx, cy, r2 = (self._circles[:, k, None] for k in range(3))
+        round_ = self._circles if circles is None else jnp.concatenate([self._circles, circles.astype(self.dtype)])
+        if round_.shape[0]:
+            cx, cy, r2 = (round_[:, k, None] for k in range(3))
             ox, oy = x - cx, y - cy
             # unit beams: the centre projects to t = -b; half chord from the perpendicular offset
             b = ox * dx + oy * dy
