@@ -4,6 +4,7 @@
 |------------|---------------------------------------------------------|------------------------|
 | `corridor` | `nav.NavEnv`: DDPG collision avoidance (hrse_corridor.md) | `corridor.xml`         |
 | `maze`     | the same task                                           | `maze.xml`             |
+| `biped`    | `biped.BipedEnv`: SARAH-like biped balance (sarah_biped.md) | `robots/sarah.xml` (own floor) |
 
 A world's task data (start pose, target region, target radius) lives in its MJCF file.
 
@@ -153,6 +154,7 @@ def _check_kwargs(factory, kwargs: dict, name: str) -> None:
 
 register("corridor", NavEnv, NavConfig, world="corridor")
 register("maze", NavEnv, NavConfig, world="maze")
+register("biped", "jaxnav.envs.biped:BipedEnv", "jaxnav.envs.biped:BipedConfig")
 
 
 __all__ = ["NavConfig", "NavEnv", "register", "unregister", "make", "list_envs", "default_config", "JaxnavEnv", "TaskOutcomes",

@@ -56,6 +56,23 @@ class NativeStepper:
         out, _ = self._pool.rollout(self.model, self._datas, flat, control, nstep=self.substeps)
         return out[:, -1].reshape(batch + (self.nstate,)).astype(np.float32)
 
+    def _host_step_sensors(self, state, ctrl):
+        state = np.asarray(state)
+        batch = state.shape[:-1]
+        flat = np.ascontiguousarray(state.reshape(-1, self.nstate), np.float64)
+        control = np.repeat(np.asarray(ctrl, np.float64).reshape(-1, 1, self.nu), self.substeps, axis=1)
+        out, sensors = self._pool.rollout(self.model, self._datas, flat, control, nstep=self.substeps)
+        return (out[:, -1].reshape(batch + (self.nstate,)).astype(np.float32),
+                sensors[:, -1].reshape(batch + (self.model.nsensordata,)).astype(np.float32))
+
+    def step_sensors(self, state: jax.Array, ctrl: jax.Array) -> tuple[jax.Array, jax.Array]:
+        """`step`, and the sensor readings of the last physics step (as `d.sensordata` after mj_step)."""
+        batch = state.shape[:-1]
+        shapes = (jax.ShapeDtypeStruct(state.shape, jnp.float32),
+                  jax.ShapeDtypeStruct(batch + (self.model.nsensordata,), jnp.float32))
+        return jax.pure_callback(self._host_step_sensors, shapes, state, jnp.asarray(ctrl, jnp.float32),
+                                 vmap_method="broadcast_all")
+
     def step(self, state: jax.Array, ctrl: jax.Array) -> jax.Array:
         return jax.pure_callback(self._host_step, jax.ShapeDtypeStruct(state.shape, jnp.float32), state,
                                  jnp.asarray(ctrl, jnp.float32), vmap_method="broadcast_all")
