@@ -61,7 +61,11 @@ class NativeStepper:
         batch = state.shape[:-1]
         flat = np.ascontiguousarray(state.reshape(-1, self.nstate), np.float64)
         control = np.repeat(np.asarray(ctrl, np.float64).reshape(-1, 1, self.nu), self.substeps, axis=1)
-        out, sensors = self._pool.rollout(self.model, self._datas, flat, control, nstep=self.substeps)
+        # the solver's warm start is not part of the state: start each call cold, so a result never
+        # depends on which thread's MjData (and which env's last solve) ran it
+        warm = np.zeros((flat.shape[0], self.model.nv))
+        out, sensors = self._pool.rollout(self.model, self._datas, flat, control, nstep=self.substeps,
+                                          initial_warmstart=warm)
         return (out[:, -1].reshape(batch + (self.nstate,)).astype(np.float32),
                 sensors[:, -1].reshape(batch + (self.model.nsensordata,)).astype(np.float32))
 
