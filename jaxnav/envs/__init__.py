@@ -5,6 +5,7 @@
 | `corridor` | `nav.NavEnv`: DDPG collision avoidance (hrse_corridor.md) | `corridor.xml`         |
 | `maze`     | the same task                                           | `maze.xml`             |
 | `robotis-stage1`..`4` | `robotis.RobotisEnv`: the ROBOTIS DQN stages (robotis_dqn.md) | `robotis_stage<N>.xml` |
+| `biped`    | `biped.BipedEnv`: SARAH-like biped balance (sarah_biped.md) | `robots/sarah.xml` (own floor) |
 
 A world's task data (start pose, target region, target radius) lives in its MJCF file.
 
@@ -169,6 +170,7 @@ register("maze", NavEnv, NavConfig, world="maze")
 for _stage in (1, 2, 3, 4):
     register(f"robotis-stage{_stage}", "jaxnav.envs.robotis:RobotisEnv", "jaxnav.envs.robotis:RobotisConfig",
              stage=_stage)
+register("biped", "jaxnav.envs.biped:BipedEnv", "jaxnav.envs.biped:BipedConfig")
 
 
 __all__ = ["NavConfig", "NavEnv", "register", "unregister", "make", "list_envs", "default_config", "JaxnavEnv", "TaskOutcomes",
