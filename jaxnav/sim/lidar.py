@@ -23,6 +23,7 @@ import jax.numpy as jnp
 import mujoco
 import numpy as np
 
+from jaxnav.sim import noise
 from jaxnav.sim.world import StaticGeoms
 
 PLANE, SPHERE, CAPSULE, ELLIPSOID, CYLINDER, BOX = (int(t) for t in (
@@ -42,6 +43,7 @@ class LidarConfig:
     range_max: float = 3.5
     noise_sigma: float = 0.01
     reverse: bool = False   # beam order: False = from angle_min (right) counterclockwise
+    noise_draw: str = "exact"  # how hashed bits become N(0, 1): "exact" | "table" (jaxnav.sim.noise)
 
     def __post_init__(self):
         if self.num_beams < 1:
@@ -52,6 +54,11 @@ class LidarConfig:
             raise ValueError(f"lidar noise_sigma must be >= 0, got {self.noise_sigma}")
         if self.angle_max < self.angle_min:
             raise ValueError("lidar angle_max must be >= angle_min")
+        noise.check_draw(self.noise_draw)
+
+    def standard_normal(self, bits: jax.Array) -> jax.Array:
+        """uint32 hashed bits -> the N(0, 1) draws for `finalize`, by `noise_draw`."""
+        return noise.standard_normal(bits, self.noise_draw)
 
     @property
     def angles(self) -> np.ndarray:
@@ -247,8 +254,11 @@ class Lidar:
         self._circles = jnp.asarray(np.array(circles, np.float64).reshape(-1, 3), d)
         self._fallback = _group_3d(g, np.array(fallback, dtype=int), d)
 
-    def cast_planar(self, x: jax.Array, y: jax.Array, yaw: jax.Array) -> jax.Array:
-        """Raw distances (inf = miss) from a horizontal scan at (x, y, scan_height) facing yaw."""
+    def cast_planar(self, x: jax.Array, y: jax.Array, yaw: jax.Array, circles: jax.Array | None = None) -> jax.Array:
+        """Raw distances (inf = miss) from a horizontal scan at (x, y, scan_height) facing yaw.
+
+        `circles` (M, 3): this step's extra upright round obstacles as (cx, cy, r^2) in the scan
+        plane, e.g. moving cylinders (mocap bodies) posed per step by the task."""
         if self.scan_height is None:
             raise ValueError("this Lidar was built without scan_height: use cast_3d")
         heading = yaw + self._angles
@@ -267,8 +277,9 @@ class Lidar:
             far = jnp.minimum(jnp.maximum(tx1, tx2), jnp.maximum(ty1, ty2))
             t = jnp.where((near <= far) & (far >= 0), jnp.where(near >= 0, near, far), jnp.inf)
             best = jnp.minimum(best, jnp.min(t, axis=0))
-        if self._circles.shape[0]:
-            cx, cy, r2 = (self._circles[:, k, None] for k in range(3))
+        round_ = self._circles if circles is None else jnp.concatenate([self._circles, circles.astype(self.dtype)])
+        if round_.shape[0]:
+            cx, cy, r2 = (round_[:, k, None] for k in range(3))
             ox, oy = x - cx, y - cy
             # unit beams: the centre projects to t = -b; half chord from the perpendicular offset
             b = ox * dx + oy * dy
