@@ -46,6 +46,9 @@ def parse_args(argv=None):
     p.add_argument("--demo-fraction", type=float, default=0.25,
                    help="mixed replay: share of every batch from the demonstrations")
     p.add_argument("--smooth", type=int, default=4, help="chunks in the moving average of the curves")
+    p.add_argument("--merge", nargs="+", default=None, metavar="DIR",
+                   help="no training: combine the outputs of runs written to these directories (e.g. a "
+                        "--no-demos and an --only-demos run done side by side) into --out")
     p.add_argument("--out", default=None)
     return p.parse_args(argv)
 
@@ -86,9 +89,91 @@ def plot_eval(path, runs, title):
     plt.close(fig)
 
 
+def _read_rows(path):
+    """solve_curves.csv back into {method: [per-seed rows]} with numbers as numbers."""
+    runs = {}
+    with open(path) as f:
+        for r in csv.DictReader(f):
+            row = {}
+            for k, v in r.items():
+                if k == "method" or v == "":
+                    if k == "method":
+                        row[k] = v
+                    continue
+                row[k] = float(v)
+            seeds = runs.setdefault(row.pop("method"), {})
+            seeds.setdefault(int(row.pop("seed")), []).append(row)
+    return {m: [seeds[s] for s in sorted(seeds)] for m, seeds in runs.items()}
+
+
+def write_outputs(out, summary, runs, smooth_k, title):
+    """solve.json, solve_curves.csv, solve_eval.png and solve_curves.png from per-method runs."""
+    import numpy as np
+
+    from experiments import compare
+    if len(runs) == 2:
+        a, b = (summary[n]["time_to_solve_env_steps"] for n in ("TD3", "TD3 + human data"))
+        ratios = [y / x for x, y in zip(a, b) if x and y]
+        summary["ratio_human_over_plain"] = {"per_seed": [y / x if x and y else None for x, y in zip(a, b)],
+                                             **(_median_range(ratios) or {})}
+        ma, mb = summary["TD3"]["env_steps"], summary["TD3 + human data"]["env_steps"]
+        summary["ratio_of_medians"] = mb["median"] / ma["median"] if ma and mb else None
+    with open(os.path.join(out, "solve.json"), "w") as f:
+        json.dump(summary, f, indent=1)
+    fields = ["method", "seed"] + sorted({k for rec in runs.values() for rs in rec["rows"] for r in rs for k in r})
+    with open(os.path.join(out, "solve_curves.csv"), "w", newline="") as f:
+        w = csv.DictWriter(f, fields, extrasaction="ignore")
+        w.writeheader()
+        for name, rec in runs.items():
+            for s, seed_rows in zip(summary["seeds"], rec["rows"]):
+                for r in seed_rows:
+                    w.writerow({"method": name, "seed": s, **{k: r.get(k, "") for k in fields[2:]}})
+    plot_eval(os.path.join(out, "solve_eval.png"), runs, title + ": in-training evaluation on 20 fixed missions")
+    # reward / Q curves over the steps every seed of both methods ran (until the last solved)
+    n = min(len(r) for rec in runs.values() for r in rec["rows"])
+    steps_axis = np.array([r["env_steps"] for r in runs[next(iter(runs))]["rows"][0][:n]])
+    curves = {name: {
+        "reward": [compare.smooth([r.get("ep_return", np.nan) for r in seed_rows[:n]], smooth_k)
+                   for seed_rows in rec["rows"]],
+        "q": [compare.smooth([r.get("q_mean", np.nan) for r in seed_rows[:n]], smooth_k) for seed_rows in rec["rows"]]}
+        for name, rec in runs.items()}
+    rt = "; ".join(f"{name}: solved {summary[name]['solved']}/{len(summary['seeds'])} seeds, median "
+                   + (f"{summary[name]['env_steps']['median'] / 1e6:.2f}M" if summary[name]["env_steps"] else "-")
+                   + " env steps to 20/20" for name in runs)
+    compare.plot(os.path.join(out, "solve_curves.png"), steps_axis, curves, "ep_return", title, rt)
+    return rt
+
+
+def merge(args):
+    os.makedirs(args.out, exist_ok=True)
+    summary, runs = None, {}
+    for d in args.merge:
+        with open(os.path.join(d, "solve.json")) as f:
+            part = json.load(f)
+        rows = _read_rows(os.path.join(d, "solve_curves.csv"))
+        if summary is None:
+            summary = {k: v for k, v in part.items() if k not in ("TD3", "TD3 + human data")}
+            summary["load_average"] = {}
+        elif part["seeds"] != summary["seeds"]:
+            raise ValueError(f"{d} ran seeds {part['seeds']}, the first directory {summary['seeds']}")
+        for name in ("TD3", "TD3 + human data"):
+            if name in part:
+                summary[name] = part[name]
+                runs[name] = {"rows": rows[name]}
+                summary["load_average"][name] = part["load_average"]
+    title = f"{summary['env']}: TD3 ({summary['preset']}, {summary['num_envs']} robots) seeds {summary['seeds']}"
+    rt = write_outputs(args.out, summary, runs, args.smooth, title)
+    print(rt)
+    print(f"wrote {args.out}/solve.json, solve_eval.png, solve_curves.png, solve_curves.csv")
+    return summary
+
+
 def main(argv=None):
     args = parse_args(argv)
-    import numpy as np
+    if args.merge:
+        if not args.out:
+            raise ValueError("--merge needs --out")
+        return merge(args)
 
     import jaxnav
     from experiments import compare, corridor
@@ -124,63 +209,42 @@ def main(argv=None):
     runs = {}
     for name, demos in methods:
         t0 = time.perf_counter()
+        progress_path = os.path.join(out, f"solve_progress_{'human' if demos is not None else 'plain'}.json")
 
-        def report(ci, n, rows, seconds, name=name):
+        def report(ci, n, rows, seconds, name=name, progress_path=progress_path, t0=t0):
             ev = [r.get("eval_success") for r in rows]
             if ev[0] is not None:
+                with open(progress_path, "a") as f:  # one line per evaluation: a killed run keeps its numbers
+                    f.write(json.dumps({"method": name, "env_steps": rows[0]["env_steps"],
+                                        "elapsed_s": rows[0]["eval_elapsed_s"], "load": os.getloadavg()[0],
+                                        **{k: [r.get(f"eval_{k}") for r in rows]
+                                           for k in ("success", "collision", "timeout")}}) + "\n")
                 print(f"  {name:>16s} {rows[0]['env_steps']:>10,d} steps  eval success per seed {ev}  "
                       f"({time.perf_counter() - t0:.0f} s)", flush=True)
 
-        res = trainer.run_seeds(env, tcfg, acfg, args.seeds, demos=demos, demo_cfg=dcfg if demos is not None else None,
-                                label=name, on_chunk=report)
+        res = trainer.run_seeds(env, tcfg, acfg, args.seeds, demos=demos,
+                                demo_cfg=dcfg if demos is not None else None, label=name, on_chunk=report)
         wall = time.perf_counter() - t0
         tts = res.time_to_solve
         runs[name] = {"rows": res.rows, "time_to_solve": tts, "wall_s": round(wall, 1),
-                      "compile_s": round(res.compile_s, 1), "columns": res.columns,
+                      "compile_s": round(res.compile_s, 1),
                       "demos": None if demos is None else {"paths": paths, "transitions": demos.count}}
         print(f"{name}: time to solve (env steps) per seed "
               f"{[t['env_steps'] if t else None for t in tts]}; {wall:.0f} s", flush=True)
 
     summary = {"env": args.env, "seeds": args.seeds, "num_envs": args.num_envs, "budget_env_steps": steps,
-               "eval_every_chunks": args.eval_every, "demo_replay": {"mode": "mixed", "demo_fraction": args.demo_fraction},
-               "train_config": {k: v for k, v in tcfg.__dict__.items()}, "preset": d["preset"],
-               "load_average": os.getloadavg()}
+               "eval_every_chunks": args.eval_every,
+               "demo_replay": {"mode": "mixed", "demo_fraction": args.demo_fraction},
+               "train_config": dict(tcfg.__dict__), "preset": d["preset"], "load_average": os.getloadavg()}
     for name, rec in runs.items():
         st = [t["env_steps"] if t else None for t in rec["time_to_solve"]]
         summary[name] = {"time_to_solve_env_steps": st, "solved": sum(x is not None for x in st),
                          "env_steps": _median_range(st), "wall_s_batch": rec["wall_s"],
+                         "time_to_solve_wall_s_batch": [t["wall_s"] if t else None for t in rec["time_to_solve"]],
                          "compile_s": rec["compile_s"], "demos": rec["demos"],
                          "final_eval_success": [r[-1].get("eval_success") for r in rec["rows"]]}
-    if len(runs) == 2:
-        a, b = (summary[n]["time_to_solve_env_steps"] for n in ("TD3", "TD3 + human data"))
-        ratios = [y / x for x, y in zip(a, b) if x and y]
-        summary["ratio_human_over_plain"] = {"per_seed": [y / x if x and y else None for x, y in zip(a, b)],
-                                             **(_median_range(ratios) or {})}
-        ma, mb = summary["TD3"]["env_steps"], summary["TD3 + human data"]["env_steps"]
-        summary["ratio_of_medians"] = mb["median"] / ma["median"] if ma and mb else None
-    with open(os.path.join(out, "solve.json"), "w") as f:
-        json.dump(summary, f, indent=1)
-    fields = ["method", "seed"] + list(runs[next(iter(runs))]["columns"])
-    with open(os.path.join(out, "solve_curves.csv"), "w", newline="") as f:
-        w = csv.DictWriter(f, fields, extrasaction="ignore")
-        w.writeheader()
-        for name, rec in runs.items():
-            for s, seed_rows in zip(args.seeds, rec["rows"]):
-                for r in seed_rows:
-                    w.writerow({"method": name, "seed": s, **{k: r.get(k, "") for k in fields[2:]}})
     title = f"{args.env}: TD3 ({d['preset']}, {args.num_envs} robots) seeds {args.seeds}"
-    plot_eval(os.path.join(out, "solve_eval.png"), runs, title + ": in-training evaluation on 20 fixed missions")
-    # reward / Q curves over the steps every seed of both methods ran (until the last solved)
-    n = min(len(r) for rec in runs.values() for r in rec["rows"])
-    steps_axis = np.array([r["env_steps"] for r in runs[next(iter(runs))]["rows"][0][:n]])
-    curves = {name: {
-        "reward": [compare.smooth([r["ep_return"] for r in seed_rows[:n]], args.smooth) for seed_rows in rec["rows"]],
-        "q": [compare.smooth([r["q_mean"] for r in seed_rows[:n]], args.smooth) for seed_rows in rec["rows"]]}
-        for name, rec in runs.items()}
-    rt = "; ".join(f"{name}: solved {summary[name]['solved']}/{len(args.seeds)} seeds, median "
-                   + (f"{summary[name]['env_steps']['median'] / 1e6:.2f}M" if summary[name]["env_steps"] else "-")
-                   + " env steps" for name in runs)
-    compare.plot(os.path.join(out, "solve_curves.png"), steps_axis, curves, "ep_return", title, rt)
+    rt = write_outputs(out, summary, runs, args.smooth, title)
     print(rt)
     print(f"wrote {out}/solve.json, solve_eval.png, solve_curves.png, solve_curves.csv")
     return summary
