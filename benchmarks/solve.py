@@ -122,8 +122,21 @@ def main(argv=None):
     ap.add_argument("--hidden", type=int, default=256)
     ap.add_argument("--torch-threads", type=int, default=1)
     ap.add_argument("--tag", default="corridor")
+    ap.add_argument("--sb3-only", action="store_true",
+                    help="train and evaluate SB3 for --budget-s only and store its row (the jaxnav row: later)")
+    ap.add_argument("--reuse-sb3", action="store_true",
+                    help="take the SB3 row from the existing solve-TAG.json (trained with --sb3-only)")
     args = ap.parse_args(argv)
     out_json = common.RESULTS_DIR / f"solve-{args.tag}.json"
+    if args.sb3_only:
+        if not args.budget_s:
+            raise ValueError("--sb3-only needs --budget-s")
+        srow = run_sb3(args.budget_s, args.seed, args.num_envs, args.hidden, args.torch_threads)
+        out_json.parent.mkdir(parents=True, exist_ok=True)
+        out_json.write_text(json.dumps({"budget_s": args.budget_s, "rows": [srow], "machine": common.machine(),
+                                        "load_average": common.load_average()}, indent=1) + "\n")
+        print(json.dumps({k: v for k, v in srow.items() if k != "outcomes"}))
+        return srow
     if args.run_jaxnav:
         from experiments import corridor
         summary = corridor.main(["--seed", str(args.seed), "--no-progress",
@@ -142,7 +155,12 @@ def main(argv=None):
         raise ValueError(f"--budget-s must be > 0, got {budget}")
     print(f"SB3 TD3 for {budget:.0f} s on the corridor (jaxnav: {jrow['success']}/20 in {jrow['wall_s']:.0f} s)",
           flush=True)
-    srow = run_sb3(budget, args.seed, args.num_envs, args.hidden, args.torch_threads)
+    if args.reuse_sb3:
+        prev = json.loads(out_json.read_text())
+        srow = [r for r in prev["rows"] if r["who"].startswith("SB3")][0]
+        budget = prev["budget_s"]
+    else:
+        srow = run_sb3(budget, args.seed, args.num_envs, args.hidden, args.torch_threads)
     doc = {"budget_s": budget, "rows": [jrow, srow], "machine": common.machine(),
            "load_average": common.load_average(), "jaxnav_summary": {k: summary[k] for k in (
                "seed", "eval", "env_steps", "wall_s", "time_to_solve") if k in summary} | {

@@ -146,3 +146,50 @@ def test_td3_mean_of_target_critics_and_per_sample_discount():
     np.testing.assert_allclose(td3.td_target(cfg, st, b, k, disc), r + disc * q.min(0), rtol=1e-5)
     assert td3.make_config("parallel_nstep").clipped_double_q is False
     assert td3.make_config("parallel").clipped_double_q is True and td3.make_config("parallel").n_step == 1
+
+
+def _fake_runs():
+    """Two methods x 2 seeds of per-chunk rows with evaluations every chunk (no training)."""
+    def rows(solve_at):
+        out = []
+        for c in range(4):
+            steps = (c + 1) * 1000
+            out.append({"env_steps": steps, "ep_return": -100.0 + 30 * c, "q_mean": -5.0 + c,
+                        "eval_success": 20 if steps >= solve_at else 5 * c, "eval_collision": 0,
+                        "eval_timeout": 0 if steps >= solve_at else 20 - 5 * c, "eval_missions": 20,
+                        "eval_elapsed_s": 10.0 * (c + 1)})
+        return out
+    return {"TD3": {"rows": [rows(4000), rows(3000)]}, "TD3 + human data": {"rows": [rows(2000), rows(1000)]}}
+
+
+def test_solve_outputs_ratio_figures_and_merge(tmp_path):
+    """experiments.solve: per-seed ratio of steps to solve, the figures, and --merge of side-by-side runs."""
+    from experiments import solve
+    runs = _fake_runs()
+    for name, rec in runs.items():
+        d = tmp_path / ("plain" if name == "TD3" else "human")
+        d.mkdir()
+        st = [next(r["env_steps"] for r in rs if r["eval_success"] == 20) for rs in rec["rows"]]
+        summary = {"env": "corridor", "seeds": [0, 1], "num_envs": 4, "preset": "parallel_nstep",
+                   "load_average": [1.0, 1.0, 1.0],
+                   name: {"time_to_solve_env_steps": st, "solved": 2, "env_steps": solve._median_range(st)}}
+        solve.write_outputs(str(d), summary, {name: rec}, 2, "test")
+    merged = solve.main(["--merge", str(tmp_path / "plain"), str(tmp_path / "human"), "--out", str(tmp_path / "m")])
+    assert merged["TD3"]["time_to_solve_env_steps"] == [4000, 3000]
+    assert merged["ratio_human_over_plain"]["per_seed"] == [0.5, 1000 / 3000]
+    assert merged["ratio_of_medians"] == 1500 / 3500
+    for f in ("solve.json", "solve_eval.png", "solve_curves.png", "solve_curves.csv"):
+        assert (tmp_path / "m" / f).stat().st_size > 0, f
+
+
+def test_peer_table_names_both_rows():
+    from benchmarks import solve as bsolve
+    jrow = bsolve.jaxnav_row({"seed": 0, "eval": {"success": 20, "collision": 0, "timeout": 0, "missions": 20},
+                              "env_steps": 700_000, "wall_s": {"train_and_compile": 150.0},
+                              "time_to_solve": {"env_steps": 700_000, "wall_s": 140.0}})
+    srow = {"who": "SB3 TD3 (256-256, 8 envs)", "seed": 0, "success": 3, "collision": 10, "timeout": 7,
+            "missions": 20, "env_steps": 20_000, "wall_s": 150.0}
+    md = bsolve.table({"budget_s": 150.0, "rows": [jrow, srow], "machine": {"cpu_model": "x"},
+                       "load_average": [1, 1, 1]})
+    assert "| 20/20 | 0 | 0 | 700,000 | 150 | 700,000 steps, 140 s |" in md
+    assert "| 3/20 | 10 | 7 | 20,000 | 150 | not solved |" in md
