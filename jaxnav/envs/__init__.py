@@ -4,6 +4,7 @@
 |------------|---------------------------------------------------------|------------------------|
 | `corridor` | `nav.NavEnv`: DDPG collision avoidance (hrse_corridor.md) | `corridor.xml`         |
 | `maze`     | the same task                                           | `maze.xml`             |
+| `reward-shaping` | `reward_shaping.RewardShapingEnv`: Kobuki-like drive to (5.5, 5.5) (reward_shaping.md) | none (analytic) |
 | `robotis-stage1`..`4` | `robotis.RobotisEnv`: the ROBOTIS DQN stages (robotis_dqn.md) | `robotis_stage<N>.xml` |
 
 A world's task data (start pose, target region, target radius) lives in its MJCF file.
@@ -157,6 +158,8 @@ register("maze", NavEnv, NavConfig, world="maze")
 for _stage in (1, 2, 3, 4):
     register(f"robotis-stage{_stage}", "jaxnav.envs.robotis:RobotisEnv", "jaxnav.envs.robotis:RobotisConfig",
              stage=_stage)
+register("reward-shaping", "jaxnav.envs.reward_shaping:RewardShapingEnv",
+         "jaxnav.envs.reward_shaping:RewardShapingConfig")
 
 
 __all__ = ["NavConfig", "NavEnv", "register", "unregister", "make", "list_envs", "default_config", "JaxnavEnv", "TaskOutcomes",

@@ -1,0 +1,198 @@
+"""The reward-shaping study: DQN and QR-DQN x negative / positive reward x no obstacle / obstacle.
+
+    python -m experiments.reward_shaping                      # 2 x 2 x 2 configurations, 3 seeds each
+    python -m experiments.reward_shaping --algos dqn --rewards positive --steps 20000
+
+Each configuration trains its seeds side by side (one vmapped, jitted loop,
+`jaxnav.trainer.run_seeds`) with the SB3-defaults presets (`dqn` / `qrdqn` `sb3`: SB3 DQN and
+sb3-contrib QR-DQN defaults; exploration over the first 10 % / 0.5 % of the budget as theirs),
+`--num-envs` envs per seed. Then the greedy policy drives one episode from the start (the
+task is deterministic: one episode per seed says it all).
+
+Accuracy (the study does not define it; both are reported):
+* `accuracy`: the mean over seeds of 1 - final distance / initial distance (1 at the target,
+  0 where it started, negative farther away);
+* `within_0.3m`: the share of episodes ending within 0.3 m of the target.
+Goal: accuracy >= 95 % without and >= 90 % with the obstacle (the study: 87.3 % / 74.5 %).
+
+Output (`--out`, default runs/reward-shaping): summary.json (`results[algo][reward][scenario]`
+with `accuracy`, `within_0.3m`, per-seed final distances, wall time), results.md (the table),
+curves.png (training success rate and greedy-policy distance per configuration), and per
+configuration and seed metrics.csv / TensorBoard events.
+"""
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import json
+import os
+import sys
+import time
+
+import jax
+import numpy as np
+
+import jaxnav
+from jaxnav import agents, trainer
+from jaxnav.envs.reward_shaping import accuracy
+from jaxnav.trainer import logging
+
+ALGOS, REWARDS, SCENARIOS = ("dqn", "qrdqn"), ("negative", "positive"), ("no_obstacle", "obstacle")
+GOALS = {"no_obstacle": 0.95, "obstacle": 0.90}
+STUDY = {"no_obstacle": 0.873, "obstacle": 0.745}
+
+
+def parse_args(argv=None):
+    p = argparse.ArgumentParser(prog="python -m experiments.reward_shaping", description=__doc__,
+                                formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("--algos", nargs="+", default=list(ALGOS))
+    p.add_argument("--rewards", nargs="+", default=list(REWARDS))
+    p.add_argument("--scenarios", nargs="+", default=list(SCENARIOS))
+    p.add_argument("--seeds", type=int, nargs="+", default=[0, 1, 2])
+    p.add_argument("--steps", type=int, default=15_000, help="vector env steps per seed")
+    p.add_argument("--num-envs", type=int, default=16)
+    p.add_argument("--chunk-steps", type=int, default=500)
+    p.add_argument("--out", default=os.path.join("runs", "reward-shaping"))
+    p.add_argument("--no-progress", action="store_true")
+    args = p.parse_args(argv)
+
+    def bad(msg):
+        p.exit(2, f"{p.prog}: error: {msg}\n")
+
+    for name, values, valid in (("algos", args.algos, ALGOS), ("rewards", args.rewards, REWARDS),
+                                ("scenarios", args.scenarios, SCENARIOS)):
+        wrong = [v for v in values if v not in valid]
+        if wrong:
+            bad(f"--{name} {wrong[0]!r}: use {' / '.join(valid)}")
+    for name in ("steps", "num_envs", "chunk_steps"):
+        if getattr(args, name) < 1:
+            bad(f"--{name.replace('_', '-')} must be >= 1, got {getattr(args, name)}")
+    if len(set(args.seeds)) != len(args.seeds):
+        bad(f"--seeds must be distinct, got {args.seeds}")
+    return args
+
+
+def greedy_episode(env, algo, acfg, agent_state):
+    """One greedy episode from the start: (final distance, initial distance, steps, path [T, 2])."""
+    mod = agents.get(algo)
+
+    @jax.jit
+    def run(agent_state):
+        s0 = env.reset(jax.random.PRNGKey(0))
+
+        def step(c, _):
+            s, alive, final, n = c
+            ns = env.step(s, mod.policy(acfg, agent_state, s.obs[None])[0])
+            final = jax.numpy.where(alive, ns.info["distance"], final)
+            n = n + alive.astype(jax.numpy.int32)
+            return (ns, alive & (ns.done == 0), final, n), env.position(ns)
+
+        (_, _, final, n), path = jax.lax.scan(step, (s0, jax.numpy.asarray(True), s0.info["distance"],
+                                                     jax.numpy.int32(0)), None, length=env.episode_length)
+        return final, s0.info["distance"], n, path
+
+    final, d0, n, path = jax.device_get(run(agent_state))
+    return float(final), float(d0), int(n), np.asarray(path)[:int(n)]
+
+
+def agent_config(algo, budget):
+    cfg = agents.make_config(algo, "sb3")
+    frac = 0.1 if algo == "dqn" else 0.005   # SB3 DQN / sb3-contrib QR-DQN exploration_fraction
+    return dataclasses.replace(cfg, exploration_steps=max(1, int(budget * frac)))
+
+
+def plot(curves, out):
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    fig, ax = plt.subplots(1, len(SCENARIOS), figsize=(10, 3.6), sharey=True)
+    for j, scen in enumerate(SCENARIOS):
+        for (algo, reward, sc), (x, y) in curves.items():
+            if sc == scen:
+                ax[j].plot(x, y, label=f"{algo} {reward}", lw=1.2)
+        ax[j].set_title(scen.replace("_", " "), fontsize=9)
+        ax[j].set_xlabel("env steps per seed")
+        ax[j].set_ylim(-0.05, 1.05)
+    ax[0].set_ylabel("training episodes reaching the target\n(median over seeds)")
+    ax[0].legend(fontsize=7)
+    fig.tight_layout()
+    fig.savefig(os.path.join(out, "curves.png"), dpi=80)
+    plt.close(fig)
+
+
+def table(results) -> str:
+    lines = ["| algo | reward | scenario | accuracy (mean 1 - d/d0) | within 0.3 m | final distance per seed (m) | goal |",
+             "|---|---|---|---:|---:|---|---|"]
+    for algo, by_r in results.items():
+        for reward, by_s in by_r.items():
+            for scen, r in by_s.items():
+                met = "reached" if r["goal_reached"] else "not reached"
+                lines.append(f"| {algo} | {reward} | {scen} | {r['accuracy']:.1%} | {r['within_0.3m']:.0%} | "
+                             f"{', '.join(f'{d:.2f}' for d in r['final_distance'])} | {r['goal']:.0%}: {met} |")
+    return "\n".join(lines) + "\n"
+
+
+def main(argv=None):
+    args = parse_args(argv)
+    os.makedirs(args.out, exist_ok=True)
+    t0 = time.perf_counter()
+    results, curves = {}, {}
+    for algo in args.algos:
+        for reward in args.rewards:
+            for scen in args.scenarios:
+                label = f"{algo}/{reward}/{scen}"
+                env = jaxnav.make("reward-shaping", reward=reward, obstacle=scen == "obstacle")
+                budget = args.steps * args.num_envs
+                acfg = agent_config(algo, budget)
+                tcfg = trainer.TrainConfig(algo=algo, preset="sb3", num_envs=args.num_envs, total_steps=budget,
+                                           chunk_steps=args.chunk_steps)
+
+                def on_chunk(ci, n, rows, wall, label=label):
+                    if not args.no_progress:
+                        sys.stdout.write(f"\r[{label}] chunk {ci + 1}/{n} {wall:5.0f}s success "
+                                         + " ".join(f"{r['success_rate']:.2f}" for r in rows) + "   ")
+                        sys.stdout.flush()
+
+                t1 = time.perf_counter()
+                res = trainer.run_seeds(env, tcfg, acfg, args.seeds, label=label, on_chunk=on_chunk)
+                finals, d0s = [], []
+                for i, seed in enumerate(args.seeds):
+                    ag = jax.tree.map(lambda x: x[i], res.carry.agent)
+                    f, d0, _, _ = greedy_episode(env, algo, acfg, ag)
+                    finals.append(f)
+                    d0s.append(d0)
+                    sdir = os.path.join(args.out, algo, reward, scen, f"seed{seed}")
+                    os.makedirs(sdir, exist_ok=True)
+                    log = logging.Logger(sdir, res.columns, 0, False)
+                    for r in res.rows[i]:
+                        log.write(r)
+                    log.close()
+                acc = accuracy(finals, d0s)
+                results.setdefault(algo, {}).setdefault(reward, {})[scen] = {
+                    "accuracy": acc["accuracy"], "within_0.3m": acc["within_radius"],
+                    "final_distance": finals, "initial_distance": d0s[0], "goal": GOALS[scen],
+                    "goal_reached": bool(acc["accuracy"] >= GOALS[scen]), "study_accuracy": STUDY[scen],
+                    "env_steps_per_seed": res.rows[0][-1]["env_steps"], "compile_s": res.compile_s,
+                    "train_s": res.chunks_s, "wall_s": time.perf_counter() - t1}
+                x = [r["env_steps"] for r in res.rows[0]]
+                y = np.nanmedian([[r["success_rate"] for r in rows] for rows in res.rows], axis=0)
+                curves[(algo, reward, scen)] = (x, y)
+                if not args.no_progress:
+                    sys.stdout.write("\n")
+                print(f"{label}: accuracy {acc['accuracy']:.1%}, within 0.3 m {acc['within_radius']:.0%}, "
+                      f"final distances {[round(f, 2) for f in finals]} ({time.perf_counter() - t1:.0f} s)")
+    plot(curves, args.out)
+    md = table(results)
+    with open(os.path.join(args.out, "results.md"), "w") as f:
+        f.write(md)
+    summary = {"results": results, "seeds": args.seeds, "num_envs": args.num_envs, "steps_per_seed": args.steps,
+               "wall_s": time.perf_counter() - t0}
+    with open(os.path.join(args.out, "summary.json"), "w") as f:
+        json.dump(summary, f, indent=1)
+    print(md)
+    print(f"{summary['wall_s']:.0f} s -> {args.out}")
+    return summary
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,109 @@
+"""The reward-shaping task: wheels, motion, the box, the rewards term by term, the CLIs' smoke runs."""
+import json
+import math
+import subprocess
+import sys
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+import jaxnav
+from jaxnav.envs import reward_shaping as rs
+
+
+@pytest.fixture(scope="module")
+def env():
+    return jaxnav.make("reward-shaping")
+
+
+def test_wheel_table_and_motion(env):
+    cfg = env.config
+    np.testing.assert_allclose(np.asarray(rs.wheel_speeds(jnp.arange(9), cfg))[[0, 4, 8, 2]],
+                               [[20, 20], [0, 0], [-20, -20], [20, -20]])
+    s = env.reset(jax.random.PRNGKey(0))
+    np.testing.assert_allclose(np.asarray(s.obs), [0.056, 0.062], atol=1e-6)   # the gyro link, yaw 0
+    s1 = env.step(s, jnp.int32(0))   # both forward: 0.035 * 20 = 0.7 m/s for 0.1 s
+    np.testing.assert_allclose(np.asarray(s1.info["pose"]), [0.07, 0.0, 0.0], atol=1e-6)
+    s2 = env.step(s, jnp.int32(6))   # left back, right forward: turn in place at 0.035 * 40 / 0.23 rad/s
+    np.testing.assert_allclose(np.asarray(s2.info["pose"]), [0, 0, 0.035 * 40 / 0.23 * 0.1], atol=1e-6)
+    assert env.observation_space.shape == (2,) and env.action_space.n == 9
+
+
+def test_negative_reward_term_by_term(env):
+    s = env.reset(jax.random.PRNGKey(0))
+    s1 = env.step(s, jnp.int32(0))
+    gx, gy = 0.07 + 0.056, 0.062
+    d = math.hypot(5.5 - gx, 5.5 - gy)
+    assert float(s1.reward) == pytest.approx(-d * d, rel=1e-5)
+    terms = rs.reward_terms(jnp.float32(2.0), jnp.float32(2.5), jnp.asarray(False), jnp.asarray(True), env.config)
+    assert {k: float(v) for k, v in terms.items()} == {"distance": -4.0, "end": -100.0}
+    # the last step of the time limit carries the end penalty
+    last = s.replace(info=dict(s.info, steps=jnp.int32(env.episode_length - 1)))
+    assert float(env.step(last, jnp.int32(0)).reward) == pytest.approx(-d * d - 100, rel=1e-5)
+
+
+def test_positive_reward_term_by_term_and_arrival():
+    env = jaxnav.make("reward-shaping", reward="positive")
+    cfg = env.config
+    terms = rs.reward_terms(jnp.float32(2.0), jnp.float32(2.5), jnp.asarray(False), jnp.asarray(False), cfg)
+    assert {k: float(v) for k, v in terms.items()} == {"progress": 5.0, "goal": 0.0, "end": 0.0}
+    s = env.reset(jax.random.PRNGKey(0))
+    near = jnp.array([5.5 - 0.056 - 0.3, 5.5 - 0.062, 0.0])   # gyro 0.3 m short of the target, facing it
+    s = s.replace(info=dict(s.info, pose=near, distance=jnp.float32(0.3)))
+    s1 = env.step(s, jnp.int32(0))   # 0.07 m on: within 0.3 m -> success, terminal
+    assert float(s1.metrics["arrive"]) == 1 and float(s1.done) == 1
+    assert float(s1.reward) == pytest.approx(10 * 0.07 + 100, rel=1e-4)
+    out = s.replace(info=dict(s.info, pose=jnp.array([9.9, 0.0, 0.0])))
+    s2 = env.step(out, jnp.int32(0))
+    assert float(s2.metrics["out"]) == 1 and float(s2.done) == 1 and float(s2.reward) < -99
+
+
+def test_box_blocks_without_ending_the_episode():
+    env = jaxnav.make("reward-shaping", obstacle=True)
+    s = env.reset(jax.random.PRNGKey(0))
+    s = s.replace(info=dict(s.info, pose=jnp.array([-0.5, 0.2, math.pi])))   # 0.2 m from the box's face
+    s1 = env.step(s, jnp.int32(0))   # would come within 0.175 m: blocked
+    np.testing.assert_allclose(np.asarray(s1.info["pose"][:2]), [-0.5, 0.2], atol=1e-6)
+    assert float(s1.metrics["collision"]) == 1 and float(s1.done) == 0
+    free = jaxnav.make("reward-shaping").step(s, jnp.int32(0))
+    assert float(free.info["pose"][0]) == pytest.approx(-0.57, abs=1e-6)
+
+
+def test_accuracy_definitions():
+    acc = rs.accuracy([0.2, 7.78 / 2, 0.1], [7.78, 7.78, 7.78])
+    assert acc["accuracy"] == pytest.approx(np.mean([1 - 0.2 / 7.78, 0.5, 1 - 0.1 / 7.78]))
+    assert acc["within_radius"] == pytest.approx(2 / 3)
+    with pytest.raises(ValueError, match="reward='shaped'"):
+        jaxnav.make("reward-shaping", reward="shaped")
+
+
+def _run(args, cwd):
+    return subprocess.run([sys.executable, "-m", *args], cwd=cwd, capture_output=True, text=True, timeout=900)
+
+
+def test_reward_shaping_cli_smoke(tmp_path):
+    out = tmp_path / "rs"
+    r = _run(["experiments.reward_shaping", "--algos", "qrdqn", "--rewards", "positive", "--scenarios", "obstacle",
+              "--steps", "40", "--num-envs", "2", "--seeds", "0", "1", "--chunk-steps", "20", "--out", str(out),
+              "--no-progress"], None)
+    assert r.returncode == 0, r.stderr[-2000:]
+    res = json.loads((out / "summary.json").read_text())["results"]["qrdqn"]["positive"]["obstacle"]
+    assert len(res["final_distance"]) == 2 and -3 < res["accuracy"] <= 1 and 0 <= res["within_0.3m"] <= 1
+    assert (out / "curves.png").exists() and (out / "results.md").exists()
+    bad = _run(["experiments.reward_shaping", "--rewards", "shaped"], None)
+    assert bad.returncode == 2 and "--rewards 'shaped'" in bad.stderr
+
+
+def test_robotis_cli_smoke(tmp_path):
+    out = tmp_path / "rb"
+    r = _run(["experiments.robotis", "--stage", "3", "--steps", "40", "--chunk-steps", "20", "--seeds", "0", "1",
+              "--eval-missions", "2", "--eval-episodes", "1", "--out", str(out), "--no-progress"], None)
+    assert r.returncode == 0, r.stderr[-2000:]
+    s = json.loads((out / "summary.json").read_text())
+    assert 0 <= s["eval"]["success_rate"] <= 1 and len(s["per_seed"]) == 2
+    for f in ("reward_curve.png", "q_curve.png", "trajectories.png", "seed0/metrics.csv", "seed1/checkpoint.npz"):
+        assert (out / f).exists(), f
+    bad = _run(["experiments.robotis", "--stage", "5"], None)
+    assert bad.returncode == 2 and "--stage 5" in bad.stderr
