@@ -33,7 +33,6 @@ import dataclasses
 import json
 import math
 import os
-import sys
 import time
 
 HUMAN_MAT = os.path.join(os.path.dirname(__file__), "..", "..", "shared", "data", "hrse",
@@ -52,8 +51,9 @@ def default_demo_path() -> str:
 
 def parse_args(argv=None):
     import jaxnav
+    from jaxnav import cli
 
-    p = argparse.ArgumentParser(prog="python -m experiments.compare", description=__doc__,
+    p = cli.ArgumentParser(prog="python -m experiments.compare", description=__doc__,
                                 formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--demos", nargs="+", default=None,
                    help="MCAP / rosbag2 / .mat files (default: the study's human_data_1000.mat)")
@@ -66,6 +66,8 @@ def parse_args(argv=None):
     p.add_argument("--chunk-steps", type=int, default=DEFAULTS["chunk_steps"],
                    help="vector env steps per jitted chunk (one point of the curves)")
     p.add_argument("--env", choices=jaxnav.list_envs(), default="corridor")
+    p.add_argument("--world", default=None, metavar="FILE", help="a study world name or an MJCF file (default: the env's)")
+    p.add_argument("--robot", default=None, metavar="NAME", help="robot model, e.g. burger (default: the env's)")
     p.add_argument("--episode-length", type=int, default=None,
                    help="steps per training episode (default: the task's, 500 for the study's worlds)")
     p.add_argument("--hidden", type=int, default=None,
@@ -159,17 +161,18 @@ def plot(path, steps, curves, metric, title, ratio_text):
     import matplotlib.pyplot as plt
     import numpy as np
 
-    colors = {"DDPG": "tab:blue", "DDPG + human experience": "tab:orange"}
     fig, ax = plt.subplots(1, 2, figsize=(12, 4.5))
-    for name, c in curves.items():
+    for i, (name, c) in enumerate(curves.items()):
+        color = ("tab:blue", "tab:orange")[i] if i < 2 else f"C{i}"  # plain, then with human data
         for j, key in enumerate(("reward", "q")):
             y = np.asarray(c[key])  # [seeds, chunks]
             m = np.nanmean(y, 0)
-            ax[j].plot(steps, m, color=colors[name], label=f"{name} (mean of {y.shape[0]} seeds)")
-            ax[j].fill_between(steps, np.nanmin(y, 0), np.nanmax(y, 0), color=colors[name], alpha=0.2,
-                               lw=0)
-    ax[0].set_ylabel(("mean reward per step" if metric == "step_reward" else "episode return")
+            ax[j].plot(steps, m, color=color, label=f"{name} (mean of {y.shape[0]} seeds; band: min-max)")
+            ax[j].fill_between(steps, np.nanmin(y, 0), np.nanmax(y, 0), color=color, alpha=0.2, lw=0)
+    ax[0].set_ylabel(("mean reward per step" if metric == "step_reward" else "mean reward per episode")
                      + " (smoothed)")
+    ax[0].set_title("reward (cf. the study's figures 6 / 7)", fontsize=9)
+    ax[1].set_title("Q value", fontsize=9)
     ax[1].set_ylabel("mean Q of sampled batches (smoothed;\nprioritized: importance-weighted)")
     for a in ax:
         a.set_xlabel("training env steps")
@@ -183,6 +186,10 @@ def plot(path, steps, curves, metric, title, ratio_text):
 
 def main(argv=None):
     args = parse_args(argv)
+    from jaxnav import cli
+    cli.check(args, positive=("steps", "num_envs", "chunk_steps", "episode_length", "hidden", "batch_size",
+                              "lr", "updates_per_step", "smooth", "final_frac"), out_dir="out", files=("demos",))
+    env_over = cli.env_overrides(args.env, world=args.world, robot=args.robot)
     import numpy as np
 
     import jaxnav
@@ -216,7 +223,7 @@ def main(argv=None):
     trainer.check_configs(tcfg, acfg)
 
     t_all = time.perf_counter()
-    env = jaxnav.make(args.env)
+    env = jaxnav.make(args.env, **env_over)
     demos = load(paths, env)
     names = env.outcomes.names
     print(f"compare on {args.env}: {demos.count} demonstration transitions from {', '.join(paths)}; "
@@ -332,8 +339,5 @@ def main(argv=None):
 
 
 if __name__ == "__main__":
-    try:
-        main()
-    except ValueError as e:
-        print(f"error: {e}", file=sys.stderr)
-        sys.exit(2)
+    from jaxnav import cli
+    cli.run(main)
