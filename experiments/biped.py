@@ -1,0 +1,356 @@
+"""Train DDPG / TD3 to balance the SARAH-like biped under pushes, test it the study's way, plot.
+
+    python -m experiments.biped                        # default: seed 0, parallel preset, native physics
+    python -m experiments.biped --seeds 0 1 2          # the issue's seeds (one after the other)
+    python -m experiments.biped --full                 # the study's scale: keras-rl DDPG, 1 env, 1M steps
+    python -m experiments.biped --physics mjx          # MJX physics (slow to compile and step on a CPU)
+    python -m experiments.biped --resume runs/biped-td3-parallel-s0
+
+The task is `jaxnav.make("biped")` (jaxnav/envs/biped.py): 16 observations, 3 CPG actions,
+the study's reward and alive band, alternating pushes. Training runs in `jaxnav.trainer.train`
+in --evals segments (each ends in a checkpoint and exact resume); after each, the
+deterministic policy runs the study's test: --test-episodes episodes of up to 3000 steps
+under pushes from both directions (the first push's direction alternates between episodes).
+Solved: every test episode survives 3000 steps with reward > 30 (the study's success bar).
+time_to_solve is the training wall time (compile included) at the first evaluation that
+passed, else null.
+
+Writes into --out (default runs/biped-<algo>-<preset>-s<seed>): metrics.csv, tb/
+(TensorBoard), checkpoint.npz, reward_curve.png, test_table.png (the study's table 4.2),
+episode.png (one test episode: CoM height, four foot forces, CPG parameters, pushes),
+filmstrip.png where offscreen OpenGL works, summary.json; with several seeds also
+runs/biped-<algo>-<preset>-seeds.json and reward_curve_seeds.png.
+"""
+from __future__ import annotations
+
+import argparse
+import csv
+import dataclasses
+import json
+import os
+import sys
+import time
+
+# Measured on this project's 2-core CPU (README "Biped balance"): native physics, 64 envs.
+DEFAULTS = dict(algo="td3", preset="parallel", num_envs=64, steps=300_000)
+# the study's run (sarah_biped.md): keras-rl DDPG, its nets, OU noise, 1 env, 1,000,000 steps
+FULL = dict(algo="ddpg", preset="keras_rl", num_envs=1, steps=1_000_000)
+SUCCESS_REWARD = 30.0    # the study's success bar
+TEST_STEPS = 3000        # the study's test episode cap
+
+
+def parse_args(argv=None):
+    from jaxnav import agents
+    p = argparse.ArgumentParser(prog="python -m experiments.biped", description=__doc__,
+                                formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("--algo", choices=agents.list_agents(), default=None)
+    p.add_argument("--preset", default=None, help="keras_rl | parallel | hrse")
+    p.add_argument("--num-envs", type=int, default=None)
+    p.add_argument("--steps", type=int, default=None, help="env transitions in total, per seed")
+    p.add_argument("--seeds", type=int, nargs="+", default=[0])
+    p.add_argument("--physics", choices=("native", "mjx"), default="native")
+    p.add_argument("--push", type=float, default=None, help="push magnitude, N (default: the task's)")
+    p.add_argument("--reward", choices=("study", "shaped"), default="shaped",
+                   help="training reward: the study's, or the study's + --alive-bonus per step "
+                        "(the test always scores the study's)")
+    p.add_argument("--alive-bonus", type=float, default=0.1)
+    p.add_argument("--full", action="store_true", help="the study's scale (explicit flags win)")
+    p.add_argument("--out", default=None)
+    p.add_argument("--resume", default=None, metavar="DIR")
+    p.add_argument("--evals", type=int, default=3, help="training segments, each followed by a test")
+    p.add_argument("--test-episodes", type=int, default=10)
+    p.add_argument("--test-steps", type=int, default=TEST_STEPS, help="steps per test episode (the study's 3000)")
+    p.add_argument("--chunk-steps", type=int, default=None)
+    p.add_argument("--no-progress", action="store_true")
+    p.add_argument("--no-filmstrip", action="store_true")
+    args = p.parse_args(argv)
+    for name in ("num_envs", "steps"):
+        v = getattr(args, name)
+        if v is not None and v < 1:
+            p.error(f"--{name.replace('_', '-')} must be >= 1, got {v}")
+    if args.evals < 1 or args.test_episodes < 1 or args.test_steps < 1:
+        p.error("--evals, --test-episodes and --test-steps must be >= 1")
+    if args.push is not None and args.push < 0:
+        p.error(f"--push must be >= 0, got {args.push}")
+    if args.resume and len(args.seeds) > 1:
+        p.error("--resume continues one run: give one seed")
+    return args
+
+
+def env_overrides(args, training: bool) -> dict:
+    over = {"physics": args.physics}
+    if args.push is not None:
+        over["push_magnitude"] = args.push
+    if training and args.reward == "shaped":
+        over.update(reward="shaped", alive_bonus=args.alive_bonus)
+    return over
+
+
+def test_episodes(env, algo, acfg, agent_state, key, episodes: int = 10, steps: int = TEST_STEPS):
+    """The study's test: the deterministic policy for `episodes` episodes of up to `steps` steps,
+    scored with the env's reward; episode i's first push goes +x for even i, -x for odd i (so
+    both directions come first). Returns a dict (rewards, steps, survived, push counts per
+    direction survived) and the traces of episode 0 (per-step metrics)."""
+    import jax
+    import jax.numpy as jnp
+    import numpy as np
+
+    from jaxnav import agents
+    algo = agents.get(algo) if isinstance(algo, str) else algo
+
+    @jax.jit
+    def run(agent_state, key):
+        s = jax.vmap(env.reset)(jax.random.split(key, episodes))
+        sign = jnp.where(jnp.arange(episodes) % 2 == 0, 1.0, -1.0)
+        s = s.replace(info=dict(s.info, push_sign=sign))
+
+        def step(c, _):
+            s, alive, ret, n, pos, neg = c
+            a = algo.policy(acfg, agent_state, s.obs)
+            ns = jax.vmap(env.step)(s, a)
+            live = alive * (1.0 - ns.done)
+            push = ns.metrics["push"]
+            pos = pos + alive * (push > 0)
+            neg = neg + alive * (push < 0)
+            trace = {k: ns.metrics[k][0] for k in ("com_z", "push", "freq", "amp", "offset", "force_LF",
+                                                    "force_LB", "force_RF", "force_RB")}
+            trace["alive"] = alive[0]
+            return (ns, live, ret + alive * ns.reward, n + alive, pos, neg), trace
+
+        z = jnp.zeros(episodes)
+        (_, alive, ret, n, pos, neg), trace = jax.lax.scan(step, (s, jnp.ones(episodes), z, z, z, z), None,
+                                                           length=steps)
+        return alive, ret, n, pos, neg, trace
+
+    alive, ret, n, pos, neg, trace = jax.device_get(run(agent_state, key))
+    dt = env.dt
+    rewards = [round(float(r), 2) for r in ret]
+    survived = [bool(a > 0) and int(k) == steps for a, k in zip(alive, n)]
+    res = {"episodes": episodes, "survived": int(sum(survived)), "rewards": rewards,
+           "mean_reward": float(np.mean(ret)), "steps": [int(k) for k in n],
+           "solved_episodes": int(sum(s and r > SUCCESS_REWARD for s, r in zip(survived, ret))),
+           # steps under a push (each push lasts push_duration / dt steps), per direction, while alive
+           "push_steps_pos": [int(k) for k in pos], "push_steps_neg": [int(k) for k in neg],
+           "dt": dt, "test_steps": steps}
+    res["solved"] = res["solved_episodes"] == episodes
+    return res, {k: np.asarray(v) for k, v in trace.items()}
+
+
+def plot_test_table(ev: dict, path: str, title: str) -> None:
+    """The study's table 4.2: per test episode, its reward and how it ended."""
+    from jaxnav.trainer.plots import _agg
+    plt = _agg()
+    rows = [[str(i + 1), f"{r:.1f}", str(s), "survived" if s == ev["test_steps"] else f"fell at {s}",
+             "yes" if (s == ev["test_steps"] and r > SUCCESS_REWARD) else "no"]
+            for i, (r, s) in enumerate(zip(ev["rewards"], ev["steps"]))]
+    fig, ax = plt.subplots(figsize=(6.4, 0.45 * len(rows) + 1.2))
+    ax.axis("off")
+    table = ax.table(cellText=rows, colLabels=["episode", "reward", "steps", "outcome", "success"],
+                     loc="center", cellLoc="center")
+    table.scale(1, 1.3)
+    ax.set_title(f"{title}\nsurvived {ev['survived']}/{ev['episodes']}, mean reward {ev['mean_reward']:.1f} "
+                 f"(study: best 25.4, success > 30)", fontsize=9)
+    fig.tight_layout()
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
+
+
+def plot_episode(trace: dict, dt: float, path: str, title: str) -> None:
+    """One test episode as time series: CoM height, foot forces, CPG parameters, push markers."""
+    import numpy as np
+
+    from jaxnav.trainer.plots import _agg
+    plt = _agg()
+    n = int(np.sum(trace["alive"]))
+    t = (np.arange(n) + 1) * dt
+    fig, ax = plt.subplots(3, 1, figsize=(10, 7.5), sharex=True)
+    ax[0].plot(t, trace["com_z"][:n], label="central body z")
+    ax[0].axhspan(0.85, 1.0, color="tab:green", alpha=0.08, label="alive band")
+    ax[0].set_ylabel("m")
+    for k, c in (("LF", "C0"), ("LB", "C1"), ("RF", "C2"), ("RB", "C3")):
+        ax[1].plot(t, trace[f"force_{k}"][:n], color=c, lw=0.8, label=k)
+    ax[1].set_ylabel("foot force (N)")
+    ax[2].plot(t, trace["freq"][:n], label="F (Hz)")
+    ax[2].plot(t, trace["amp"][:n], label="A")
+    ax[2].plot(t, trace["offset"][:n], label="O (rad)")
+    ax[2].set_xlabel("s")
+    push = trace["push"][:n]
+    for a in ax:
+        for sign, c in ((1, "tab:red"), (-1, "tab:purple")):
+            on = np.sign(push) == sign
+            starts = np.flatnonzero(on & ~np.r_[False, on[:-1]])
+            for s in starts:
+                a.axvline(t[s], color=c, alpha=0.4, lw=1)
+        a.legend(loc="upper right", fontsize=7, ncol=4)
+    ax[0].set_title(title + " (red: +x pushes, purple: -x)")
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+
+
+def plot_seed_curves(runs: dict, path: str, title: str) -> None:
+    import numpy as np
+
+    from jaxnav.trainer.plots import _agg
+    plt = _agg()
+    fig, ax = plt.subplots(figsize=(7, 4))
+    for seed, rows in runs.items():
+        x = np.array([float(r["env_steps"]) for r in rows])
+        y = np.array([float(r["ep_return"]) if r["ep_return"] not in ("", None) else np.nan for r in rows])
+        ax.plot(x, y, label=f"seed {seed}")
+    ax.axhline(SUCCESS_REWARD, color="k", ls="--", lw=0.8, label="success bar 30")
+    ax.set_xlabel("env steps")
+    ax.set_ylabel("training episode return")
+    ax.set_title(title)
+    ax.legend(fontsize=8)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+
+
+def filmstrip(env, path: str, frames: int = 6) -> bool:
+    """A few rendered frames of the standing robot; False (and nothing written) where offscreen
+    OpenGL is not available."""
+    try:
+        import mujoco
+        os.environ.setdefault("MUJOCO_GL", "egl")
+        m = env.mj_model
+        d = mujoco.MjData(m)
+        renderer = mujoco.Renderer(m, 240, 320)
+    except Exception:  # no EGL / OSMesa / GLFW context: skip cleanly
+        return False
+    import numpy as np
+
+    from jaxnav.trainer.plots import _agg
+    plt = _agg()
+    imgs = []
+    for _ in range(frames):
+        for _ in range(40):
+            mujoco.mj_step(m, d)
+        renderer.update_scene(d)
+        imgs.append(renderer.render())
+    fig, ax = plt.subplots(1, frames, figsize=(2 * frames, 2))
+    for a, im in zip(ax, imgs):
+        a.imshow(np.asarray(im))
+        a.axis("off")
+    fig.savefig(path, dpi=100)
+    plt.close(fig)
+    return True
+
+
+def _finite(x):
+    if isinstance(x, float):
+        return x if x == x and abs(x) != float("inf") else None
+    if isinstance(x, dict):
+        return {k: _finite(v) for k, v in x.items()}
+    if isinstance(x, (list, tuple)):
+        return [_finite(v) for v in x]
+    return x
+
+
+def run_seed(args, seed: int) -> dict:
+    import jax
+
+    import jaxnav
+    from jaxnav import agents, trainer
+
+    base = FULL if args.full else DEFAULTS
+    algo = args.algo or base["algo"]
+    preset = args.preset or base["preset"]
+    num_envs = args.num_envs if args.num_envs is not None else base["num_envs"]
+    steps = args.steps if args.steps is not None else base["steps"]
+    chunk = args.chunk_steps or max(1, 20_000 // num_envs)
+    out = args.out if args.out and len(args.seeds) == 1 else os.path.join(
+        args.out or "runs", f"biped-{algo}-{preset}-s{seed}") if not args.resume else (args.out or args.resume)
+    if args.resume:
+        meta = trainer.read_meta(os.path.join(args.resume, trainer.CHECKPOINT))
+        tcfg = trainer.TrainConfig(**meta["train_config"])
+        acfg = None
+    else:
+        tcfg = trainer.TrainConfig(algo=algo, preset=preset, num_envs=num_envs, total_steps=steps,
+                                   chunk_steps=chunk, seed=seed, checkpoint_every=0)
+        acfg = agents.make_config(algo, preset)
+        trainer.check_configs(tcfg, acfg)
+    train_env = jaxnav.make("biped", **env_overrides(args, training=True))
+    test_env = jaxnav.make("biped", **env_overrides(args, training=False))
+    sched = trainer.schedule(tcfg, acfg or agents.make_config(tcfg.algo, tcfg.preset))
+    per_segment = max(1, -(-sched.num_chunks // args.evals))
+
+    evals, solved_at, wall, res = [], None, 0.0, None
+    resume = args.resume
+    ev = trace = None
+    while True:
+        t0 = time.perf_counter()
+        res = trainer.train(train_env, tcfg, acfg, out_dir=out, resume=resume, progress=not args.no_progress,
+                            env_name="biped", stop_after_chunks=per_segment)
+        wall += time.perf_counter() - t0
+        if not res.history and evals:
+            break
+        chunks_done = res.history[-1]["chunk"] + 1 if res.history else sched.num_chunks
+        t1 = time.perf_counter()
+        ev, trace = test_episodes(test_env, res.tcfg.algo, res.acfg, res.carry.agent,
+                                  jax.random.PRNGKey(10_000 + res.tcfg.seed), episodes=args.test_episodes,
+                                  steps=args.test_steps)
+        t_eval = time.perf_counter() - t1
+        evals.append({"env_steps": chunks_done * sched.steps_per_chunk, "train_wall_s": round(wall, 1),
+                      "eval_s": round(t_eval, 1), "survived": ev["survived"], "mean_reward": ev["mean_reward"],
+                      "solved": ev["solved"]})
+        print(f"  eval after {evals[-1]['env_steps']:,d} steps ({wall:.0f} s): survived {ev['survived']}/"
+              f"{ev['episodes']}, mean reward {ev['mean_reward']:.1f}, solved {ev['solved']}", flush=True)
+        if ev["solved"] and solved_at is None:
+            solved_at = wall
+        resume, acfg = out, None
+        if chunks_done >= sched.num_chunks:
+            break
+
+    title = f"biped {res.tcfg.algo}/{res.tcfg.preset} x{res.tcfg.num_envs} seed {res.tcfg.seed}"
+    with open(os.path.join(out, "metrics.csv")) as f:
+        rows = list(csv.DictReader(f))
+    trainer.plot_curves(rows, out, title, res.loop.outcomes.names)
+    plot_test_table(ev, os.path.join(out, "test_table.png"), title)
+    plot_episode(trace, ev["dt"], os.path.join(out, "episode.png"), title + ": test episode 1")
+    film = False if args.no_filmstrip else filmstrip(test_env, os.path.join(out, "filmstrip.png"))
+    sps = [float(r["steps_per_s"]) for r in rows[1:]] or [float(r["steps_per_s"]) for r in rows]
+    summary = {
+        "env": "biped", "algo": res.tcfg.algo, "preset": res.tcfg.preset, "num_envs": res.tcfg.num_envs,
+        "seed": res.tcfg.seed, "physics": args.physics, "env_steps": res.env_steps,
+        "train_reward": args.reward, "alive_bonus": args.alive_bonus if args.reward == "shaped" else 0.0,
+        "push": dataclasses.asdict(test_env.config)["push_magnitude"],
+        "wall_s": {"train_and_compile": round(wall, 1), "compile_last_segment": round(res.compile_s, 1)},
+        "env_steps_per_s": round(sorted(sps)[len(sps) // 2], 1) if sps else None,
+        "eval": ev, "evals": evals, "time_to_solve": round(solved_at, 1) if solved_at is not None else None,
+        "filmstrip": film,
+        "train_config": dataclasses.asdict(res.tcfg), "agent_config": dataclasses.asdict(res.acfg),
+        "env_config": {k: v for k, v in dataclasses.asdict(test_env.config).items() if k != "cpg"},
+    }
+    with open(os.path.join(out, "summary.json"), "w") as f:
+        json.dump(_finite(summary), f, indent=1)
+    print(f"{title}: {res.env_steps:,d} env steps in {wall:.0f} s; test: survived {ev['survived']}/"
+          f"{ev['episodes']}, rewards {ev['rewards']}; time_to_solve {summary['time_to_solve']}; wrote {out}")
+    summary["_rows"] = rows
+    summary["_out"] = out
+    return summary
+
+
+def main(argv=None):
+    args = parse_args(argv)
+    results = {seed: run_seed(args, seed) for seed in args.seeds}
+    if len(results) > 1:
+        first = next(iter(results.values()))
+        tag = f"biped-{first['algo']}-{first['preset']}"
+        folder = args.out or "runs"
+        plot_seed_curves({s: r["_rows"] for s, r in results.items()}, os.path.join(folder, f"{tag}-seeds.png"),
+                         f"{tag}: training return over seeds")
+        agg = {str(s): {k: r[k] for k in ("eval", "time_to_solve", "env_steps", "wall_s")}
+               for s, r in results.items()}
+        with open(os.path.join(folder, f"{tag}-seeds.json"), "w") as f:
+            json.dump(_finite(agg), f, indent=1)
+    return {s: {k: v for k, v in r.items() if not k.startswith("_")} for s, r in results.items()}
+
+
+if __name__ == "__main__":
+    try:
+        main()
+    except ValueError as e:
+        print(f"error: {e}", file=sys.stderr)
+        sys.exit(2)
