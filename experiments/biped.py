@@ -32,7 +32,12 @@ import sys
 import time
 
 # Measured on this project's 2-core CPU (README "Biped balance"): native physics, 64 envs.
-DEFAULTS = dict(algo="td3", preset="parallel", num_envs=64, steps=300_000)
+DEFAULTS = dict(algo="td3", preset="parallel", num_envs=256, steps=300_000)
+# the parallel preset shrunk for 16 observations and 3 actions on a loaded 2-core CPU: the update
+# (not the native physics) is what costs; batch 1024 x 2 updates of 256-wide nets per vector step
+# ran at 47 env steps/s with 16 envs under load 18
+PARALLEL_OVERRIDES = dict(actor_hidden=(64, 64), critic_hidden=(64, 64), batch_size=256, buffer_size=200_000,
+                          learning_starts=5_000, updates_per_step=1)
 # the study's run (sarah_biped.md): keras-rl DDPG, its nets, OU noise, 1 env, 1,000,000 steps
 FULL = dict(algo="ddpg", preset="keras_rl", num_envs=1, steps=1_000_000)
 SUCCESS_REWARD = 30.0    # the study's success bar
@@ -57,7 +62,7 @@ def parse_args(argv=None):
     p.add_argument("--full", action="store_true", help="the study's scale (explicit flags win)")
     p.add_argument("--out", default=None)
     p.add_argument("--resume", default=None, metavar="DIR")
-    p.add_argument("--evals", type=int, default=3, help="training segments, each followed by a test")
+    p.add_argument("--evals", type=int, default=2, help="training segments, each followed by a test")
     p.add_argument("--test-episodes", type=int, default=10)
     p.add_argument("--test-steps", type=int, default=TEST_STEPS, help="steps per test episode (the study's 3000)")
     p.add_argument("--chunk-steps", type=int, default=None)
@@ -259,7 +264,7 @@ def run_seed(args, seed: int) -> dict:
     preset = args.preset or base["preset"]
     num_envs = args.num_envs if args.num_envs is not None else base["num_envs"]
     steps = args.steps if args.steps is not None else base["steps"]
-    chunk = args.chunk_steps or max(1, 20_000 // num_envs)
+    chunk = args.chunk_steps or max(1, 10_000 // num_envs)
     out = args.out if args.out and len(args.seeds) == 1 else os.path.join(
         args.out or "runs", f"biped-{algo}-{preset}-s{seed}") if not args.resume else (args.out or args.resume)
     if args.resume:
@@ -269,7 +274,8 @@ def run_seed(args, seed: int) -> dict:
     else:
         tcfg = trainer.TrainConfig(algo=algo, preset=preset, num_envs=num_envs, total_steps=steps,
                                    chunk_steps=chunk, seed=seed, checkpoint_every=0)
-        acfg = agents.make_config(algo, preset)
+        over = PARALLEL_OVERRIDES if preset == "parallel" and not args.full else {}
+        acfg = agents.make_config(algo, preset, **over)
         trainer.check_configs(tcfg, acfg)
     train_env = jaxnav.make("biped", **env_overrides(args, training=True))
     test_env = jaxnav.make("biped", **env_overrides(args, training=False))

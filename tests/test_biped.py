@@ -235,3 +235,11 @@ def test_mjx_trajectory_follows_cpu_mujoco():
     q_mjx, q_cpu = run(env), run(envn)
     np.testing.assert_allclose(q_mjx, q_cpu, atol=1e-3)
     np.testing.assert_allclose(q_mjx[..., 2], q_cpu[..., 2], atol=1e-4)
+
+
+def test_dynamic_turtlebot_with_mjx_at_4096_envs_is_refused_up_front():
+    from jaxnav.envs import wrap_for_training
+    env = jaxnav.make("corridor", mode="dynamic")
+    with pytest.raises(ValueError, match="physics='native'"):
+        wrap_for_training(env, num_envs=4096)
+    wrap_for_training(jaxnav.make("corridor", mode="dynamic", physics="native"), num_envs=4096)  # accepted

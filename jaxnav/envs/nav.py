@@ -60,6 +60,11 @@ from jaxnav.sim import diffdrive, footprint, lidar, native, world
 SEMANTICS = ("episodic", "trial")
 CRASH_SOURCES = ("lidar", "overlap", "either")
 PHYSICS = ("mjx", "native")
+# The dynamic TurtleBot with MJX physics: throughput already falls from 846 env steps/s at 64
+# envs to 570 at 256 (benchmarks/results/dynamic-cpu-2core.json, each env step = 20 contact
+# solves), and at 4096 envs the first call was still compiling / running after minutes (issue 10):
+# refused up front above this batch, naming the backend that runs it (native: ~3k steps/s).
+MJX_DYNAMIC_MAX_ENVS = 1024
 
 
 @dataclasses.dataclass(frozen=True)
@@ -393,6 +398,15 @@ class NavEnv(JaxnavEnv):
         """MJX kinematics for `data`: in kinematic mode `step` writes only qpos, qvel, time and
         mocap_pos (what the task needs), so body and site poses are brought up to date on request."""
         return mjx.kinematics(self._mjx_model, data)
+
+    def check_num_envs(self, num_envs: int) -> None:
+        """ValueError for a batch this task cannot run in reasonable time (called by the wrappers)."""
+        cfg = self.config
+        if cfg.mode == "dynamic" and cfg.physics == "mjx" and int(num_envs) > MJX_DYNAMIC_MAX_ENVS:
+            raise ValueError(
+                f"dynamic TurtleBot with physics='mjx' at num_envs={num_envs}: refused (MJX contact physics on "
+                f"a CPU slows down with the batch, and 4096 envs did not finish its first call in minutes); "
+                f"use physics='native' (MuJoCo C through mujoco.rollout) or at most {MJX_DYNAMIC_MAX_ENVS} envs")
 
     def reset_fields(self):
         """Names of pipeline_state fields that `step` changes (all of them in MJX dynamic mode)."""

@@ -174,6 +174,9 @@ def _episode_length(env: Env, episode_length: int | None) -> int:
 
 def wrap_for_training(env: Env, num_envs: int, episode_length: int | None = None) -> Wrapper:
     """vmap over `num_envs`, time limit (default: the task's `episode_length`), fresh auto-reset."""
+    check = getattr(base.unwrapped(env), "check_num_envs", None)
+    if check is not None:  # a task may refuse batches it cannot run (NavEnv: MJX dynamic at 4096)
+        check(num_envs)
     episode_length = _episode_length(env, episode_length)
     return SplitReset(FreshAutoReset(TimeLimit(VmapWrapper(env), episode_length)), num_envs)
 
