@@ -12,7 +12,6 @@ from __future__ import annotations
 
 import dataclasses
 import os
-import sys
 import time
 from dataclasses import dataclass
 from typing import Any, Callable, Optional, Sequence
@@ -73,7 +72,8 @@ def train(env, tcfg: Optional[TrainConfig], acfg=None, out_dir: Optional[str] = 
           resume: Optional[str] = None, wrap_fn: Optional[Callable] = None,
           progress: bool = True, tensorboard: bool = True,
           stop_after_chunks: Optional[int] = None, env_name: str = "", demos=None,
-          demo_cfg: Optional[DemoConfig] = None, devices: Any = None) -> TrainResult:
+          demo_cfg: Optional[DemoConfig] = None, devices: Any = None,
+          checkpoint_replay: Optional[bool] = None) -> TrainResult:
     """Train `tcfg.algo` on `env` (an Env or a name for `jaxnav.make`).
 
     With `tcfg.eval_every` > 0 the deterministic policy is evaluated every that many chunks (and
@@ -88,6 +88,8 @@ def train(env, tcfg: Optional[TrainConfig], acfg=None, out_dir: Optional[str] = 
     tests. demos: demonstration transitions (`jaxnav.demos.load`'s, or any `Transition`
     batch) learned from with `demo_cfg` (default `DemoConfig()`: 50/50 mixed sampling).
     devices: data-parallel over a device mesh (an int, devices or a Mesh; `jaxnav.trainer.distributed`).
+    checkpoint_replay: False writes checkpoints without the replay buffer (much smaller; a
+    resume from one is not bit-identical); None: True, or on resume the checkpoint's choice.
     """
     t_call, cpu_call = time.perf_counter(), time.process_time()
     if resume is not None:
@@ -95,6 +97,7 @@ def train(env, tcfg: Optional[TrainConfig], acfg=None, out_dir: Optional[str] = 
         if not os.path.exists(ckpt):
             raise ValueError(f"--resume {resume}: no {checkpoint.CHECKPOINT} there")
         meta = checkpoint.read_meta(ckpt)
+        checkpoint_replay = meta.get("replay_saved", True) if checkpoint_replay is None else checkpoint_replay
         tcfg = TrainConfig(**meta["train_config"])
         acfg = agent_config_from(meta)
         out_dir = out_dir or resume
@@ -127,12 +130,15 @@ def train(env, tcfg: Optional[TrainConfig], acfg=None, out_dir: Optional[str] = 
         carry, meta = checkpoint.load(os.path.join(resume, checkpoint.CHECKPOINT), carry)
         start_chunk, prev_wall = meta["chunk"], meta.get("wall_s", 0.0)
 
+    bar = logging.Progress(num_chunks * steps_per_chunk, loop.outcomes, enabled=progress)
+    bar.note(logging.schedule_note(tcfg.total_steps, sched, n) if start_chunk == 0 else None)
     t0 = time.perf_counter()
-    if devices is None:
-        chunk_fn = jax.jit(make_chunk(loop)).lower(carry).compile()
-    else:  # env batch, replay and learner batch split over the devices (GSPMD)
-        from jaxnav.trainer import distributed
-        loop, carry, chunk_fn = distributed.compile_chunk(loop, carry, devices)
+    with bar.compiling():
+        if devices is None:
+            chunk_fn = jax.jit(make_chunk(loop)).lower(carry).compile()
+        else:  # env batch, replay and learner batch split over the devices (GSPMD)
+            from jaxnav.trainer import distributed
+            loop, carry, chunk_fn = distributed.compile_chunk(loop, carry, devices)
     compile_s = time.perf_counter() - t0
     info_cols, _, fields = _columns(loop, chunk_fn)
     evaluator, eval_s = None, 0.0
@@ -159,11 +165,16 @@ def train(env, tcfg: Optional[TrainConfig], acfg=None, out_dir: Optional[str] = 
     history, train_s = [], 0.0
     ep_window = []  # recent chunks' episode stats for a smoother progress line
     weights = dict(getattr(loop.algo, "INFO_WEIGHTS", {}))
+    saved = []
 
     def save(c, chunk_done, wall):
         if ckpt_path:
-            checkpoint.save(ckpt_path, c, {**meta_base, "chunk": chunk_done, "wall_s": wall,
-                                           "env_steps": chunk_done * steps_per_chunk})
+            sizes = checkpoint.save(ckpt_path, c, {**meta_base, "chunk": chunk_done, "wall_s": wall,
+                                                   "env_steps": chunk_done * steps_per_chunk},
+                                    replay=checkpoint_replay is not False)
+            if not saved:  # the first one: say where and how big (a few runs can fill a disk)
+                bar.note(checkpoint.describe(ckpt_path, sizes))
+            saved.append(sizes)
 
     try:
         for ci in range(start_chunk, num_chunks):
@@ -207,8 +218,7 @@ def train(env, tcfg: Optional[TrainConfig], acfg=None, out_dir: Optional[str] = 
             history.append(row)
             logger.write(row)
             ep_window = (ep_window + [row])[-10:]
-            if progress:
-                logging.progress({**last_eval, **row}, num_chunks * steps_per_chunk, ep_window, loop.outcomes)
+            bar.update({**last_eval, **row}, ep_window)
             if solved and tcfg.until_solved and done_chunks < num_chunks:
                 save(carry, done_chunks, prev_wall + train_s)
                 break
@@ -222,9 +232,7 @@ def train(env, tcfg: Optional[TrainConfig], acfg=None, out_dir: Optional[str] = 
             save(carry, num_chunks, prev_wall + train_s)
     finally:
         logger.close()
-        if progress:
-            sys.stdout.write("\n")
-            sys.stdout.flush()
+        bar.close()
     return TrainResult(carry, history, tcfg, acfg, compile_s, train_s, int(carry.vsteps) * n, out_dir, loop,
                        fields, time_to_solve, time.perf_counter() - t_call, eval_s)
 
