@@ -4,6 +4,9 @@
 |------------|---------------------------------------------------------|------------------------|
 | `corridor` | `nav.NavEnv`: DDPG collision avoidance (hrse_corridor.md) | `corridor.xml`         |
 | `maze`     | the same task                                           | `maze.xml`             |
+| `reward-shaping` | `reward_shaping.RewardShapingEnv`: Kobuki-like drive to (5.5, 5.5) (reward_shaping.md) | none (analytic) |
+| `robotis-stage1`..`4` | `robotis.RobotisEnv`: the ROBOTIS DQN stages (robotis_dqn.md) | `robotis_stage<N>.xml` |
+| `biped`    | `biped.BipedEnv`: SARAH-like biped balance (sarah_biped.md) | `robots/sarah.xml` (own floor) |
 
 A world's task data (start pose, target region, target radius) lives in its MJCF file.
 
@@ -37,6 +40,14 @@ class _Entry(NamedTuple):
 
 
 _REGISTRY: dict[str, _Entry] = {}
+# called as listener(name, registered) after every register / unregister (jaxnav.gym keeps gymnasium's registry in step)
+_LISTENERS: list[Callable[[str, bool], None]] = []
+
+
+def add_listener(listener: Callable[[str, bool], None]) -> None:
+    """Call `listener(name, True)` after each `register` and `listener(name, False)` after each `unregister`."""
+    if listener not in _LISTENERS:
+        _LISTENERS.append(listener)
 
 
 def _resolve(obj):
@@ -58,10 +69,14 @@ def register(name: str, factory: Union[Callable, str], default_config: Any = Non
     if not (callable(factory) or isinstance(factory, str)):
         raise ValueError(f"factory for {name!r} must be callable or 'module:attribute', got {factory!r}")
     _REGISTRY[name] = _Entry(factory, default_config, dict(defaults))
+    for listener in _LISTENERS:
+        listener(name, True)
 
 
 def unregister(name: str) -> None:
-    _REGISTRY.pop(name, None)
+    if _REGISTRY.pop(name, None) is not None:
+        for listener in _LISTENERS:
+            listener(name, False)
 
 
 def list_envs() -> list[str]:
@@ -153,6 +168,12 @@ def _check_kwargs(factory, kwargs: dict, name: str) -> None:
 
 register("corridor", NavEnv, NavConfig, world="corridor")
 register("maze", NavEnv, NavConfig, world="maze")
+for _stage in (1, 2, 3, 4):
+    register(f"robotis-stage{_stage}", "jaxnav.envs.robotis:RobotisEnv", "jaxnav.envs.robotis:RobotisConfig",
+             stage=_stage)
+register("reward-shaping", "jaxnav.envs.reward_shaping:RewardShapingEnv",
+         "jaxnav.envs.reward_shaping:RewardShapingConfig")
+register("biped", "jaxnav.envs.biped:BipedEnv", "jaxnav.envs.biped:BipedConfig")
 
 
 __all__ = ["NavConfig", "NavEnv", "register", "unregister", "make", "list_envs", "default_config", "JaxnavEnv", "TaskOutcomes",

@@ -56,10 +56,16 @@ from jaxnav import spaces
 from jaxnav.envs import keys
 from jaxnav.envs.base import NAVIGATION, JaxnavEnv
 from jaxnav.sim import diffdrive, footprint, lidar, native, world
+from jaxnav.sim import noise as noise_lib
 
 SEMANTICS = ("episodic", "trial")
 CRASH_SOURCES = ("lidar", "overlap", "either")
 PHYSICS = ("mjx", "native")
+# The dynamic TurtleBot with MJX physics: throughput already falls from 846 env steps/s at 64
+# envs to 570 at 256 (benchmarks/results/dynamic-cpu-2core.json, each env step = 20 contact
+# solves), and at 4096 envs the first call was still compiling / running after minutes (issue 10):
+# refused up front above this batch, naming the backend that runs it (native: ~3k steps/s).
+MJX_DYNAMIC_MAX_ENVS = 1024
 
 
 @dataclasses.dataclass(frozen=True)
@@ -237,20 +243,21 @@ def _hash32(x):
     return x ^ (x >> 16)
 
 
-def _draws(rng, num_beams: int):
+def _draws(rng, num_beams: int, noise_draw: str = "exact"):
     """One key -> (next key, N(0, 1) noise per beam, 4 uniforms for a target).
 
     The key is split once per step (threefry); the per-beam numbers come from hashing
     the fresh key's words with the beam index. In a batch of thousands of envs, drawing
-    them through threefry cost about a third of the whole step.
+    them through threefry cost about a third of the whole step. `noise_draw`: how the
+    beams' bits become N(0, 1) (`jaxnav.sim.noise`).
     """
     k_draw, k_next = jax.random.split(rng)
     words = jax.random.key_data(k_draw) if jnp.issubdtype(k_draw.dtype, jax.dtypes.prng_key) else k_draw
     counter = jnp.arange(num_beams + 4, dtype=jnp.uint32) * jnp.uint32(0x9E3779B9)
     bits = _hash32(_hash32(words[0].astype(jnp.uint32) ^ counter) ^ words[1].astype(jnp.uint32))
     # 24 high bits -> a uniform in the open interval (0, 1), so the inverse normal CDF stays finite
-    u = ((bits >> 8).astype(jnp.float32) + 0.5) * np.float32(2.0 ** -24)
-    return k_next, jax.scipy.special.ndtri(u[:num_beams]), u[num_beams:]
+    u = noise_lib.uniform_open(bits[num_beams:])
+    return k_next, noise_lib.standard_normal(bits[:num_beams], noise_draw), u
 
 
 def _quat_to_mat(q):
@@ -318,7 +325,7 @@ class NavEnv(JaxnavEnv):
 
     def reset(self, rng: jax.Array) -> State:
         cfg = self.config
-        k_next, noise, uniform = _draws(rng, self.lidar_config.num_beams)
+        k_next, noise, uniform = _draws(rng, self.lidar_config.num_beams, self.lidar_config.noise_draw)
         target = target_from_uniform(uniform, self.target_rule)
         data = self._data0.replace(mocap_pos=self._data0.mocap_pos.at[self._target_mocap, :2].set(target))
         x, y, yaw = (jnp.float32(v) for v in self.start_pose)
@@ -339,7 +346,8 @@ class NavEnv(JaxnavEnv):
         if jnp.shape(action)[-1:] != (2,):
             raise ValueError(f"action must have shape (2,) = (angular, linear) in [-1, 1], got {jnp.shape(action)}")
         info = state.info
-        k_next, noise, uniform = _draws(info[keys.RNG], self.lidar_config.num_beams)
+        k_next, noise, uniform = _draws(info[keys.RNG], self.lidar_config.num_beams,
+                                        self.lidar_config.noise_draw)
         linear, angular, sigmoid = action_to_command(action, cfg)
         linear = jnp.clip(linear, -self.robot.max_linear, self.robot.max_linear)
         angular = jnp.clip(angular, -self.robot.max_angular, self.robot.max_angular)
@@ -393,6 +401,15 @@ class NavEnv(JaxnavEnv):
         """MJX kinematics for `data`: in kinematic mode `step` writes only qpos, qvel, time and
         mocap_pos (what the task needs), so body and site poses are brought up to date on request."""
         return mjx.kinematics(self._mjx_model, data)
+
+    def check_num_envs(self, num_envs: int) -> None:
+        """ValueError for a batch this task cannot run in reasonable time (called by the wrappers)."""
+        cfg = self.config
+        if cfg.mode == "dynamic" and cfg.physics == "mjx" and int(num_envs) > MJX_DYNAMIC_MAX_ENVS:
+            raise ValueError(
+                f"dynamic TurtleBot with physics='mjx' at num_envs={num_envs}: refused (MJX contact physics on "
+                f"a CPU slows down with the batch, and 4096 envs did not finish its first call in minutes); "
+                f"use physics='native' (MuJoCo C through mujoco.rollout) or at most {MJX_DYNAMIC_MAX_ENVS} envs")
 
     def reset_fields(self):
         """Names of pipeline_state fields that `step` changes (all of them in MJX dynamic mode)."""
