@@ -70,6 +70,11 @@ def test_line_labels_training_episodes_and_shows_eval_columns(clock):
     assert "eval" not in first
     assert second.endswith("| eval success 0.80 collision 0.10 return 123.4")
     assert third.endswith("| eval success 0.80 collision 0.10 return 123.4")   # the latest evaluation stays
+    # the trainer's in-training evaluation: counts out of eval_missions, timings left out
+    row = _row(2, eval_success=12, eval_collision=3, eval_timeout=5, eval_missions=20, eval_s=1.5,
+               eval_elapsed_s=300.0)
+    assert logging.progress_line(row, 3000, [row], NAVIGATION).endswith(
+        "| eval success 12/20 collision 3/20 timeout 5/20")
 
 
 def test_compiling_line_on_a_log_and_on_a_terminal(clock):

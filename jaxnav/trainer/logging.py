@@ -160,9 +160,26 @@ def progress_line(row: dict, total_steps: int, window: list, outcomes, evals: Op
     if "q_mean" in row:
         line += f" | Q {fmt(row['q_mean'], '.2f')}"
     ev = eval_columns(row) if evals is None else evals
-    if ev:
-        line += " | eval " + " ".join(f"{k[5:]} {_num(v)}" for k, v in ev.items())
+    text = eval_text(ev)
+    if text:
+        line += " | eval " + text
     return line
+
+
+def eval_text(ev: dict) -> str:
+    """`eval_*` columns as `name value`: counts out of `eval_missions` as `12/20`; the missions
+    count itself and timings (`eval_s`, `eval_*_s`) left out."""
+    m = ev.get("eval_missions")
+    parts = []
+    for k, v in ev.items():
+        name = k[5:]
+        if name in ("missions", "s") or name.endswith("_s"):
+            continue
+        if m and float(v).is_integer() and 0 <= v <= m:
+            parts.append(f"{name} {int(v)}/{int(m)}")
+        else:
+            parts.append(f"{name} {_num(v)}")
+    return " ".join(parts)
 
 
 COMPILING = "compiling (first call) ..."
