@@ -35,11 +35,14 @@ def _smooth(y, k):
 def _raw_and_smoothed(ax, steps, y, color, label):
     """The raw per-chunk values faint, their moving average on top (both in the legend)."""
     k = max(1, len(y) // 20)
+    marker = "o" if len(y) <= 30 else None   # few chunks (or one with ended episodes): still visible
     if k > 1:
-        ax.plot(steps, y, color=color, alpha=0.3, lw=0.8, label=f"{label} (per chunk)")
+        ax.plot(steps, y, color=color, alpha=0.3, lw=0.8, marker=marker, ms=3, label=f"{label} (per chunk)")
         ax.plot(steps, _smooth(y, k), color=color, lw=1.8, label=f"{label} ({k}-chunk mean)")
     else:
-        ax.plot(steps, y, color=color, lw=1.5, label=label)
+        ax.plot(steps, y, color=color, lw=1.5, marker=marker, ms=4, label=label)
+    if len(steps):
+        ax.set_xlim(0, float(np.max(steps)) * 1.02)   # the whole run, even where a curve has gaps
 
 
 def plot_curves(rows: list, out_dir: str, title: str, outcome_names) -> None:
@@ -59,7 +62,8 @@ def plot_curves(rows: list, out_dir: str, title: str, outcome_names) -> None:
     ax[0].set_title(f"{title}\ntraining episodes: return and outcomes", fontsize=10)
     ax2 = ax[0].twinx()
     for i, name in enumerate(outcome_names):
-        ax2.plot(steps, col(f"{name}_rate"), color=_color(name, i), alpha=0.8, lw=1.2, label=f"{name} share")
+        ax2.plot(steps, col(f"{name}_rate"), color=_color(name, i), alpha=0.8, lw=1.2, label=f"{name} share",
+                 marker="." if len(rows) <= 30 else None)
     ax2.set_ylim(-0.03, 1.03)   # a rate of 0 or 1 stays visible, not on the frame
     ax2.set_ylabel("share of episodes")
     h0, l0 = ax[0].get_legend_handles_labels()
