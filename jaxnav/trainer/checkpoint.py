@@ -12,10 +12,11 @@ without what the carry already says twice or not at all, and read back bit for b
 - `next_obs` is stored as the rows where it differs from `obs` `num_envs` rows later (a
   transition's next observation is the same env's next observation, except across resets
   and the ring's write position), so observations are stored about once.
-The 1M-transition corridor buffer (28 floats per observation) is 244 MB in memory and about
-122 MB in a checkpoint once full. `replay=False` leaves the replay buffer out (a few MB for
-the parallel preset's networks): a run resumed from it refills an empty buffer, so it is
-NOT bit-identical to an uninterrupted run (`load` warns).
+Measured (TD3 `parallel`, 512 corridor envs, 1M-transition buffer; load 27): 17.8 MB after
+100k env steps (format 1: 238 MB), 128 MB with the buffer full; `compress=True` 12.0 / 90 MB
+at 3-12x the save time (16 / 54 s against 5.5 / 4.5 s), so it is not the default.
+`replay=False` leaves the replay buffer out (5.4 MB there): a run resumed from it refills an
+empty buffer, so it is NOT bit-identical to an uninterrupted run (`load` warns).
 """
 from __future__ import annotations
 
