@@ -147,6 +147,14 @@ def check_world(value: str, flag: str = "--world") -> None:
                          "MJCF .xml file") from None
     except ValueError as e:
         raise UsageError(f"{flag} {value}: {e}") from None
+    if str(value).endswith(".xml"):
+        import xml.etree.ElementTree as ET
+        try:
+            root = ET.parse(value).getroot()
+        except (ET.ParseError, OSError) as e:
+            raise UsageError(f"{flag} {value}: not a readable MJCF file ({one_line(e)})") from None
+        if root.tag != "mujoco":
+            raise UsageError(f"{flag} {value}: an MJCF file's root element is <mujoco>, this one's is <{root.tag}>")
 
 
 def env_overrides(env: str, **overrides) -> dict:

@@ -26,6 +26,8 @@ def paths(tmp_path):
     (tmp_path / "badrun").mkdir()
     (tmp_path / "badrun" / "checkpoint.npz").write_bytes(b"not a zip")
     (tmp_path / "adir").mkdir()
+    (tmp_path / "broken.xml").write_text("<mujoco><worldbody>")
+    (tmp_path / "sdf.xml").write_text("<sdf version='1.6'><world/></sdf>")
     return tmp_path
 
 
@@ -86,6 +88,8 @@ CASES = [
     ("experiments.corridor", ["--preset", "warp9"], ["warp9", "parallel"]),
     ("experiments.corridor", ["--world", "{tmp}/nope.xml"], ["--world", "nope.xml", "no such file", "corridor"]),
     ("experiments.corridor", ["--world", "moon"], ["--world moon", "corridor", ".xml"]),
+    ("experiments.corridor", ["--world", "{tmp}/broken.xml"], ["--world", "broken.xml", "not a readable MJCF"]),
+    ("experiments.corridor", ["--world", "{tmp}/sdf.xml"], ["--world", "sdf.xml", "<mujoco>", "<sdf>"]),
     ("experiments.corridor", ["--robot", "r2d2"], ["--robot r2d2", "burger", "waffle_pi"]),
     ("experiments.corridor", ["--demo-replay", "fancy", "--demos", "{tmp}/afile"], ["fancy", "hrse"]),
     ("experiments.corridor", ["--compare", "--steps", "0"], ["--steps 0"]),
