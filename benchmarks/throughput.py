@@ -592,7 +592,8 @@ def markdown(doc: dict) -> str:
                      f"{common.fmt_rate(s['min'])} - {common.fmt_rate(s['max'])} |")
     lines += ["", "## Reference rates (reported by the studies, not measured)", "",
               f"Gazebo, real time at 0.1 s steps: {GAZEBO:.0f} steps/s; CoppeliaSim: {COPPELIA[0]:.0f}-{COPPELIA[1]:.0f} steps/s.",
-              "", "## Memory (peak RSS, fresh process per row)", ""]
+              "", "## Memory (peak RSS, " + ("rows share one process in --quick: cumulative" if doc.get("quick")
+                                            else "fresh process per row") + ")", ""]
     for key, e in doc["analysis"]["memory"].items():
         marg = e.get("marginal_mb_per_1000_envs")
         if marg is None:
