@@ -46,7 +46,9 @@ DEFAULTS = dict(num_envs=4, steps=80_000, chunk_steps=125, seeds=(0, 1, 2, 3, 4)
 
 
 def default_demo_path() -> str:
-    return os.path.normpath(os.environ.get("JAXNAV_HUMAN_DATA", HUMAN_MAT))
+    shared = os.environ.get("JAXNAV_SHARED")  # the study data's folder, as the tests find it
+    default = os.path.join(shared, "data", "hrse", "human_data_1000.mat") if shared else HUMAN_MAT
+    return os.path.normpath(os.environ.get("JAXNAV_HUMAN_DATA", default))
 
 
 def parse_args(argv=None):
