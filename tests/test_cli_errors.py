@@ -183,3 +183,12 @@ def test_world_and_robot_reach_jaxnav_make(argv, paths, monkeypatch):
     with pytest.raises(_Built):
         corridor.main(argv + ["--world", str(world), "--robot", "burger", "--out", str(paths / "o")] + demos)
     assert seen == [("corridor", {"world": str(world.resolve()), "robot": "burger"})]
+
+
+def test_compare_finds_the_study_data_through_jaxnav_shared(monkeypatch, tmp_path):
+    from experiments import compare
+    monkeypatch.delenv("JAXNAV_HUMAN_DATA", raising=False)
+    monkeypatch.setenv("JAXNAV_SHARED", str(tmp_path))
+    assert compare.default_demo_path() == str(tmp_path / "data" / "hrse" / "human_data_1000.mat")
+    monkeypatch.setenv("JAXNAV_HUMAN_DATA", str(tmp_path / "mine.mat"))
+    assert compare.default_demo_path() == str(tmp_path / "mine.mat")
