@@ -3,6 +3,8 @@ default), no memory slope from too few batch sizes, real versions, no empty sect
 import pathlib
 import subprocess
 
+import pytest
+
 from benchmarks import common, throughput
 
 ROOT = pathlib.Path(__file__).resolve().parents[1]
@@ -60,3 +62,17 @@ def test_full_sweep_markdown_fits_over_the_largest_three_sizes():
     md = throughput.markdown(_doc(rows))
     assert "marginal 7.93 MB per 1000 envs (least-squares slope of peak RSS over N = [1024, 4096, 16384])" in md
     assert "## Targets" in md   # the 4096-env corridor row is a target row
+
+
+@pytest.mark.slow
+def test_dynamic_quick_writes_json_and_markdown_into_out(tmp_path):
+    """`python -m benchmarks.dynamic --quick --out DIR` (native physics, 1 and 4 envs; 4.5 min at load 27)."""
+    import json
+    import sys
+    r = subprocess.run([sys.executable, "-m", "benchmarks.dynamic", "--quick", "--out", str(tmp_path)], cwd=ROOT,
+                       capture_output=True, text=True, timeout=900)
+    assert r.returncode == 0, r.stderr[-2000:]
+    doc = json.loads((tmp_path / "dynamic-quick.json").read_text())
+    assert [(x["physics"], x["envs"]) for x in doc["results"]] == [("native", 1), ("native", 4)]
+    assert all(x["steps_per_s"] > 0 for x in doc["results"]) and doc["versions"]["mujoco-mjx"]
+    assert "| native | 4 |" in (tmp_path / "dynamic-quick.md").read_text()
