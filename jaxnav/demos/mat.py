@@ -152,13 +152,11 @@ def _check_output(src: str, dst: str) -> None:
 
 
 def main(argv=None) -> int:
-    import argparse
-
     import jaxnav
     from jaxnav import cli
 
     p = cli.ArgumentParser(prog="python -m jaxnav.demos.mat",
-                                description="Convert the study's human data (.mat) to MCAP.")
+                           description="Convert the study's human data (.mat) to MCAP.")
     p.add_argument("src")
     p.add_argument("dst")
     p.add_argument("--env", default="corridor", choices=jaxnav.list_envs(), help="env name stored in the metadata")
