@@ -99,7 +99,8 @@ def test_mat_cli_unknown_env(capsys, tmp_path, good_mat):
         run_cli(capsys, good_mat, tmp_path / "out.mcap", "--env", "nowhere")
     err = capsys.readouterr().err
     assert exit_info.value.code == 2
-    assert "argument --env: invalid choice: 'nowhere' (choose from 'corridor'" in err
+    assert "argument --env: invalid choice: 'nowhere' (choose from " in err and "'corridor'" in err
+    assert len(err.strip().splitlines()) == 1
     assert not (tmp_path / "out.mcap").exists()
 
 
