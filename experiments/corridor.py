@@ -217,6 +217,7 @@ def main(argv=None):
                         if k in hist[-1]} if hist else None,
         "eval": {k: v for k, v in ev.items() if not k.startswith("_")},
         "eval_steps": args.eval_steps, "world_drawn": world,
+        "load_average": [round(x, 2) for x in os.getloadavg()],  # timings on a shared machine
         "demos": {"paths": args.demos, "transitions": demos.count,
                   "demo_replay": trainer.read_meta(os.path.join(out, trainer.CHECKPOINT)).get("demo_config")}
         if demos is not None else None,

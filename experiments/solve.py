@@ -49,6 +49,9 @@ def parse_args(argv=None):
     p.add_argument("--merge", nargs="+", default=None, metavar="DIR",
                    help="no training: combine the outputs of runs written to these directories (e.g. a "
                         "--no-demos and an --only-demos run done side by side) into --out")
+    p.add_argument("--from-runs", nargs="+", default=None, metavar="RUN_DIR",
+                   help="no training: the time to solve and figures from `python -m experiments.corridor` run "
+                        "directories (metrics.csv + summary.json; one seed each, with or without --demos)")
     p.add_argument("--out", default=None)
     return p.parse_args(argv)
 
@@ -168,8 +171,60 @@ def merge(args):
     return summary
 
 
+def from_runs(args):
+    """Group experiments.corridor runs by method (demos or not) and write the same outputs."""
+    os.makedirs(args.out, exist_ok=True)
+    by = {}
+    for d in args.from_runs:
+        with open(os.path.join(d, "summary.json")) as f:
+            sm = json.load(f)
+        name = "TD3 + human data" if sm.get("demos") else "TD3"
+        rows = _read_rows_csv(os.path.join(d, "metrics.csv"))
+        by.setdefault(name, []).append((sm, rows))
+    seeds = sorted({sm["seed"] for recs in by.values() for sm, _ in recs})
+    first = next(iter(by.values()))[0][0]
+    summary = {"env": first["env"], "seeds": seeds, "num_envs": first["num_envs"], "preset": first["preset"],
+               "source": "python -m experiments.corridor runs, one seed at a time", "runs": list(args.from_runs)}
+    runs = {}
+    for name, recs in by.items():
+        recs = sorted(recs, key=lambda x: x[0]["seed"])
+        tts = [sm.get("time_to_solve") for sm, _ in recs]
+        st = [t["env_steps"] if t else None for t in tts]
+        wall = [t["wall_s"] if t else None for t in tts]
+        summary[name] = {"seeds": [sm["seed"] for sm, _ in recs], "time_to_solve_env_steps": st,
+                         "time_to_solve_wall_s": wall, "solved": sum(x is not None for x in st),
+                         "env_steps": _median_range(st), "wall_s": _median_range(wall),
+                         "final_eval": [{k: sm["eval"][k] for k in ("success", "collision", "timeout")}
+                                        for sm, _ in recs],
+                         "load_average": [sm.get("load_average") for sm, _ in recs]}
+        runs[name] = {"rows": [rows for _, rows in recs]}
+    if len(runs) == 2 and summary["TD3"]["seeds"] != summary["TD3 + human data"]["seeds"]:
+        raise ValueError(f"the runs with and without demos cover different seeds: {summary['TD3']['seeds']} vs "
+                         f"{summary['TD3 + human data']['seeds']}")
+    title = f"{summary['env']}: TD3 ({summary['preset']}, {summary['num_envs']} robots) seeds {seeds}"
+    rt = write_outputs(args.out, summary, runs, args.smooth, title)
+    if len(runs) == 2:
+        wa, wb = summary["TD3"]["wall_s"], summary["TD3 + human data"]["wall_s"]
+        summary["ratio_of_median_wall_s"] = wb["median"] / wa["median"] if wa and wb else None
+        with open(os.path.join(args.out, "solve.json"), "w") as f:
+            json.dump(summary, f, indent=1)
+    print(rt)
+    print(f"wrote {args.out}/solve.json, solve_eval.png, solve_curves.png, solve_curves.csv")
+    return summary
+
+
+def _read_rows_csv(path):
+    """A run's metrics.csv as rows with numbers (empty cells left out)."""
+    with open(path) as f:
+        return [{k: float(v) for k, v in r.items() if v not in ("", None)} for r in csv.DictReader(f)]
+
+
 def main(argv=None):
     args = parse_args(argv)
+    if args.from_runs:
+        if not args.out:
+            raise ValueError("--from-runs needs --out")
+        return from_runs(args)
     if args.merge:
         if not args.out:
             raise ValueError("--merge needs --out")
