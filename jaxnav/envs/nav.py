@@ -286,7 +286,8 @@ class NavEnv(JaxnavEnv):
         self.lidar = lidar.Lidar(self.lidar_config, self.geoms, scan_height=float(self.robot.scan_offset[2]))
         rects, circles = footprint.obstacle_shapes(self.geoms, self.robot.height)
         self._rects, self._circles = jnp.asarray(rects, jnp.float32), jnp.asarray(circles, jnp.float32)
-        self._mjx_model = mjx.put_model(self.mj_model)
+        # this process's device: with jax.distributed, jax.devices()[0] (mjx's default) may be another host's
+        self._mjx_model = mjx.put_model(self.mj_model, device=jax.local_devices()[0])
         self._target_mocap = int(self.mj_model.body("target").mocapid[0])
         self._native = native.NativeStepper(self.mj_model, cfg.substeps) \
             if cfg.mode == "dynamic" and cfg.physics == "native" else None
@@ -469,7 +470,7 @@ class NavEnv(JaxnavEnv):
             d.qpos[:3] = [x, y, 0.0]
             d.qpos[3:7] = [math.cos(yaw / 2), 0, 0, math.sin(yaw / 2)]
         mujoco.mj_forward(self.mj_model, d)
-        data = mjx.put_data(self.mj_model, d)
+        data = mjx.put_data(self.mj_model, d, device=jax.local_devices()[0])
         return jax.tree.map(lambda a: a.astype(jnp.float32) if a.dtype == jnp.float64 else a, data)
 
     def world_outline(self, ax) -> bool:

@@ -244,9 +244,21 @@ def compile_chunk(loop, carry, devices: Any = None):
     sloop = shard_loop(loop, mesh)
     shardings = carry_shardings(sloop, carry, mesh)
     carry = place(carry, shardings)
-    fn = jax.jit(make_chunk(sloop), in_shardings=(shardings,), out_shardings=(shardings, replicated(mesh)),
-                 donate_argnums=())
-    return sloop, carry, fn.lower(carry).compile()
+    fn = jax.jit(make_chunk(sloop), in_shardings=(shardings,), out_shardings=(shardings, replicated(mesh)))
+    compiled = fn.lower(carry).compile()
+    barrier("jaxnav_chunk_compiled")
+    return sloop, carry, compiled
+
+
+def barrier(name: str, timeout_s: float = 1800.0) -> None:
+    """Wait until every process got here (no-op for one process).
+
+    Compiles take seconds to minutes and differ between processes; gloo gives a peer only
+    30 s to join the first collective, so processes meet here once their chunk is compiled."""
+    if jax.process_count() == 1:
+        return
+    from jax._src import distributed as jax_distributed
+    jax_distributed.global_state.client.wait_at_barrier(name, int(timeout_s * 1000))
 
 
 def gather(tree: PyTree) -> PyTree:
@@ -258,5 +270,5 @@ def gather(tree: PyTree) -> PyTree:
 
 
 __all__ = ["AXIS", "set_host_device_count", "devices_from_argv", "prepare_cpu_devices", "initialize",
-           "make_mesh", "shard_loop", "carry_shardings", "place", "compile_chunk", "gather",
+           "make_mesh", "shard_loop", "carry_shardings", "place", "compile_chunk", "gather", "barrier",
            "check_divisible"]

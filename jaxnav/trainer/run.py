@@ -136,6 +136,10 @@ def train(env, tcfg: Optional[TrainConfig], acfg=None, out_dir: Optional[str] = 
 
     def save(c, chunk_done, wall):
         if ckpt_path:
+            if devices is not None:  # every process joins the gather; process 0 writes
+                c = distributed.gather(c)
+                if jax.process_index() != 0:
+                    return
             checkpoint.save(ckpt_path, c, {**meta_base, "chunk": chunk_done, "wall_s": wall,
                                            "env_steps": chunk_done * steps_per_chunk})
 
