@@ -142,3 +142,14 @@ def test_moving_obstacles_follow_the_scripts(envs):
 def test_bad_stage_is_rejected():
     with pytest.raises(ValueError, match="stage=5"):
         jaxnav.make("robotis-stage1", stage=5)
+
+
+def test_build_robotis_reproduces_committed_worlds():
+    import importlib.util
+    from conftest import ROOT, SHARED, require
+    spec = importlib.util.spec_from_file_location("build_robotis", ROOT / "models/tools/build_robotis.py")
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    mod.DATA = require(SHARED / "data" / "robotis")
+    for s in (1, 2, 3, 4):
+        assert mod.world(s) == (ROOT / f"models/worlds/robotis_stage{s}.xml").read_text(), s
