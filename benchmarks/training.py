@@ -11,14 +11,23 @@ chunks in which every iteration already did its updates (replay past `learning_s
 without learning are left out. Median, min and max over those chunks; compile time apart.
 
 stable-baselines3 (``--sb3``): SB3's DDPG / TD3 with the jaxnav preset's net sizes, batch size, gamma,
-tau, learning rate and updates per vector step (`train_freq`, `gradient_steps`), on a gymnasium version
-of the same task stepped by CPU MuJoCo in Python (exact planar arc, `mj_kinematics`, 24 `mj_ray` beams,
-the study's reward; `DummyVecEnv` for N > 1), timed after `learning_starts`, torch on 1 thread (2 threads
-measured ~10x slower per update on this loaded 2-core machine). SB3 and torch are not project
-dependencies: install them outside the venv and pass ``--sb3-path DIR`` (prepended to PYTHONPATH of the
-SB3 rows only), e.g. ``pip install --target DIR --no-deps torch==2.13.0 stable-baselines3 gymnasium
-cloudpickle farama-notifications pandas python-dateutil pytz tzdata six sympy mpmath networkx jinja2
-markupsafe filelock fsspec typing-extensions``.
+tau, learning rate and updates per vector step (`train_freq`, `gradient_steps`), on the real task through
+`jaxnav.gym.make_sb3_vec(world, N)` (the jaxnav env behind an SB3 VecEnv, the batch stepped in one jitted
+call), timed after `learning_starts`, torch on 1 thread (2 threads measured ~10x slower per update on
+this loaded 2-core machine). SB3 and torch are the `bench` extra (``pip install -e '.[bench]'``), or
+install them elsewhere and pass ``--sb3-path DIR`` (prepended to PYTHONPATH of the SB3 rows only).
+
+Python-boundary rows (``--boundary``): env steps/s of the corridor (kinematic, random actions drawn
+beforehand) stepped five ways, each in a fresh subprocess, median over repeats of ~2 s after a warm-up:
+
+* ``jax_scan``: `wrap_for_training(env, N)` stepped by a jitted `lax.scan` of 256 steps (no boundary);
+* ``jax_loop``: the same jitted batched step called once per step from Python (JAX arrays in and out,
+  waiting for each observation, as a JAX user acting on it would);
+* ``gym``: `jaxnav.gym.make(world)`, one env, `step` with a NumPy action, `reset` at episode ends;
+* ``gym_vec``: `jaxnav.gym.make_vec(world, N)` (Gymnasium VectorEnv, next-step autoreset);
+* ``sb3_vec``: `jaxnav.gym.make_sb3_vec(world, N)` (`step_async` + `step_wait`, SB3's info dicts);
+* ``pyloop``: *what a user would write instead*: one `mujoco.MjData` stepped from a Python loop with 24
+  `mj_ray` beams, the reward and resets (`benchmarks.throughput.pyloop_worker`).
 """
 from __future__ import annotations
 
@@ -72,91 +81,18 @@ def worker(p: dict) -> dict:
             "peak_rss_mb": common.peak_rss_mb(), "device": str(jax.devices()[0])}
 
 
-def _gym_env(world: str):
-    """The corridor task as a gymnasium env stepped by CPU MuJoCo from Python (one robot)."""
-    import gymnasium as gym
-    import mujoco
-    import numpy as np
-
-    import jaxnav
-    from jaxnav.envs import nav
-    from jaxnav.sim.lidar import mj_ray_scan
-    from jaxnav.sim.diffdrive import compose_model
-
-    class MjNav(gym.Env):
-        def __init__(self, seed=0):
-            self.env = jaxnav.make(world, mode="kinematic")
-            self.cfg, self.lc, self.robot = self.env.config, self.env.lidar_config, self.env.robot
-            self.m = compose_model(world, "waffle_pi", "kinematic")
-            self.d = mujoco.MjData(self.m)
-            obs, act = self.env.observation_space, self.env.action_space
-            self.observation_space = gym.spaces.Box(-np.inf, np.inf, obs.shape, np.float32)
-            self.action_space = gym.spaces.Box(act.low_array.astype(np.float32), act.high_array.astype(np.float32),
-                                               act.shape, np.float32)
-            self.rng = np.random.default_rng(seed)
-
-        def _scan(self):
-            mujoco.mj_kinematics(self.m, self.d)
-            raw = mj_ray_scan(self.m, self.d, "base_scan", self.lc)
-            r = np.where(raw <= self.lc.range_max, raw, self.lc.range_max)
-            return np.clip(r + self.lc.noise_sigma * self.rng.standard_normal(r.shape), self.lc.range_min,
-                           self.lc.range_max)
-
-        def _obs(self, ranges, v, w):
-            x, y, yaw = self.d.qpos[:3]
-            dist = np.hypot(*(self.target - [x, y]))
-            ang = (np.arctan2(self.target[1] - y, self.target[0] - x) - yaw + np.pi) % (2 * np.pi) - np.pi
-            return np.concatenate([ranges / self.lc.range_max, [dist, ang, v, w]]).astype(np.float32), dist
-
-        def reset(self, seed=None, options=None):
-            # the world's own target rule (the maze's differs from the corridor's)
-            u = self.rng.uniform(size=4).astype(np.float32)
-            self.target = np.asarray(nav.target_from_uniform(u, self.env.target_rule), np.float64)
-            self.d.qpos[:3] = self.env.start_pose
-            obs, self.prev = self._obs(self._scan(), 0.0, 0.0)
-            self.t = 0
-            return obs, {}
-
-        def step(self, action):
-            cfg, dt = self.cfg, self.cfg.control_dt
-            a = np.clip(action, -1, 1)
-            sig = 0.5 * (a[1] + 1)
-            v = min(sig * cfg.max_linear_cmd, self.robot.max_linear)
-            w = float(np.clip(a[0] * cfg.max_angular_cmd, -self.robot.max_angular, self.robot.max_angular))
-            x, y, yaw = self.d.qpos[:3]
-            half = 0.5 * w * dt
-            chord = v * dt * np.sinc(half / np.pi)
-            self.d.qpos[:3] = [x + chord * np.cos(yaw + half), y + chord * np.sin(yaw + half),
-                               (yaw + w * dt + np.pi) % (2 * np.pi) - np.pi]
-            ranges = self._scan()
-            obs, dist = self._obs(ranges, v, w)
-            mn = ranges.min()
-            crash, arrive = mn < cfg.crash_range, dist < cfg.arrive_distance
-            reward = (cfg.progress_scale * (self.prev - dist) + ranges.sum() / self.lc.range_max - len(ranges)
-                      + (cfg.crash_reward if crash else cfg.near_reward if mn < cfg.near_range else 0.0)
-                      + (cfg.angular_punish if abs(w) > cfg.angular_punish_above else 0.0)
-                      + (cfg.linear_punish if sig < cfg.linear_punish_below else 0.0)
-                      + (cfg.arrive_reward if arrive else 0.0))
-            self.prev = dist
-            self.t += 1
-            return obs, float(reward), bool(crash or arrive), self.t >= cfg.episode_length, {}
-
-    return MjNav
-
-
 def sb3_worker(p: dict) -> dict:
     import numpy as np
     import stable_baselines3 as sb3
     import torch
     from stable_baselines3.common.noise import NormalActionNoise
-    from stable_baselines3.common.vec_env import DummyVecEnv
 
+    import jaxnav.gym
     n, algo = p["n"], p["algo"]
     # 1 thread: on this loaded 2-core machine torch's 2-thread pool measured ~10x slower per update
     # (spin contention), so the SB3 rows get their best setting
     torch.set_num_threads(p.get("torch_threads", 1))
-    MjNav = _gym_env(p["world"])
-    venv = DummyVecEnv([lambda i=i: MjNav(seed=i) for i in range(n)])
+    venv = jaxnav.gym.make_sb3_vec(p["world"], n, mode="kinematic")
     cls = {"ddpg": sb3.DDPG, "td3": sb3.TD3}[algo]
     kw = dict(policy_delay=2, target_policy_noise=0.2, target_noise_clip=0.5) if algo == "td3" else {}
     # mirror the jaxnav preset's sizes and schedule (no LayerNorm / obs normalisation / per-env sigma in SB3)
@@ -180,8 +116,105 @@ def sb3_worker(p: dict) -> dict:
         t = time.perf_counter()
         model.learn(total_timesteps=steps, reset_num_timesteps=False)
         rates.append(steps / (time.perf_counter() - t))
-    return {**p, "steps_per_s": common.stats(rates), "warmup_s": warm_s, "torch": torch.__version__,
+    return {**p, "env": "jaxnav.gym.make_sb3_vec", "steps_per_s": common.stats(rates), "warmup_s": warm_s,
+            "torch": torch.__version__,
             "sb3": sb3.__version__, "torch_threads": torch.get_num_threads(), "peak_rss_mb": common.peak_rss_mb()}
+
+
+BOUNDARY_ROWS = ("jax_scan", "jax_loop", "gym", "gym_vec", "sb3_vec", "pyloop")
+BOUNDARY_SIZES, QUICK_BOUNDARY_SIZES = [1, 64, 1024], [1, 16]
+BOUNDARY_LABELS = {"jax_scan": "jaxnav env, lax.scan in JAX (no boundary)",
+                   "jax_loop": "jaxnav env, jitted step called from Python",
+                   "gym": "jaxnav.gym.make (gymnasium.Env)", "gym_vec": "jaxnav.gym.make_vec (gymnasium VectorEnv)",
+                   "sb3_vec": "jaxnav.gym.make_sb3_vec (SB3 VecEnv)",
+                   "pyloop": "what a user would write instead: CPU MuJoCo Python loop, one MjData"}
+
+
+def boundary_worker(p: dict) -> dict:
+    import jax
+    import numpy as np
+
+    import jaxnav
+    from jaxnav.envs import wrap_for_training
+
+    row, n, world, duration, repeats = p["row"], p["n"], p["world"], p["duration_s"], p["repeats"]
+    if row == "pyloop":
+        from benchmarks import throughput
+        res = throughput.pyloop_worker(dict(world=world, mode="kinematic", duration_s=duration, repeats=repeats))
+        return {**p, "steps_per_s": res["steps_per_s"], "peak_rss_mb": common.peak_rss_mb()}
+    actions = np.random.default_rng(0).uniform(-1, 1, (256, n, 2)).astype(np.float32)
+    t_build = time.perf_counter()
+    if row in ("jax_scan", "jax_loop"):
+        benv = wrap_for_training(jaxnav.make(world, mode="kinematic"), n)
+        state = jax.jit(benv.reset)(jax.random.PRNGKey(0))
+        if row == "jax_scan":
+            run = jax.jit(lambda st, acts: jax.lax.scan(lambda s, a: (benv.step(s, a), None), st, acts)[0])
+            acts = jax.numpy.asarray(actions)
+
+            def block(k):   # k is ignored: one call is 256 steps
+                nonlocal state
+                state = run(state, acts)
+                jax.block_until_ready(state.obs)
+                return 256
+        else:
+            step = jax.jit(benv.step)
+            acts = [jax.numpy.asarray(a) for a in actions]
+
+            def block(k):
+                nonlocal state
+                for i in range(k):
+                    state = step(state, acts[i % 256])
+                    jax.block_until_ready(state.obs)
+                return k
+    else:
+        import jaxnav.gym
+        if row == "gym":
+            if n != 1:
+                raise ValueError("the gym row is one env")
+            env = jaxnav.gym.make(world, mode="kinematic")
+            env.reset(seed=0)
+            single = actions[:, 0]
+
+            def block(k):
+                for i in range(k):
+                    _, _, terminated, truncated, _ = env.step(single[i % 256])
+                    if terminated or truncated:
+                        env.reset()
+                return k
+        elif row == "gym_vec":
+            venv = jaxnav.gym.make_vec(world, n, mode="kinematic")
+            venv.reset(seed=0)
+
+            def block(k):
+                for i in range(k):
+                    venv.step(actions[i % 256])
+                return k
+        elif row == "sb3_vec":
+            venv = jaxnav.gym.make_sb3_vec(world, n, mode="kinematic")
+            venv.seed(0)
+            venv.reset()
+
+            def block(k):
+                for i in range(k):
+                    venv.step(actions[i % 256])
+                return k
+        else:
+            raise ValueError(f"unknown boundary row {row!r}: use one of {list(BOUNDARY_ROWS)}")
+    block(1)   # compile
+    compile_s = time.perf_counter() - t_build
+
+    def run_for(seconds):
+        steps, t0 = 0, time.perf_counter()
+        while True:
+            steps += block(10)
+            elapsed = time.perf_counter() - t0
+            if elapsed >= seconds:
+                return steps * n / elapsed
+
+    run_for(min(0.3, duration))
+    rates = [run_for(duration) for _ in range(repeats)]
+    return {**p, "steps_per_s": common.stats(rates), "compile_s": compile_s, "peak_rss_mb": common.peak_rss_mb(),
+            "device": str(jax.devices()[0])}
 
 
 def markdown(doc: dict) -> str:
@@ -200,7 +233,7 @@ def markdown(doc: dict) -> str:
              "| peak RSS MB |",
              "|---|---:|---:|---:|---:|---:|---:|---:|---:|"]
     for r in sorted(doc["results"], key=lambda r: (r.get("kind", ""), r.get("algo", ""), r.get("n", 0))):
-        if r.get("kind") == "sb3":
+        if r.get("kind") in ("sb3", "boundary"):
             continue
         if "error" in r:
             lines.append(f"| {r.get('algo')} | {r.get('n')} | error: {r['error'][-200:]} | | | | | | |")
@@ -212,7 +245,7 @@ def markdown(doc: dict) -> str:
                      f"{r['compile_s']:.1f} | {r['peak_rss_mb']:.0f} |")
     sb = [r for r in doc["results"] if r.get("kind") == "sb3"]
     if sb:
-        lines += ["", "## stable-baselines3 (torch CPU, gymnasium env stepped by CPU MuJoCo in Python)", "",
+        lines += ["", "## stable-baselines3 (torch CPU) on the real task through jaxnav.gym.make_sb3_vec", "",
                   "| algo | envs | env steps/s | [min - max] | batch | updates per vector step | torch threads |",
                   "|---|---:|---:|---:|---:|---:|---:|"]
         for r in sorted(sb, key=lambda r: (r["algo"], r["n"])):
@@ -224,7 +257,24 @@ def markdown(doc: dict) -> str:
                          f"{common.fmt_rate(s['max'])} | {r['batch_size']} | {r['updates_per_vector_step']:g} | "
                          f"{r['torch_threads']} |")
     else:
-        lines += ["", "stable-baselines3: not measured in this run (pass --sb3 --sb3-path DIR)."]
+        lines += ["", "stable-baselines3: not measured in this run (pass --sb3)."]
+    bd = [r for r in doc["results"] if r.get("kind") == "boundary"]
+    if bd:
+        jax_loop = {r["n"]: r["steps_per_s"]["median"] for r in bd if r["row"] == "jax_loop" and "error" not in r}
+        lines += ["", "## The Python boundary: env steps/s of the corridor (kinematic), no learning", "",
+                  "Random actions drawn beforehand; one step = one robot's 0.1 s control step. `vs jitted step` ="
+                  " this row / the jitted batched step called from Python at the same num_envs.", "",
+                  "| how the env is stepped | envs | env steps/s | [min - max] | vs jitted step | load after |",
+                  "|---|---:|---:|---:|---:|---|"]
+        for r in sorted(bd, key=lambda r: (r["n"], BOUNDARY_ROWS.index(r["row"]))):
+            if "error" in r:
+                lines.append(f"| {BOUNDARY_LABELS[r['row']]} | {r['n']} | error: {r['error'][-200:]} | | | |")
+                continue
+            s_ = r["steps_per_s"]
+            ratio = s_["median"] / jax_loop[r["n"]] if r["n"] in jax_loop and r["row"] != "pyloop" else None
+            lines.append(f"| {BOUNDARY_LABELS[r['row']]} | {r['n']} | {common.fmt_rate(s_['median'])} | "
+                         f"{common.fmt_rate(s_['min'])} - {common.fmt_rate(s_['max'])} | "
+                         f"{'' if ratio is None else f'{ratio:.2f}'} | {r.get('load_average_after')} |")
     return "\n".join(lines) + "\n"
 
 
@@ -235,8 +285,8 @@ def plot(doc: dict, path: pathlib.Path) -> None:
 
     fig, ax = plt.subplots(figsize=(7, 5))
     for kind in ("jaxnav", "sb3"):
-        for algo in sorted({r["algo"] for r in doc["results"] if "error" not in r}):
-            rows = sorted((r for r in doc["results"] if "error" not in r and r["algo"] == algo
+        for algo in sorted({r["algo"] for r in doc["results"] if "error" not in r and "algo" in r}):
+            rows = sorted((r for r in doc["results"] if "error" not in r and r.get("algo") == algo
                            and r.get("kind", "jaxnav") == kind), key=lambda r: r["n"])
             if rows:
                 ax.plot([r["n"] for r in rows], [r["steps_per_s"]["median"] for r in rows], marker="o",
@@ -265,6 +315,11 @@ def main(argv=None) -> int:
     ap.add_argument("--sizes", default=None, help="comma-separated num_envs")
     ap.add_argument("--sb3", action="store_true", help="add stable-baselines3 rows")
     ap.add_argument("--sb3-only", action="store_true", help="only the stable-baselines3 rows")
+    ap.add_argument("--boundary", action="store_true",
+                    help="add the Python-boundary rows (jaxnav env from JAX vs the jaxnav.gym adapters)")
+    ap.add_argument("--boundary-only", action="store_true", help="only the Python-boundary rows")
+    ap.add_argument("--sb3-sizes", default=None, help=f"comma-separated num_envs of the SB3 rows (default {SB3_SIZES})")
+    ap.add_argument("--sb3-repeats", type=int, default=3, help="timed repeats per SB3 row")
     ap.add_argument("--torch-threads", type=int, default=1, help="torch threads for the SB3 rows")
     ap.add_argument("--sb3-path", default=None, help="directory with torch + stable-baselines3 (PYTHONPATH)")
     ap.add_argument("--append", action="store_true",
@@ -273,7 +328,8 @@ def main(argv=None) -> int:
     args = ap.parse_args(argv)
     if args.worker is not None:
         p = json.loads(args.worker)
-        common.emit(sb3_worker(p) if p.get("kind") == "sb3" else worker(p))
+        kind = p.get("kind")
+        common.emit(sb3_worker(p) if kind == "sb3" else boundary_worker(p) if kind == "boundary" else worker(p))
         return 0
     name = args.name or ("training-quick" if args.quick else "training-cpu-2core")
     out = common.out_dir(args.out, args.quick)
@@ -284,7 +340,7 @@ def main(argv=None) -> int:
            "uptime_start": common.uptime_line(), "results": [],
            "stable_baselines3": "measured (kind=sb3 rows)" if (args.sb3 or args.sb3_only) else "not measured"}
     t0 = time.perf_counter()
-    for algo in ([] if args.sb3_only else args.algos.split(",")):
+    for algo in ([] if (args.sb3_only or args.boundary_only) else args.algos.split(",")):
         for n in sizes:
             job = dict(algo=algo, preset=args.preset, world="corridor", mode="kinematic", n=n,
                        chunk_steps=20 if args.quick else 50, measure_chunks=1 if args.quick else 3)
@@ -302,10 +358,12 @@ def main(argv=None) -> int:
     if args.sb3 or args.sb3_only:
         extra = {"PYTHONPATH": args.sb3_path} if args.sb3_path else {}
         for algo in args.algos.split(","):
-            for n in ([1] if args.quick else SB3_SIZES):
+            for n in ([1] if args.quick else [int(v) for v in args.sb3_sizes.split(",")] if args.sb3_sizes
+                      else SB3_SIZES):
                 job = dict(kind="sb3", algo=algo, preset=args.preset, world="corridor", n=n, learning_starts=2048,
                            torch_threads=args.torch_threads,
-                           steps=60 if args.quick else max(200, 40 * n), repeats=1 if args.quick else 3)
+                           steps=60 if args.quick else max(200, 40 * n),
+                           repeats=1 if args.quick else args.sb3_repeats)
                 t = time.perf_counter()
                 res = common.run_worker(MODULE, job, timeout=900, extra_env=extra)
                 res["load_average_after"] = common.load_average()
@@ -316,6 +374,23 @@ def main(argv=None) -> int:
                     s = res["steps_per_s"]
                     print(f"sb3 {algo} n={n}: {common.fmt_rate(s['median'])}/s ({time.perf_counter() - t:.0f}s)",
                           flush=True)
+    if args.boundary or args.boundary_only:
+        sizes_b = QUICK_BOUNDARY_SIZES if args.quick else BOUNDARY_SIZES
+        for n in sizes_b:
+            for row in BOUNDARY_ROWS:
+                if row in ("gym", "pyloop") and n != 1:
+                    continue
+                job = dict(kind="boundary", row=row, world="corridor", n=n, duration_s=0.5 if args.quick else 2.0,
+                           repeats=1 if args.quick else 3)
+                t = time.perf_counter()
+                res = common.run_worker(MODULE, job, timeout=900)
+                res["load_average_after"] = common.load_average()
+                doc["results"].append(res)
+                if "error" in res:
+                    print(f"boundary {row} n={n}: ERROR {res['error'][-500:]}", flush=True)
+                else:
+                    print(f"boundary {row} n={n}: {common.fmt_rate(res['steps_per_s']['median'])}/s "
+                          f"({time.perf_counter() - t:.0f}s)", flush=True)
     doc["wall_s"] = time.perf_counter() - t0
     doc["load_average_end"] = common.load_average()
     old_path = out / f"{name}.json"

@@ -270,3 +270,21 @@ def test_rgb_array_frames_follow_the_robot(corridor):
     r, g, b = (last[..., i].astype(np.int32) for i in range(3))
     assert ((g > r + 40) & (g > b + 40)).sum() > 100 and ((r > g + 80) & (r > b + 80)).sum() > 10
     env.close()
+
+
+# ------------------------------------------------------------------ the README section
+def readme_blocks() -> list[str]:
+    text = README.read_text()
+    section = text[text.index("## Use from Gymnasium / SB3"):]
+    section = section[:section.index("\n## ", 1)]
+    return re.findall(r"```python\n(.*?)```", section, re.S)
+
+
+def test_readme_gymnasium_block_runs_as_written():
+    blocks = [b for b in readme_blocks() if "stable_baselines3" not in b]
+    assert len(blocks) == 1
+    scope = {}
+    exec(compile(blocks[0], "README.md (Use from Gymnasium / SB3)", "exec"), scope)
+    envs = scope["envs"]
+    assert isinstance(envs.unwrapped, jgym.JaxnavVectorEnv) and scope["obs"].shape == (64, 28)
+    assert scope["rewards"].shape == (64,) and np.isfinite(scope["rewards"]).all()

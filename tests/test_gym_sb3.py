@@ -59,3 +59,15 @@ def test_sb3_vec_env_is_wrap_for_training(batch):
                                        rtol=1e-6, atol=1e-6)
             assert infos[i]["TimeLimit.truncated"] and infos[i]["outcome"] == "timeout"
             assert infos[i]["is_success"] is False
+
+
+def test_readme_sb3_example_runs_as_written(capsys):
+    from test_gym import readme_blocks
+    (block,) = [b for b in readme_blocks() if "stable_baselines3" in b]
+    assert len(block.strip().splitlines()) <= 16
+    scope = {}
+    exec(compile(block, "README.md (SB3 example)", "exec"), scope)
+    assert scope["model"].num_timesteps >= 640 and scope["model"].replay_buffer.size() > 0
+    assert isinstance(scope["env"].unwrapped, jgym.JaxnavGymEnv)
+    printed = capsys.readouterr().out.split()
+    assert all(word in ("success", "collision", "timeout") for word in printed[::2]), printed
