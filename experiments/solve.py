@@ -80,7 +80,7 @@ def plot_eval(path, runs, title):
             ax[0].plot([r["env_steps"] for r in ev], [r["eval_success"] for r in ev], **kw)
             ax[1].plot([r["eval_elapsed_s"] for r in ev], [r["eval_success"] for r in ev], **kw)
     ax[0].set_xlabel("training env steps (per seed)")
-    ax[1].set_xlabel("wall-clock s since start, compile included (all seeds of a method share the CPU)")
+    ax[1].set_xlabel("wall-clock s since the run started (compile included)")
     for a in ax:
         a.set_ylabel("evaluation: missions reached (of 20)")
         a.axhline(20, color="k", lw=0.6, ls=":")
@@ -176,10 +176,24 @@ def from_runs(args):
     os.makedirs(args.out, exist_ok=True)
     by = {}
     for d in args.from_runs:
-        with open(os.path.join(d, "summary.json")) as f:
-            sm = json.load(f)
-        name = "TD3 + human data" if sm.get("demos") else "TD3"
         rows = _read_rows_csv(os.path.join(d, "metrics.csv"))
+        if os.path.exists(os.path.join(d, "summary.json")):
+            with open(os.path.join(d, "summary.json")) as f:
+                sm = json.load(f)
+        else:  # a run stopped before its end (budget or killed): what its checkpoint and rows say
+            from jaxnav import trainer
+            meta = trainer.read_meta(os.path.join(d, trainer.CHECKPOINT))
+            tc = meta["train_config"]
+            ev = [r for r in rows if "eval_missions" in r]
+            last = ev[-1] if ev else {}
+            solved = [r for r in ev if r.get("eval_success") == r["eval_missions"]]
+            sm = {"env": meta.get("env"), "seed": tc["seed"], "num_envs": tc["num_envs"], "preset": tc["preset"],
+                  "demos": meta.get("demo_config"), "stopped_early": True,
+                  "time_to_solve": ({"env_steps": int(solved[0]["env_steps"]), "wall_s": solved[0]["eval_elapsed_s"]}
+                                    if solved else None),
+                  "eval": {k: int(last.get(f"eval_{k}", 0)) for k in ("success", "collision", "timeout")},
+                  "env_steps": int(rows[-1]["env_steps"]) if rows else 0}
+        name = "TD3 + human data" if sm.get("demos") else "TD3"
         by.setdefault(name, []).append((sm, rows))
     seeds = sorted({sm["seed"] for recs in by.values() for sm, _ in recs})
     first = next(iter(by.values()))[0][0]
@@ -196,6 +210,8 @@ def from_runs(args):
                          "env_steps": _median_range(st), "wall_s": _median_range(wall),
                          "final_eval": [{k: sm["eval"][k] for k in ("success", "collision", "timeout")}
                                         for sm, _ in recs],
+                         "env_steps_run": [sm.get("env_steps") for sm, _ in recs],
+                         "stopped_early": [bool(sm.get("stopped_early")) for sm, _ in recs],
                          "load_average": [sm.get("load_average") for sm, _ in recs]}
         runs[name] = {"rows": [rows for _, rows in recs]}
     if len(runs) == 2 and summary["TD3"]["seeds"] != summary["TD3 + human data"]["seeds"]:
