@@ -212,7 +212,7 @@ def test_bad_input_is_rejected_clearly(corridor):
         env.step(reset(jax.random.PRNGKey(0)), jnp.zeros(3))
     with pytest.raises(ValueError, match="num_envs"):
         wrap_for_training(env, num_envs=0)
-    assert jaxnav.list_envs() == ["corridor", "maze"]
+    assert {"corridor", "maze"} <= set(jaxnav.list_envs())   # other tasks register too (robotis, biped, ...)
 
 
 def test_custom_lidar_and_maze():
