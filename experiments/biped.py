@@ -32,12 +32,15 @@ import sys
 import time
 
 # Measured on this project's 2-core CPU (README "Biped balance"): native physics, 64 envs.
-DEFAULTS = dict(algo="td3", preset="parallel", num_envs=256, steps=300_000)
+DEFAULTS = dict(algo="td3", preset="parallel", num_envs=32, steps=150_000)
 # the parallel preset shrunk for 16 observations and 3 actions on a loaded 2-core CPU: the update
 # (not the native physics) is what costs; batch 1024 x 2 updates of 256-wide nets per vector step
 # ran at 47 env steps/s with 16 envs under load 18
+# ran at 47 env steps/s with 16 envs under load 18; 256 envs x 1 update per vector step gave only 254
+# updates in 70k steps (nothing learned). gamma 0.98: the study's 0.9 sees 10 steps (0.5 s) ahead,
+# shorter than a fall.
 PARALLEL_OVERRIDES = dict(actor_hidden=(64, 64), critic_hidden=(64, 64), batch_size=256, buffer_size=200_000,
-                          learning_starts=5_000, updates_per_step=1)
+                          learning_starts=5_000, updates_per_step=1, gamma=0.98)
 # the study's run (sarah_biped.md): keras-rl DDPG, its nets, OU noise, 1 env, 1,000,000 steps
 FULL = dict(algo="ddpg", preset="keras_rl", num_envs=1, steps=1_000_000)
 SUCCESS_REWARD = 30.0    # the study's success bar
@@ -58,7 +61,9 @@ def parse_args(argv=None):
     p.add_argument("--reward", choices=("study", "shaped"), default="shaped",
                    help="training reward: the study's, or the study's + --alive-bonus per step "
                         "(the test always scores the study's)")
-    p.add_argument("--alive-bonus", type=float, default=0.1)
+    # 1 per step: as much as the study's reward pays per step in the first 2 s (c + 1e-6), where
+    # every early fall happens, so that staying up is worth more than the F = 3 Hz bonus alone
+    p.add_argument("--alive-bonus", type=float, default=1.0)
     p.add_argument("--full", action="store_true", help="the study's scale (explicit flags win)")
     p.add_argument("--out", default=None)
     p.add_argument("--resume", default=None, metavar="DIR")

@@ -243,3 +243,25 @@ def test_dynamic_turtlebot_with_mjx_at_4096_envs_is_refused_up_front():
     with pytest.raises(ValueError, match="physics='native'"):
         wrap_for_training(env, num_envs=4096)
     wrap_for_training(jaxnav.make("corridor", mode="dynamic", physics="native"), num_envs=4096)  # accepted
+
+
+def test_experiment_smoke(tmp_path):
+    """python -m experiments.biped end to end at a tiny scale: two training segments (a checkpoint
+    and an exact resume between them), the study's test after each, summary.json and figures."""
+    import json
+
+    from experiments import biped as exp
+    out = tmp_path / "run"
+    res = exp.main(["--num-envs", "4", "--steps", "400", "--chunk-steps", "50", "--evals", "2",
+                    "--test-episodes", "2", "--test-steps", "40", "--out", str(out), "--no-progress",
+                    "--no-filmstrip"])
+    summary = json.loads((out / "summary.json").read_text())
+    ev = summary["eval"]
+    assert ev["episodes"] == 2 and len(ev["rewards"]) == 2 and len(ev["steps"]) == 2
+    assert 0 <= ev["survived"] <= 2 and all(1 <= s <= 40 for s in ev["steps"])
+    assert ev["mean_reward"] == pytest.approx(np.mean(ev["rewards"]), abs=0.01)
+    assert len(summary["evals"]) == 2 and summary["env_steps"] == 400
+    assert "time_to_solve" in summary
+    for name in ("metrics.csv", "checkpoint.npz", "reward_curve.png", "test_table.png", "episode.png"):
+        assert (out / name).exists(), name
+    assert res[0]["eval"]["survived"] == ev["survived"]
