@@ -35,7 +35,8 @@ MISSIONS = 20
 def jaxnav_row(summary: dict) -> dict:
     tts = summary.get("time_to_solve")
     ev = summary["eval"]
-    return {"who": "jaxnav TD3 (parallel_nstep, 512 robots)", "seed": summary["seed"],
+    who = "jaxnav TD3 (parallel_nstep, 512 robots" + (", + human data)" if summary.get("demos") else ")")
+    return {"who": who, "seed": summary["seed"],
             "success": ev["success"], "collision": ev["collision"], "timeout": ev.get("timeout"),
             "missions": ev["missions"], "env_steps": summary["env_steps"],
             "time_to_solve": tts, "wall_s": summary["wall_s"]["train_and_compile"],
@@ -97,7 +98,7 @@ def run_sb3(budget_s: float, seed: int, num_envs: int, hidden: int, threads: int
 
 
 def table(doc: dict) -> str:
-    lines = [f"# SB3 TD3 vs jaxnav on the corridor, same wall-clock budget ({doc['budget_s']:.0f} s)", "",
+    lines = [f"# SB3 TD3 vs jaxnav on the corridor, SB3 for a wall-clock budget of {doc['budget_s']:.0f} s", "",
              f"Machine: {doc['machine'].get('cpu_model', '')}; load average at the end {doc['load_average']}. "
              "Evaluation: the deterministic policy on the same 20 missions (up to 1000 steps).", "",
              "| who | seed | missions reached | collisions | timeouts | env steps | wall s (compile incl.) | time to solve |",
@@ -163,7 +164,7 @@ def main(argv=None):
         srow = run_sb3(budget, args.seed, args.num_envs, args.hidden, args.torch_threads)
     doc = {"budget_s": budget, "rows": [jrow, srow], "machine": common.machine(),
            "load_average": common.load_average(), "jaxnav_summary": {k: summary[k] for k in (
-               "seed", "eval", "env_steps", "wall_s", "time_to_solve") if k in summary} | {
+               "seed", "eval", "env_steps", "wall_s", "time_to_solve", "demos") if k in summary} | {
                "load_average": summary.get("load_average")}}
     out_json.parent.mkdir(parents=True, exist_ok=True)
     out_json.write_text(json.dumps(doc, indent=1) + "\n")
