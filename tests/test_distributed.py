@@ -3,8 +3,8 @@ loopback (jax.distributed, gloo) against the plain single-device run with the sa
 
 Tolerance: the partitioned runs add the same numbers in another order inside the gradient and loss
 reductions, so parameters agree to float32 rounding compounded over the run's few updates (measured
-1.2e-5 of the scale, both ways; asserted 1e-4 relative to each parameter array's scale); the two processes of one run hold
-bit-identical parameters (replicated arithmetic on all-reduced values).
+1.2e-5 of the scale, both ways; asserted 1e-4 relative to each parameter array's scale); the two
+processes of one run hold bit-identical parameters (replicated arithmetic on all-reduced values).
 """
 import os
 import socket
