@@ -245,17 +245,19 @@ def markdown(doc: dict) -> str:
                      f"{r['compile_s']:.1f} | {r['peak_rss_mb']:.0f} |")
     sb = [r for r in doc["results"] if r.get("kind") == "sb3"]
     if sb:
-        lines += ["", "## stable-baselines3 (torch CPU) on the real task through jaxnav.gym.make_sb3_vec", "",
-                  "| algo | envs | env steps/s | [min - max] | batch | updates per vector step | torch threads |",
-                  "|---|---:|---:|---:|---:|---:|---:|"]
+        lines += ["", "## stable-baselines3 (torch CPU); env: how the task was stepped", "",
+                  "| algo | envs | env steps/s | [min - max] | batch | updates per vector step | torch threads | env "
+                  "| load after |",
+                  "|---|---:|---:|---:|---:|---:|---:|---|---|"]
         for r in sorted(sb, key=lambda r: (r["algo"], r["n"])):
             if "error" in r:
-                lines.append(f"| {r['algo']} | {r['n']} | error: {r['error'][-200:]} | | | | |")
+                lines.append(f"| {r['algo']} | {r['n']} | error: {r['error'][-200:]} | | | | | | |")
                 continue
             s = r["steps_per_s"]
             lines.append(f"| {r['algo']} | {r['n']} | {common.fmt_rate(s['median'])} | {common.fmt_rate(s['min'])} - "
                          f"{common.fmt_rate(s['max'])} | {r['batch_size']} | {r['updates_per_vector_step']:g} | "
-                         f"{r['torch_threads']} |")
+                         f"{r['torch_threads']} | {r.get('env', 'earlier run: a CPU-MuJoCo copy of the task (deleted)')} "
+                         f"| {r.get('load_average_after')} |")
     else:
         lines += ["", "stable-baselines3: not measured in this run (pass --sb3)."]
     bd = [r for r in doc["results"] if r.get("kind") == "boundary"]
