@@ -132,14 +132,18 @@ def write_outputs(out, summary, runs, smooth_k, title):
                 for r in seed_rows:
                     w.writerow({"method": name, "seed": s, **{k: r.get(k, "") for k in fields[2:]}})
     plot_eval(os.path.join(out, "solve_eval.png"), runs, title + ": in-training evaluation on 20 fixed missions")
-    # reward / Q curves over the steps every seed of both methods ran (until the last solved)
-    n = min(len(r) for rec in runs.values() for r in rec["rows"])
-    steps_axis = np.array([r["env_steps"] for r in runs[next(iter(runs))]["rows"][0][:n]])
-    curves = {name: {
-        "reward": [compare.smooth([r.get("ep_return", np.nan) for r in seed_rows[:n]], smooth_k)
-                   for seed_rows in rec["rows"]],
-        "q": [compare.smooth([r.get("q_mean", np.nan) for r in seed_rows[:n]], smooth_k) for seed_rows in rec["rows"]]}
-        for name, rec in runs.items()}
+    # reward / Q curves over the longest run (same chunk size everywhere); a run that stopped at its
+    # solve ends there (NaN after)
+    longest = max((r for rec in runs.values() for r in rec["rows"]), key=len)
+    n = len(longest)
+    steps_axis = np.array([r["env_steps"] for r in longest])
+
+    def curve(seed_rows, key):
+        y = compare.smooth([r.get(key, np.nan) for r in seed_rows], smooth_k)
+        return np.concatenate([y, np.full(n - len(y), np.nan)])
+
+    curves = {name: {"reward": [curve(rs, "ep_return") for rs in rec["rows"]],
+                     "q": [curve(rs, "q_mean") for rs in rec["rows"]]} for name, rec in runs.items()}
     rt = "; ".join(f"{name}: solved {summary[name]['solved']}/{len(summary['seeds'])} seeds, median "
                    + (f"{summary[name]['env_steps']['median'] / 1e6:.2f}M" if summary[name]["env_steps"] else "-")
                    + " env steps to 20/20" for name in runs)
