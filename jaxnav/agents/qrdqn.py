@@ -78,10 +78,12 @@ def quantile_huber_loss(current, target, kappa: float = 1.0):
     the current quantiles, averaged over the target ones)."""
     u = target[:, None, :] - current[:, :, None]                     # [B, N, N']
     a = jnp.abs(u)
-    huber = jnp.where(a <= kappa, 0.5 * u * u, kappa * (a - 0.5 * kappa))
+    m = jnp.minimum(a, kappa)
+    huber = 0.5 * m * m + kappa * (a - m)                            # = Huber_kappa(u), fewer ops than a where
     tau = taus(current.shape[1])[None, :, None]
-    rho = jnp.abs(tau - jax.lax.stop_gradient((u < 0).astype(u.dtype))) * huber / kappa
-    return jnp.mean(jnp.sum(rho, axis=1), axis=-1)
+    weight = jnp.where(jax.lax.stop_gradient(u) < 0, 1.0 - tau, tau)  # = |tau - 1{u < 0}|
+    # on this CPU the [B, N, N'] tensor is what a QR-DQN update costs (13 ms at 32 x 200 x 200, 70x DQN's update)
+    return jnp.mean(jnp.sum(weight * huber, axis=1), axis=-1) / kappa
 
 
 def _quantiles(cfg, params, obs, n_actions, dropout_key=None):
