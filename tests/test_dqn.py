@@ -101,7 +101,7 @@ def test_quantile_huber_loss_by_hand_and_against_sb3_contrib():
     # i=0: u=1 -> .25*.5, u=3 -> .25*2.5; i=1: u=-1 -> .25*.5, u=1 -> .75*.5; sum over i, mean over j
     got = qrdqn.quantile_huber_loss(jnp.array([[0.0, 2.0]]), jnp.array([[1.0, 3.0]]))
     np.testing.assert_allclose(float(got[0]), ((0.125 + 0.125) + (0.625 + 0.375)) / 2, rtol=1e-6)
-    torch = pytest.importorskip("torch")
+    import torch  # in the test extra: a missing torch fails the test, it does not skip it
     from sb3_contrib.common.utils import quantile_huber_loss as theirs
     cur = np.random.default_rng(0).normal(size=(8, 20)).astype(np.float32)
     tgt = np.random.default_rng(1).normal(size=(8, 20)).astype(np.float32) * 2

@@ -1,9 +1,7 @@
 """jaxnav.gym with stable-baselines3: SB3's own env checker, the SB3 VecEnv against `wrap_for_training`
 step by step, and the README's SB3 example run as written.
 
-Marked slow: SB3 needs torch (a ~190 MB wheel; installing torch + SB3 took 7 min wall, 74 s CPU here at
-load 10-19), so CI's `.[test]` leaves it out. Run with `pip install -e '.[test,bench]'` and
-`pytest -m slow tests/test_gym_sb3.py`; without SB3 these tests fail (they are not skipped).
+SB3 and torch are in the `test` extra (CI runs these); without SB3 these tests fail (they are not skipped).
 """
 import warnings
 
@@ -15,8 +13,6 @@ import pytest
 import jaxnav.gym as jgym
 from test_gym import batch, corridor, toy  # noqa: F401  (shared fixtures)
 
-pytestmark = pytest.mark.slow
-
 try:
     import stable_baselines3  # noqa: F401
 except ImportError:  # a missing dependency fails the tests, it does not skip them
@@ -26,7 +22,7 @@ except ImportError:  # a missing dependency fails the tests, it does not skip th
 @pytest.fixture(autouse=True)
 def _needs_sb3():
     if stable_baselines3 is None:
-        pytest.fail("stable-baselines3 is not installed: pip install -e '.[bench]'")
+        pytest.fail("stable-baselines3 is not installed: pip install -e '.[test]'")
 
 
 def test_sb3_check_env(corridor, toy):
