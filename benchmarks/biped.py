@@ -22,6 +22,8 @@ import subprocess
 import sys
 import time
 
+from benchmarks import common
+
 
 def _steps(n: int) -> int:
     return max(2, min(200, 20_000 // n))
@@ -127,7 +129,7 @@ def markdown(rows: list, meta: dict) -> str:
 
 
 def main(argv=None):
-    p = argparse.ArgumentParser(prog="python -m benchmarks.biped")
+    p = common.ArgumentParser(prog="python -m benchmarks.biped")
     p.add_argument("--envs", default="1,64,1024,4096", help="batch sizes for native and bare rows")
     p.add_argument("--mjx-envs", default="1,64", help="batch sizes for MJX rows ('' for none)")
     p.add_argument("--row-timeout", type=float, default=240.0)
@@ -136,11 +138,11 @@ def main(argv=None):
     args = p.parse_args(argv)
     if args.child:
         return _child(args.child)
-    try:
-        envs = [int(x) for x in args.envs.split(",") if x]
-        mjx_envs = [int(x) for x in args.mjx_envs.split(",") if x]
-    except ValueError:
-        p.error(f"--envs / --mjx-envs must be comma-separated integers, got {args.envs!r} / {args.mjx_envs!r}")
+    # empty items skipped ('' for none)
+    envs, mjx_envs = ([] if not t.strip(",") else common.int_list(f, ",".join(x for x in t.split(",") if x))
+                      for f, t in (("--envs", args.envs), ("--mjx-envs", args.mjx_envs)))
+    common.check_positive(args, "row_timeout")
+    common.out_prefix(args.out)
     # interleaved per batch size, so a change in the machine's load hits the rows compared together alike
     plan = [(b, n) for n in sorted(set(envs) | set(mjx_envs))
             for b in ("bare", "native", "mjx") if (n in mjx_envs if b == "mjx" else n in envs)]
@@ -162,4 +164,4 @@ def main(argv=None):
 
 
 if __name__ == "__main__":
-    main()
+    common.run(main)

@@ -208,3 +208,46 @@ def fmt_rate(x: float | None) -> str:
     if x >= 1e3:
         return f"{x / 1e3:.1f}k"
     return f"{x:.0f}" if x >= 10 else f"{x:.1f}"
+
+
+# jax-free twins of jaxnav.cli's checks (importing jaxnav.cli imports jax)
+
+def check_positive(args, *names: str, allow_zero: bool = False) -> None:
+    """Each `args.<name>` > 0 (>= 0 with allow_zero); None passes (not given). Else exit 2."""
+    for name in names:
+        v = getattr(args, name, None)
+        if v is not None and not (v >= 0 if allow_zero else v > 0):
+            usage_error(f"--{name.replace('_', '-')} {v}: must be " + (">= 0" if allow_zero else "> 0"))
+
+
+def check_inputs(flag: str, paths, dirs_ok: bool = False) -> None:
+    """Input files (or, with dirs_ok, folders) that exist; else exit 2 naming the path."""
+    for p in ([paths] if isinstance(paths, str) else paths or ()):
+        if not os.path.exists(p):
+            usage_error(f"{flag} {p}: no such file" + (" or directory" if dirs_ok else ""))
+        if os.path.isdir(p) and not dirs_ok:
+            usage_error(f"{flag} {p}: is a directory; give a file")
+
+
+def out_prefix(prefix: str | None, flag: str = "--out") -> None:
+    """A path prefix (PREFIX.json, PREFIX.md): its folder a directory or creatable, never a file."""
+    if not prefix:
+        return
+    p = pathlib.Path(prefix).resolve().parent
+    while not p.exists() and p != p.parent:
+        p = p.parent
+    if not p.is_dir():
+        usage_error(f"{flag} {prefix}: {p} is a file, so PREFIX.json cannot be written there; "
+                    "give a path prefix in a directory, e.g. benchmarks/results/NAME")
+    if not os.access(p, os.W_OK):
+        usage_error(f"{flag} {prefix}: {p} is not writable")
+
+
+def run(main: Callable, argv=None) -> None:
+    """As jaxnav.cli.run, jax-free: a ValueError or a missing file becomes one line, exit 2;
+    else exit 0 (or main's int)."""
+    try:
+        rc = main(argv)
+    except (ValueError, FileNotFoundError) as e:
+        usage_error(e)
+    sys.exit(rc if isinstance(rc, int) else 0)

@@ -32,6 +32,7 @@ import jax.numpy as jnp
 import numpy as np
 
 import jaxnav
+from benchmarks import common
 from jaxnav import agents, trainer
 from jaxnav.trainer.loop import init, make_chunk, make_loop
 
@@ -180,16 +181,18 @@ def markdown(doc):
 
 
 def main(argv=None):
-    ap = argparse.ArgumentParser(prog="python -m benchmarks.discrete", description=__doc__,
-                                 formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap = common.ArgumentParser(prog="python -m benchmarks.discrete", description=__doc__,
+                               formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--budget", type=float, default=60.0, help="wall-clock seconds of training per row")
     ap.add_argument("--tasks", nargs="+", default=list(TASKS), choices=TASKS)
     ap.add_argument("--algos", nargs="+", default=["dqn", "qrdqn"], choices=["dqn", "qrdqn"])
     ap.add_argument("--no-sb3", action="store_true")
     ap.add_argument("--name", default="discrete-cpu-2core")
+    ap.add_argument("--out", default=None, help="output directory (default benchmarks/results)")
     args = ap.parse_args(argv)
-    if not args.budget > 0:
-        ap.exit(2, f"{ap.prog}: error: --budget must be > 0, got {args.budget}\n")
+    common.check_positive(args, "budget")
+    common.check_name(args.name)
+    out = common.out_dir(args.out)
     doc = {"budget_s": args.budget, "machine": f"{platform.machine()}, {os.cpu_count()} cores",
            "load_before": round(os.getloadavg()[0], 1), "results": []}
     for task in args.tasks:
@@ -203,12 +206,11 @@ def main(argv=None):
                 print({k: v for k, v in r.items()}, flush=True)
                 doc["results"].append(r)
     doc["load_after"] = round(os.getloadavg()[0], 1)
-    RESULTS.mkdir(exist_ok=True)
-    (RESULTS / f"{args.name}.json").write_text(json.dumps(doc, indent=1))
-    (RESULTS / f"{args.name}.md").write_text(markdown(doc))
+    (out / f"{args.name}.json").write_text(json.dumps(doc, indent=1))
+    (out / f"{args.name}.md").write_text(markdown(doc))
     print(markdown(doc))
     return 0
 
 
 if __name__ == "__main__":
-    raise SystemExit(main())
+    common.run(main)

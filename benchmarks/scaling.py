@@ -28,7 +28,6 @@ import datetime
 import json
 import math
 import os
-import pathlib
 import socket
 import subprocess
 import sys
@@ -246,7 +245,7 @@ def markdown(doc: dict) -> str:
 
 
 def main(argv=None) -> int:
-    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    ap = common.ArgumentParser(prog="python -m benchmarks.scaling", description=__doc__.split("\n")[0])
     ap.add_argument("--devices", default="1,2", help="comma-separated device counts (default 1,2)")
     ap.add_argument("--num-envs", type=int, default=4096)
     ap.add_argument("--draws", default="exact,table", help="lidar noise draws for the env rows (jaxnav.sim.noise)")
@@ -262,24 +261,15 @@ def main(argv=None) -> int:
         p = json.loads(args.worker)
         common.emit((env_worker if p["kind"] == "env" else train_worker)(p))
         return 0
-    try:
-        devices = [int(d) for d in args.devices.split(",")]
-    except ValueError:
-        devices = [0]
-    if min(devices) < 1 or args.num_envs < 1 or args.rounds < 1 or args.processes < 1:
-        print("error: --devices, --num-envs, --rounds and --processes take integers >= 1", file=sys.stderr)
-        return 2
+    devices = common.int_list("--devices", args.devices)
+    common.check_positive(args, "num_envs", "rounds", "processes")
     if any(args.num_envs % d for d in devices + [args.processes]):
-        print(f"error: --num-envs {args.num_envs} must be a multiple of every device count {devices}",
-              file=sys.stderr)
-        return 2
-    bad = [d for d in args.draws.split(",") if d not in ("exact", "table")]
-    if bad:
-        print(f"error: --draws takes exact,table; got {bad}", file=sys.stderr)
-        return 2
+        common.usage_error(f"--num-envs {args.num_envs}: must be a multiple of every device count {devices} "
+                           f"and of --processes {args.processes}")
+    common.choice_list("--draws", args.draws, ("exact", "table"))
     name = args.name or ("scaling-quick" if args.quick else "scaling-cpu-2core")
-    out = pathlib.Path(args.out)
-    out.mkdir(parents=True, exist_ok=True)
+    common.check_name(name)
+    out = common.out_dir(args.out)
     doc = {"name": name, "command": "python -m benchmarks.scaling " + " ".join(argv if argv is not None
                                                                                  else sys.argv[1:]),
            "timestamp": datetime.datetime.now(datetime.timezone.utc).isoformat(timespec="seconds"),
@@ -314,4 +304,4 @@ def main(argv=None) -> int:
 
 
 if __name__ == "__main__":
-    sys.exit(main())
+    common.run(main)

@@ -23,7 +23,6 @@ from __future__ import annotations
 import argparse
 import json
 import os
-import sys
 import time
 
 from benchmarks import common
@@ -112,8 +111,8 @@ def table(doc: dict) -> str:
 
 
 def main(argv=None):
-    ap = argparse.ArgumentParser(prog="python -m benchmarks.solve", description=__doc__,
-                                 formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap = common.ArgumentParser(prog="python -m benchmarks.solve", description=__doc__,
+                               formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--jaxnav", default=None, help="a python -m experiments.corridor summary.json")
     ap.add_argument("--run-jaxnav", action="store_true", help="run python -m experiments.corridor first")
     ap.add_argument("--budget-s", type=float, default=None,
@@ -127,8 +126,14 @@ def main(argv=None):
                     help="train and evaluate SB3 for --budget-s only and store its row (the jaxnav row: later)")
     ap.add_argument("--reuse-sb3", action="store_true",
                     help="take the SB3 row from the existing solve-TAG.json (trained with --sb3-only)")
+    ap.add_argument("--out", default=None, help="output directory (default benchmarks/results)")
     args = ap.parse_args(argv)
-    out_json = common.RESULTS_DIR / f"solve-{args.tag}.json"
+    common.check_positive(args, "budget_s", "num_envs", "hidden", "torch_threads")
+    common.check_inputs("--jaxnav", args.jaxnav)
+    common.check_name(f"solve-{args.tag}")
+    out_json = common.out_dir(args.out) / f"solve-{args.tag}.json"
+    if args.reuse_sb3 and not out_json.exists():
+        common.usage_error(f"--reuse-sb3: no {out_json} to take the SB3 row from; run with --sb3-only first")
     if args.sb3_only:
         if not args.budget_s:
             raise ValueError("--sb3-only needs --budget-s")
@@ -175,8 +180,4 @@ def main(argv=None):
 
 
 if __name__ == "__main__":
-    try:
-        main()
-    except ValueError as e:
-        print(f"error: {e}", file=sys.stderr)
-        sys.exit(2)
+    common.run(main)

@@ -28,7 +28,6 @@ import csv
 import dataclasses
 import json
 import os
-import sys
 import time
 
 # Measured on this project's 2-core CPU (README "Biped balance"): native physics, 64 envs.
@@ -48,9 +47,9 @@ TEST_STEPS = 3000        # the study's test episode cap
 
 
 def parse_args(argv=None):
-    from jaxnav import agents
-    p = argparse.ArgumentParser(prog="python -m experiments.biped", description=__doc__,
-                                formatter_class=argparse.RawDescriptionHelpFormatter)
+    from jaxnav import agents, cli
+    p = cli.ArgumentParser(prog="python -m experiments.biped", description=__doc__,
+                           formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--algo", choices=agents.list_agents(), default=None)
     p.add_argument("--preset", default=None, help="keras_rl | parallel | hrse")
     p.add_argument("--num-envs", type=int, default=None)
@@ -74,14 +73,8 @@ def parse_args(argv=None):
     p.add_argument("--no-progress", action="store_true")
     p.add_argument("--no-filmstrip", action="store_true")
     args = p.parse_args(argv)
-    for name in ("num_envs", "steps"):
-        v = getattr(args, name)
-        if v is not None and v < 1:
-            p.error(f"--{name.replace('_', '-')} must be >= 1, got {v}")
-    if args.evals < 1 or args.test_episodes < 1 or args.test_steps < 1:
-        p.error("--evals, --test-episodes and --test-steps must be >= 1")
-    if args.push is not None and args.push < 0:
-        p.error(f"--push must be >= 0, got {args.push}")
+    cli.check(args, positive=("num_envs", "steps", "evals", "test_episodes", "test_steps", "chunk_steps"),
+              nonnegative=("push",), out_dir="out", resume="resume")
     if args.resume and len(args.seeds) > 1:
         p.error("--resume continues one run: give one seed")
     return args
@@ -360,8 +353,6 @@ def main(argv=None):
 
 
 if __name__ == "__main__":
-    try:
-        main()
-    except ValueError as e:
-        print(f"error: {e}", file=sys.stderr)
-        sys.exit(2)
+    from jaxnav import cli
+
+    cli.run(main)

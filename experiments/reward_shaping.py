@@ -33,7 +33,7 @@ import jax
 import numpy as np
 
 import jaxnav
-from jaxnav import agents, trainer
+from jaxnav import agents, cli, trainer
 from jaxnav.envs.reward_shaping import accuracy
 from jaxnav.trainer import logging
 
@@ -43,8 +43,8 @@ STUDY = {"no_obstacle": 0.873, "obstacle": 0.745}
 
 
 def parse_args(argv=None):
-    p = argparse.ArgumentParser(prog="python -m experiments.reward_shaping", description=__doc__,
-                                formatter_class=argparse.RawDescriptionHelpFormatter)
+    p = cli.ArgumentParser(prog="python -m experiments.reward_shaping", description=__doc__,
+                           formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--algos", nargs="+", default=list(ALGOS))
     p.add_argument("--rewards", nargs="+", default=list(REWARDS))
     p.add_argument("--scenarios", nargs="+", default=list(SCENARIOS))
@@ -55,18 +55,16 @@ def parse_args(argv=None):
     p.add_argument("--out", default=os.path.join("runs", "reward-shaping"))
     p.add_argument("--no-progress", action="store_true")
     args = p.parse_args(argv)
+    cli.check(args, positive=("steps", "num_envs", "chunk_steps"), out_dir="out")
 
     def bad(msg):
-        p.exit(2, f"{p.prog}: error: {msg}\n")
+        raise cli.UsageError(msg)
 
     for name, values, valid in (("algos", args.algos, ALGOS), ("rewards", args.rewards, REWARDS),
                                 ("scenarios", args.scenarios, SCENARIOS)):
         wrong = [v for v in values if v not in valid]
         if wrong:
             bad(f"--{name} {wrong[0]!r}: use {' / '.join(valid)}")
-    for name in ("steps", "num_envs", "chunk_steps"):
-        if getattr(args, name) < 1:
-            bad(f"--{name.replace('_', '-')} must be >= 1, got {getattr(args, name)}")
     if len(set(args.seeds)) != len(args.seeds):
         bad(f"--seeds must be distinct, got {args.seeds}")
     return args
@@ -195,4 +193,4 @@ def main(argv=None):
 
 
 if __name__ == "__main__":
-    main()
+    cli.run(main)

@@ -34,15 +34,15 @@ import jax.numpy as jnp
 import numpy as np
 
 import jaxnav
-from jaxnav import agents, trainer
+from jaxnav import agents, cli, trainer
 from jaxnav.trainer import checkpoint, logging
 
 GOALS = {1: 0.95, 2: 0.95, 3: 0.90, 4: 0.90}
 
 
 def parse_args(argv=None):
-    p = argparse.ArgumentParser(prog="python -m experiments.robotis", description=__doc__,
-                                formatter_class=argparse.RawDescriptionHelpFormatter)
+    p = cli.ArgumentParser(prog="python -m experiments.robotis", description=__doc__,
+                           formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--stage", type=int, default=1)
     p.add_argument("--algo", default="dqn", help="dqn | qrdqn")
     p.add_argument("--preset", default="robotis", help="robotis | sb3 | parallel")
@@ -55,9 +55,11 @@ def parse_args(argv=None):
     p.add_argument("--out", default=None)
     p.add_argument("--no-progress", action="store_true")
     args = p.parse_args(argv)
+    cli.check(args, positive=("steps", "num_envs", "chunk_steps", "eval_missions", "eval_episodes"),
+              out_dir="out")
 
     def bad(msg):
-        p.exit(2, f"{p.prog}: error: {msg}\n")
+        raise cli.UsageError(msg)
 
     if args.stage not in GOALS:
         bad(f"--stage {args.stage}: use one of {sorted(GOALS)}")
@@ -65,9 +67,6 @@ def parse_args(argv=None):
         bad(f"--algo {args.algo!r}: use dqn or qrdqn")
     if args.preset not in agents.get(args.algo).PRESETS:
         bad(f"--preset {args.preset!r}: use one of {sorted(agents.get(args.algo).PRESETS)}")
-    for name in ("steps", "num_envs", "chunk_steps", "eval_missions", "eval_episodes"):
-        if getattr(args, name) < 1:
-            bad(f"--{name.replace('_', '-')} must be >= 1, got {getattr(args, name)}")
     if len(set(args.seeds)) != len(args.seeds):
         bad(f"--seeds must be distinct, got {args.seeds}")
     return args
@@ -218,4 +217,4 @@ def main(argv=None):
 
 
 if __name__ == "__main__":
-    main()
+    cli.run(main)

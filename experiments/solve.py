@@ -26,13 +26,13 @@ import argparse
 import csv
 import json
 import os
-import sys
 import time
 
 
 def parse_args(argv=None):
     import jaxnav
-    p = argparse.ArgumentParser(prog="python -m experiments.solve", description=__doc__,
+    from jaxnav import cli
+    p = cli.ArgumentParser(prog="python -m experiments.solve", description=__doc__,
                                 formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--env", choices=jaxnav.list_envs(), default="corridor")
     p.add_argument("--seeds", type=int, nargs="+", default=[0, 1, 2, 3, 4])
@@ -53,7 +53,27 @@ def parse_args(argv=None):
                    help="no training: the time to solve and figures from `python -m experiments.corridor` run "
                         "directories (metrics.csv + summary.json; one seed each, with or without --demos)")
     p.add_argument("--out", default=None)
-    return p.parse_args(argv)
+    args = p.parse_args(argv)
+    cli.check(args, positive=("steps", "num_envs", "eval_every", "smooth"), out_dir="out",
+              files=("demos", "from_runs", "merge"))
+    if not 0 <= args.demo_fraction <= 1:
+        raise cli.UsageError(f"--demo-fraction {args.demo_fraction}: must be in [0, 1]")
+    if not args.seeds or len(set(args.seeds)) != len(args.seeds):
+        raise cli.UsageError(f"--seeds {' '.join(map(str, args.seeds))}: need one or more distinct seeds")
+    if args.no_demos and args.only_demos:
+        raise cli.UsageError("--no-demos and --only-demos exclude each other; give one")
+    for flag, given in (("--from-runs", args.from_runs), ("--merge", args.merge)):
+        if given and not args.out:
+            raise cli.UsageError(f"{flag} needs --out DIR (where the combined outputs go)")
+    for flag, dirs, need in (("--merge", args.merge, ("solve.json", "solve_curves.csv")),
+                             ("--from-runs", args.from_runs, ("metrics.csv",))):
+        for d in dirs or ():
+            missing = [f for f in need if not os.path.isfile(os.path.join(d, f))]
+            if missing:
+                raise cli.UsageError(f"{flag} {d}: no {', '.join(missing)} there; give a directory "
+                                     f"written by " + ("python -m experiments.solve" if flag == "--merge"
+                                                       else "python -m experiments.corridor"))
+    return args
 
 
 def _median_range(xs):
@@ -270,15 +290,16 @@ def main(argv=None):
     dcfg = demo_replay.make_config("mixed", demo_fraction=args.demo_fraction)
     paths = args.demos or [compare.default_demo_path()]
     out = args.out or os.path.join("runs", f"compare-{args.env}")
+    if not args.no_demos:
+        for pth in paths:
+            if not os.path.exists(pth):
+                raise ValueError(f"demonstration file {pth} not found (pass --demos FILE, or --no-demos)")
     env = jaxnav.make(args.env)
     methods = []
     if not args.only_demos:
         methods.append(("TD3", None))
     if not args.no_demos:
         from jaxnav.demos import load
-        for pth in paths:
-            if not os.path.exists(pth):
-                raise ValueError(f"demonstration file {pth} not found (pass --demos)")
         methods.append(("TD3 + human data", load(paths, env)))
     os.makedirs(out, exist_ok=True)
     runs = {}
@@ -326,8 +347,6 @@ def main(argv=None):
 
 
 if __name__ == "__main__":
-    try:
-        main()
-    except ValueError as e:
-        print(f"error: {e}", file=sys.stderr)
-        sys.exit(2)
+    from jaxnav import cli
+
+    cli.run(main)

@@ -42,6 +42,11 @@ def traps(monkeypatch):
     monkeypatch.setattr(common, "run_worker", boom)
     from benchmarks import dynamic
     monkeypatch.setattr(dynamic, "measure", boom)
+    from benchmarks import biped, scaling
+    from benchmarks import solve as bsolve
+    monkeypatch.setattr(biped, "measure", boom)
+    monkeypatch.setattr(scaling, "run_processes", boom)
+    monkeypatch.setattr(bsolve, "run_sb3", boom)
 
 
 def _main(module):
@@ -123,6 +128,62 @@ CASES = [
     ("benchmarks.dynamic", ["--envs", "1,x"], ["--envs", "'1,x'", "integers"]),
     ("benchmarks.dynamic", ["--out", "{tmp}/afile"], ["--out", "existing file"]),
     ("benchmarks.training", ["--out", "{tmp}/afile"], ["--out", "existing file"]),
+    ("experiments.solve", ["--out", "{tmp}/afile"], ["--out", "afile", "existing file", "directory"]),
+    ("experiments.solve", ["--num-envs", "0"], ["--num-envs 0", "> 0"]),
+    ("experiments.solve", ["--steps", "-1"], ["--steps -1", "> 0"]),
+    ("experiments.solve", ["--eval-every", "0"], ["--eval-every 0"]),
+    ("experiments.solve", ["--seeds", "1", "1"], ["--seeds 1 1", "distinct"]),
+    ("experiments.solve", ["--demo-fraction", "1.5"], ["--demo-fraction 1.5", "[0, 1]"]),
+    ("experiments.solve", ["--no-demos", "--only-demos"], ["--no-demos", "--only-demos"]),
+    ("experiments.solve", ["--demos", "{tmp}/nope.mat"], ["--demos", "nope.mat", "no such file"]),
+    ("experiments.solve", ["--from-runs", "{tmp}/missing", "--out", "{tmp}/o"], ["--from-runs", "missing", "no such"]),
+    ("experiments.solve", ["--from-runs", "{tmp}/adir", "--out", "{tmp}/o"], ["--from-runs", "adir", "metrics.csv"]),
+    ("experiments.solve", ["--from-runs", "{tmp}/adir"], ["--from-runs", "--out"]),
+    ("experiments.solve", ["--merge", "{tmp}/adir", "--out", "{tmp}/o"], ["--merge", "adir", "solve.json"]),
+    ("experiments.solve", ["--env", "nope"], ["--env", "'nope'", "corridor"]),
+    ("experiments.biped", ["--out", "{tmp}/afile"], ["--out", "afile", "existing file"]),
+    ("experiments.biped", ["--steps", "0"], ["--steps 0", "> 0"]),
+    ("experiments.biped", ["--num-envs", "-2"], ["--num-envs -2", "> 0"]),
+    ("experiments.biped", ["--evals", "0"], ["--evals 0"]),
+    ("experiments.biped", ["--test-steps", "0"], ["--test-steps 0"]),
+    ("experiments.biped", ["--push", "-1"], ["--push -1.0", ">= 0"]),
+    ("experiments.biped", ["--resume", "{tmp}/run"], ["--resume", "run", "no checkpoint.npz"]),
+    ("experiments.biped", ["--resume", "{tmp}/missing"], ["--resume", "missing", "no such directory"]),
+    ("experiments.biped", ["--physics", "warp"], ["--physics", "'warp'", "native", "mjx"]),
+    ("experiments.robotis", ["--out", "{tmp}/afile"], ["--out", "afile", "existing file"]),
+    ("experiments.robotis", ["--steps", "0"], ["--steps 0", "> 0"]),
+    ("experiments.robotis", ["--eval-missions", "0"], ["--eval-missions 0"]),
+    ("experiments.robotis", ["--stage", "5"], ["--stage 5", "[1, 2, 3, 4]"]),
+    ("experiments.robotis", ["--algo", "td3"], ["--algo 'td3'", "dqn", "qrdqn"]),
+    ("experiments.robotis", ["--preset", "warp9"], ["--preset 'warp9'", "robotis"]),
+    ("experiments.robotis", ["--seeds", "0", "0"], ["--seeds", "distinct"]),
+    ("experiments.reward_shaping", ["--out", "{tmp}/afile"], ["--out", "afile", "existing file"]),
+    ("experiments.reward_shaping", ["--num-envs", "0"], ["--num-envs 0", "> 0"]),
+    ("experiments.reward_shaping", ["--chunk-steps", "-3"], ["--chunk-steps -3"]),
+    ("experiments.reward_shaping", ["--rewards", "shaped"], ["--rewards 'shaped'", "negative", "positive"]),
+    ("experiments.reward_shaping", ["--steps", "x"], ["--steps", "'x'", "int"]),
+    ("benchmarks.scaling", ["--out", "{tmp}/afile"], ["--out", "afile", "existing file"]),
+    ("benchmarks.scaling", ["--num-envs", "0"], ["--num-envs 0", "> 0"]),
+    ("benchmarks.scaling", ["--devices", "1,x"], ["--devices", "'1,x'", "integers"]),
+    ("benchmarks.scaling", ["--devices", "0"], ["--devices", "[0]"]),
+    ("benchmarks.scaling", ["--num-envs", "5"], ["--num-envs 5", "multiple"]),
+    ("benchmarks.scaling", ["--draws", "fast"], ["--draws", "fast", "exact", "table"]),
+    ("benchmarks.scaling", ["--name", "a/b"], ["--name", "a/b"]),
+    ("benchmarks.biped", ["--out", "{tmp}/afile/prefix"], ["--out", "afile", "is a file"]),
+    ("benchmarks.biped", ["--envs", "1,x"], ["--envs", "'1,x'", "integers"]),
+    ("benchmarks.biped", ["--mjx-envs", "0"], ["--mjx-envs", "[0]"]),
+    ("benchmarks.biped", ["--row-timeout", "0"], ["--row-timeout 0.0", "> 0"]),
+    ("benchmarks.discrete", ["--out", "{tmp}/afile"], ["--out", "afile", "existing file"]),
+    ("benchmarks.discrete", ["--budget", "0"], ["--budget 0.0", "> 0"]),
+    ("benchmarks.discrete", ["--tasks", "moon"], ["--tasks", "'moon'"]),
+    ("benchmarks.discrete", ["--name", "a/b"], ["--name", "a/b"]),
+    ("benchmarks.solve", ["--out", "{tmp}/afile"], ["--out", "afile", "existing file"]),
+    ("benchmarks.solve", ["--jaxnav", "{tmp}/nope.json"], ["--jaxnav", "nope.json", "no such file"]),
+    ("benchmarks.solve", ["--jaxnav", "{tmp}/adir"], ["--jaxnav", "adir", "is a directory"]),
+    ("benchmarks.solve", ["--budget-s", "-5"], ["--budget-s -5.0", "> 0"]),
+    ("benchmarks.solve", ["--num-envs", "0"], ["--num-envs 0", "> 0"]),
+    ("benchmarks.solve", ["--sb3-only"], ["--sb3-only", "--budget-s"]),
+    ("benchmarks.solve", ["--reuse-sb3", "--out", "{tmp}/adir"], ["--reuse-sb3", "--sb3-only"]),
 ]
 
 
@@ -152,6 +213,8 @@ def test_env_overrides_are_checked_like_jaxnav_make(paths):
 @pytest.mark.parametrize("cmd", [
     ["experiments.corridor", "--out", "{tmp}/afile"],
     ["benchmarks.throughput", "--quick", "--out", "{tmp}/afile"],
+    ["experiments.solve", "--out", "{tmp}/afile"],
+    ["benchmarks.scaling", "--out", "{tmp}/afile"],
 ])
 def test_real_entry_points_exit_2_with_one_line(cmd, paths):
     proc = subprocess.run([sys.executable, "-m", *_argv(cmd, paths)], cwd=ROOT, capture_output=True, text=True,
