@@ -47,13 +47,20 @@ def demo_fraction(cfg, step) -> jax.Array:
     return f0 + (cfg.demo_fraction_end - cfg.demo_fraction) * t
 
 
-def sample(cfg, state: MixedState, key, batch_size: int, step=0):
+def _draw(cfg, state: MixedState, key, batch_size: int, step):
+    """Which rows come from the demonstrations (the first round(f * batch_size)) and the indices
+    drawn into each buffer."""
     kd, ka = jax.random.split(key)
     f = jnp.where(state.agent.size > 0, demo_fraction(cfg, step), 1.0)
     n_demo = jnp.round(f * batch_size).astype(jnp.int32)
     i_d = jax.random.randint(kd, (batch_size,), 0, jnp.maximum(state.demo.size, 1))
     i_a = jax.random.randint(ka, (batch_size,), 0, jnp.maximum(state.agent.size, 1))
     is_demo = jnp.arange(batch_size) < n_demo
+    return i_d, i_a, is_demo
+
+
+def sample(cfg, state: MixedState, key, batch_size: int, step=0):
+    i_d, i_a, is_demo = _draw(cfg, state, key, batch_size, step)
     batch = jax.tree.map(
         lambda d, a: jnp.where(is_demo.reshape((-1,) + (1,) * (d.ndim - 1)), d[i_d], a[i_a]),
         state.demo.data, state.agent.data)
@@ -64,12 +71,7 @@ def sample(cfg, state: MixedState, key, batch_size: int, step=0):
 def sample_nstep(cfg, state: MixedState, key, batch_size: int, step, n: int, stride: int, gamma: float):
     """`sample` with n-step returns on the agent's samples (`uniform.nstep_gather`); demonstrations
     stay 1-step (discount gamma)."""
-    kd, ka = jax.random.split(key)
-    f = jnp.where(state.agent.size > 0, demo_fraction(cfg, step), 1.0)
-    n_demo = jnp.round(f * batch_size).astype(jnp.int32)
-    i_d = jax.random.randint(kd, (batch_size,), 0, jnp.maximum(state.demo.size, 1))
-    i_a = jax.random.randint(ka, (batch_size,), 0, jnp.maximum(state.agent.size, 1))
-    is_demo = jnp.arange(batch_size) < n_demo
+    i_d, i_a, is_demo = _draw(cfg, state, key, batch_size, step)
     agent_batch, agent_disc = uniform.nstep_gather(state.agent, i_a, n, stride, gamma)
     batch = jax.tree.map(lambda d, a: jnp.where(is_demo.reshape((-1,) + (1,) * (a.ndim - 1)), d[i_d], a),
                          state.demo.data, agent_batch)
