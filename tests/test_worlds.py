@@ -115,7 +115,8 @@ def test_models_dir_follows_jaxnav_models(tmp_path, monkeypatch):
     assert mjcf.models_dir() == copy
     assert mjcf.world_path("labyrinth") == copy / "worlds" / "labyrinth.xml"
     assert diffdrive.robot_path("burger") == copy / "robots" / "turtlebot3_burger.xml"
-    with pytest.raises(ValueError, match=r"\['corridor', 'labyrinth'\]"):
+    # the names listed are the copy's (labyrinth, not maze), whatever other worlds ship beside them
+    with pytest.raises(ValueError, match=r"use one of \['corridor', 'labyrinth', "):
         mjcf.world_path("maze")
     monkeypatch.delenv("JAXNAV_MODELS")
     assert mjcf.models_dir() == ROOT / "models"  # a source checkout: models/ beside the package
