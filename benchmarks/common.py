@@ -162,6 +162,18 @@ def current_rss_mb() -> float | None:
     return None
 
 
+def full_update_rates(history, chunk_steps: int, acfg, measure: int) -> list:
+    """steps_per_s of the last `measure` chunks that ran the full burst of updates (chunks during the
+    warm-up run fewer and would flatter the rate); the last chunk's rate when there is none."""
+    full = max(1, chunk_steps // acfg.update_every) * acfg.updates_per_step
+    rows, prev = [], 0
+    for row in history:
+        if row["updates"] - prev == full:
+            rows.append(row)
+        prev = row["updates"]
+    return [r["steps_per_s"] for r in rows[-measure:]] or [history[-1]["steps_per_s"]]
+
+
 def stats(rates: list[float]) -> dict[str, float]:
     return {"median": statistics.median(rates), "min": min(rates), "max": max(rates), "n": len(rates)}
 

@@ -117,13 +117,7 @@ def train_worker(p: dict) -> dict:
     tcfg = TrainConfig(algo="td3", preset=p["preset"], num_envs=n, chunk_steps=chunk_steps,
                        total_steps=(warm + measure) * per_chunk, seed=0)
     res = train(env, tcfg, acfg, out_dir=None, progress=False, tensorboard=False, devices=p["devices"])
-    full = max(1, chunk_steps // acfg.update_every) * acfg.updates_per_step
-    rows, prev = [], 0
-    for row in res.history:
-        if row["updates"] - prev == full:
-            rows.append(row)
-        prev = row["updates"]
-    rates = [r["steps_per_s"] for r in rows[-measure:]] or [res.history[-1]["steps_per_s"]]
+    rates = common.full_update_rates(res.history, chunk_steps, acfg, measure)
     return {**p, "env_steps_per_s": common.stats(rates), "compile_s": res.compile_s, "warmup_chunks": warm,
             "measured_chunks": len(rates), "updates": int(res.carry.updates), "batch_size": acfg.batch_size,
             "devices": len(jax.devices()), "device": str(jax.devices()[0]), "peak_rss_mb": common.peak_rss_mb()}

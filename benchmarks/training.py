@@ -65,14 +65,7 @@ def worker(p: dict) -> dict:
     t = time.perf_counter()
     res = train(env, tcfg, acfg, out_dir=None, progress=False, tensorboard=False)
     wall = time.perf_counter() - t
-    chunk_iters = max(1, chunk_steps // acfg.update_every)
-    full = chunk_iters * acfg.updates_per_step
-    rows, prev = [], 0
-    for row in res.history:
-        if row["updates"] - prev == full:
-            rows.append(row)
-        prev = row["updates"]
-    rates = [r["steps_per_s"] for r in rows[-measure:]] or [res.history[-1]["steps_per_s"]]
+    rates = common.full_update_rates(res.history, chunk_steps, acfg, measure)
     last = res.history[-1]
     return {**p, "steps_per_s": common.stats(rates), "compile_s": res.compile_s, "train_s": res.train_s,
             "env_steps": res.env_steps, "updates": last["updates"], "measured_chunks": len(rates),
