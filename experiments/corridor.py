@@ -98,6 +98,9 @@ def parse_args(argv=None):
     p.add_argument("--anneal-updates", type=int, default=0, help="... over this many gradient updates")
     p.add_argument("--bc-weight", type=float, default=None,
                    help="Q-filtered behaviour cloning on demonstration samples (default 0: off)")
+    p.add_argument("--set", nargs="+", default=None, metavar="KEY=VALUE", dest="agent_set",
+                   help="agent config overrides on the preset, e.g. --set batch_size=512 actor_lr=1e-3 "
+                        "(fields of the algorithm's config; recorded in the checkpoint and summary.json)")
     p.add_argument("--devices", type=int, default=None, metavar="N",
                    help="data-parallel over N devices (on CPU: N forced host devices; README 'Scaling')")
     p.add_argument("--compare", action="store_true",
@@ -148,6 +151,8 @@ def main(argv=None):
     distributed.initialize()
     args = parse_args(argv)
     from jaxnav import cli
+    if args.resume and args.agent_set:
+        raise cli.UsageError("--set with --resume: a resumed run keeps its checkpoint's agent config")
     cli.check(args, positive=CLI_POSITIVE, nonnegative=("checkpoint_every", "anneal_updates"), out_dir="out",
               resume="resume", files=("demos",))
     env_over = cli.env_overrides(args.env, world=args.world, robot=args.robot)  # checked like jaxnav.make
@@ -184,7 +189,9 @@ def main(argv=None):
                                    checkpoint_every=args.checkpoint_every, eval_every=eval_every,
                                    eval_missions=args.eval_missions, eval_steps=args.eval_steps,
                                    until_solved=until_solved)
-        over = {} if args.bc_weight is None else {"bc_weight": args.bc_weight}
+        over = cli.agent_overrides(algo, preset, args.agent_set)  # typed and checked, before any compile
+        if args.bc_weight is not None:
+            over["bc_weight"] = args.bc_weight
         acfg = agents.make_config(algo, preset, **over)  # ValueError on a bad preset, before any compile
         trainer.check_configs(tcfg, acfg)
         env_name = args.env

@@ -201,3 +201,48 @@ def check(args, positive: Iterable[str] = (), nonnegative: Iterable[str] = (),
         if v:
             check_inputs([v] if isinstance(v, str) else v, _flag(k))
 
+
+
+def agent_overrides(algo: str, preset: str, items: Optional[Iterable[str]], flag: str = "--set") -> dict:
+    """`KEY=VALUE` strings -> agent config overrides typed like the preset's own fields
+    (int, float, bool, str, tuples of ints like `256,256`), checked by building the config
+    (nothing compiles). An unknown key lists the valid ones."""
+    import dataclasses
+
+    from jaxnav import agents
+
+    base = agents.make_config(algo, preset)
+    fields = {f.name: getattr(base, f.name) for f in dataclasses.fields(base)}
+    out = {}
+    for item in items or ():
+        key, sep, text = str(item).partition("=")
+        key = key.strip().replace("-", "_")
+        if not sep or not key:
+            raise UsageError(f"{flag} {item}: expected KEY=VALUE, e.g. {flag} batch_size=512")
+        if key not in fields:
+            raise UsageError(f"{flag} {item}: {type(base).__name__} has no field {key!r}; "
+                             f"known: {', '.join(sorted(fields))}")
+        current = fields[key]
+        try:
+            if isinstance(current, bool):
+                if text.lower() not in ("true", "false", "1", "0"):
+                    raise ValueError("expected true or false")
+                value = text.lower() in ("true", "1")
+            elif isinstance(current, int):
+                value = int(text)
+            elif isinstance(current, float) or (current is None and key.endswith(("lr", "norm"))):
+                value = None if text.lower() == "none" else float(text)
+            elif isinstance(current, tuple):
+                value = tuple(int(v) for v in text.split(",") if v.strip())
+            elif current is None:
+                value = None if text.lower() == "none" else float(text)
+            else:
+                value = text
+        except ValueError as e:
+            raise UsageError(f"{flag} {item}: {key} takes a {type(current).__name__} like {current!r} ({e})") from None
+        out[key] = value
+    try:
+        agents.make_config(algo, preset, **out)
+    except (ValueError, TypeError) as e:
+        raise UsageError(f"{flag} {' '.join(items)}: {one_line(e)}") from None
+    return out

@@ -93,6 +93,12 @@ CASES = [
     ("experiments.corridor", ["--preset", "warp9"], ["warp9", "parallel"]),
     ("experiments.corridor", ["--world", "{tmp}/nope.xml"], ["--world", "nope.xml", "no such file", "corridor"]),
     ("experiments.corridor", ["--world", "moon"], ["--world moon", "corridor", ".xml"]),
+    ("experiments.corridor", ["--set", "foo=1"], ["--set foo=1", "no field 'foo'", "batch_size"]),
+    ("experiments.corridor", ["--set", "batch_size"], ["--set batch_size", "KEY=VALUE"]),
+    ("experiments.corridor", ["--set", "batch_size=many"], ["--set batch_size=many", "int"]),
+    ("experiments.corridor", ["--set", "layer_norm=maybe"], ["layer_norm", "true or false"]),
+    ("experiments.corridor", ["--set", "batch_size=0"], ["--set batch_size=0", "batch_size"]),
+    ("experiments.corridor", ["--resume", "{tmp}/run", "--set", "tau=0.1"], ["--set with --resume"]),
     ("experiments.corridor", ["--world", "{tmp}/broken.xml"], ["--world", "broken.xml", "not a readable MJCF"]),
     ("experiments.corridor", ["--world", "{tmp}/sdf.xml"], ["--world", "sdf.xml", "<mujoco>", "<sdf>"]),
     ("experiments.corridor", ["--robot", "r2d2"], ["--robot r2d2", "burger", "waffle_pi"]),
@@ -255,3 +261,12 @@ def test_compare_finds_the_study_data_through_jaxnav_shared(monkeypatch, tmp_pat
     assert compare.default_demo_path() == str(tmp_path / "data" / "hrse" / "human_data_1000.mat")
     monkeypatch.setenv("JAXNAV_HUMAN_DATA", str(tmp_path / "mine.mat"))
     assert compare.default_demo_path() == str(tmp_path / "mine.mat")
+
+
+def test_agent_overrides_are_typed_like_the_preset():
+    over = cli.agent_overrides("td3", "parallel_nstep", ["batch_size=256", "actor_lr=1e-3", "layer_norm=false",
+                                                        "actor_hidden=64,64", "noise=ou"])
+    assert over == {"batch_size": 256, "actor_lr": 1e-3, "layer_norm": False, "actor_hidden": (64, 64),
+                    "noise": "ou"}
+    assert type(over["batch_size"]) is int and type(over["actor_lr"]) is float
+    assert cli.agent_overrides("td3", "parallel_nstep", None) == {}
