@@ -10,6 +10,7 @@ demonstrations again.
 """
 from __future__ import annotations
 
+import concurrent.futures
 import dataclasses
 import os
 import time
@@ -124,34 +125,56 @@ def train(env, tcfg: Optional[TrainConfig], acfg=None, out_dir: Optional[str] = 
     sched = schedule(tcfg, acfg)
     steps_per_chunk, num_chunks = sched.steps_per_chunk, sched.num_chunks
 
-    carry = init(loop, tcfg.seed)
     start_chunk, prev_wall = 0, 0.0
     if resume is not None:
-        carry, meta = checkpoint.load(os.path.join(resume, checkpoint.CHECKPOINT), carry)
-        start_chunk, prev_wall = meta["chunk"], meta.get("wall_s", 0.0)
-
+        start_chunk = checkpoint.read_meta(os.path.join(resume, checkpoint.CHECKPOINT))["chunk"]
     bar = logging.Progress(num_chunks * steps_per_chunk, loop.outcomes, enabled=progress)
     bar.note(logging.schedule_note(tcfg.total_steps, sched, n) if start_chunk == 0 else None)
-    t0 = time.perf_counter()
-    with bar.compiling():
-        if devices is None:
-            chunk_fn = jax.jit(make_chunk(loop)).lower(carry).compile()
-        else:  # env batch, replay and learner batch split over the devices (GSPMD)
-            from jaxnav.trainer import distributed
-            loop, carry, chunk_fn = distributed.compile_chunk(loop, carry, devices)
-    compile_s = time.perf_counter() - t0
-    info_cols, _, fields = _columns(loop, chunk_fn)
+
+    def first_carry():
+        c = init(loop, tcfg.seed)  # eagerly, op by op, as it always was (a jitted init rounds differently)
+        if resume is not None:
+            c, meta = checkpoint.load(os.path.join(resume, checkpoint.CHECKPOINT), c)
+            return c, meta.get("wall_s", 0.0)
+        return c, 0.0
+
     evaluator, eval_s = None, 0.0
     if tcfg.eval_every:
         from jaxnav.envs import base as env_base
         from jaxnav.trainer.evaluate import make_evaluator
-        t_e = time.perf_counter()
         eval_steps = tcfg.eval_steps or env_base.episode_length(env) or loop.episode_length
         eval_seed = 10_000 + tcfg.seed if tcfg.eval_seed is None else tcfg.eval_seed
         eval_key = jax.random.PRNGKey(eval_seed)
-        evaluator = make_evaluator(env, loop.algo, acfg, tcfg.eval_missions, int(eval_steps), eval_key,
-                                   carry.agent)
-        eval_s += time.perf_counter() - t_e
+    t0 = time.perf_counter()
+    with bar.compiling():
+        if devices is None:
+            # The chunk compiles from the carry's shapes on a second thread while this one builds the
+            # carry (the eager init compiles its ops one by one: ~20 s) and compiles the evaluator:
+            # XLA compiles without the GIL, so on 2 cores start-up takes about the chunk's compile alone.
+            shapes = jax.eval_shape(lambda: init(loop, tcfg.seed))
+            with concurrent.futures.ThreadPoolExecutor(1) as pool:
+                compiling = pool.submit(lambda: jax.jit(make_chunk(loop)).lower(shapes).compile())
+                try:
+                    carry, prev_wall = first_carry()
+                    if tcfg.eval_every:
+                        t_e = time.perf_counter()
+                        evaluator = make_evaluator(env, loop.algo, acfg, tcfg.eval_missions, int(eval_steps),
+                                                   eval_key, carry.agent)
+                        eval_s += time.perf_counter() - t_e
+                finally:
+                    chunk_fn = compiling.result()
+        else:  # env batch, replay and learner batch split over the devices (GSPMD)
+            from jaxnav.trainer import distributed
+            carry, prev_wall = first_carry()
+            loop, carry, chunk_fn = distributed.compile_chunk(loop, carry, devices)
+    compile_s = time.perf_counter() - t0
+    info_cols, _, fields = _columns(loop, chunk_fn)
+    if tcfg.eval_every:
+        if evaluator is None:
+            t_e = time.perf_counter()
+            evaluator = make_evaluator(env, loop.algo, acfg, tcfg.eval_missions, int(eval_steps), eval_key,
+                                       carry.agent)
+            eval_s += time.perf_counter() - t_e
         fields = fields + [f"eval_{n}" for n in loop.outcomes.names] + ["eval_missions", "eval_s", "eval_elapsed_s"]
     goal = loop.outcomes.goal
     time_to_solve, last_eval = None, {}
