@@ -105,9 +105,10 @@ class Critic:
     hidden: Sequence[int]
     branch: Optional[int] = None
     layer_norm: bool = False
+    out_size: int = 1  # > 1: a vector per (s, a), e.g. the logits of a distributional critic
 
     def _trunk(self, in_size):
-        return MLP(in_size, tuple(self.hidden), 1, "relu", "linear", self.layer_norm)
+        return MLP(in_size, tuple(self.hidden), self.out_size, "relu", "linear", self.layer_norm)
 
     def init(self, key) -> dict:
         k1, k2, k3 = jax.random.split(key, 3)
@@ -123,7 +124,8 @@ class Critic:
         else:
             x = jnp.concatenate([jax.nn.relu(dense(params["obs"], obs)),
                                  dense(params["act"], action)], axis=-1)
-        return self._trunk(0).apply(params["trunk"], x)[..., 0]
+        out = self._trunk(0).apply(params["trunk"], x)
+        return out[..., 0] if self.out_size == 1 else out
 
 
 def actor_net(obs_size: int, action_size: int, hidden: Sequence[int],

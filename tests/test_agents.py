@@ -367,3 +367,75 @@ def test_agent_registry():
             agents.get("test-missing")
     finally:
         agents.unregister("test-missing")
+
+
+# ---------------------------------------------------------------------------
+# Distributional (C51) critics in TD3
+
+def test_c51_projection_by_hand():
+    cfg = td3.make_config("parallel", num_atoms=5, v_min=-2.0, v_max=2.0)  # atoms -2, -1, 0, 1, 2
+    probs = jnp.array([[0.0, 0.0, 1.0, 0.0, 0.0],     # all mass on 0
+                       [0.0, 0.0, 1.0, 0.0, 0.0],
+                       [0.5, 0.0, 0.0, 0.0, 0.5],
+                       [0.0, 0.0, 0.0, 0.0, 1.0]])
+    reward = jnp.array([0.25, 0.0, 1.0, 5.0])
+    discount = jnp.array([0.5, 0.0, 0.5, 0.5])
+    out = np.asarray(td3.project(cfg, probs, reward, discount))
+    want = np.array([[0, 0, 0.75, 0.25, 0],           # 0.25 sits a quarter of the way from 0 to 1
+                     [0, 0, 1.0, 0, 0],               # terminal: all on r = 0
+                     [0, 0, 0.5, 0, 0.5],             # 1 + 0.5 * (-2) = 0 and 1 + 0.5 * 2 = 2
+                     [0, 0, 0, 0, 1.0]])              # beyond v_max: clipped onto it
+    np.testing.assert_allclose(out, want, atol=1e-6)
+    np.testing.assert_allclose(out.sum(1), 1.0, atol=1e-6)
+
+
+def test_c51_td3_target_mean_and_learning():
+    cfg = _small(td3, num_atoms=21, v_min=-5.0, v_max=5.0, normalize_obs=False, reward_scale=1.0,
+                 target_noise=0.0, gamma=0.5, clipped_double_q=False)
+    st = td3.init(cfg, jax.random.PRNGKey(0), OBS4, ACT2, 8)
+    b = _batch(jax.random.PRNGKey(2))
+    y = np.asarray(td3.td_target(cfg, st, b, jax.random.PRNGKey(3)))
+    assert y.shape == (64, 21)
+    np.testing.assert_allclose(y.sum(1), 1.0, atol=1e-5)
+    # the projection keeps the mean where nothing is clipped: E[y] = r + gamma * mean_i E[Z'_i]
+    actor, critic = td3.networks(cfg, 4, 2)
+    a2 = actor.apply(st.target_actor, b.next_obs)
+    q = [td3.q_value(cfg, critic.apply(jax.tree.map(lambda x: x[i], st.target_critic), b.next_obs, a2))
+         for i in (0, 1)]
+    want = np.asarray(b.reward + 0.5 * 0.5 * (q[0] + q[1]))
+    ok = np.abs(np.asarray(b.reward)) < 2.0  # away from the clipped ends
+    np.testing.assert_allclose((y * np.asarray(td3.support(cfg))).sum(1)[ok], want[ok], atol=1e-5)
+    # clipped double Q picks the critic with the smaller mean, per sample
+    cfg_min = dataclasses.replace(cfg, clipped_double_q=True)
+    y_min = (np.asarray(td3.td_target(cfg_min, st, b, jax.random.PRNGKey(3))) * np.asarray(td3.support(cfg))).sum(1)
+    want_min = np.asarray(b.reward + 0.5 * jnp.minimum(q[0], q[1]))
+    np.testing.assert_allclose(y_min[ok], want_min[ok], atol=1e-5)
+    with pytest.raises(ValueError, match="num_atoms"):
+        td3.make_config("parallel", num_atoms=1)
+    with pytest.raises(ValueError, match="v_min < v_max"):
+        td3.make_config("parallel", num_atoms=11, v_min=1.0, v_max=1.0)
+
+
+def test_c51_td3_solves_a_contextual_bandit():
+    cfg = _small(td3, batch_size=128, actor_lr=1e-3, critic_lr=1e-3, layer_norm=False, normalize_obs=False,
+                 reward_scale=1.0, max_grad_norm=None, num_atoms=51, v_min=-10.0, v_max=1.0)
+    st = td3.init(cfg, jax.random.PRNGKey(0), OBS4, ACT2, 8)
+
+    def best(obs):
+        return jnp.tanh(obs[:, :2])
+
+    @jax.jit
+    def train(st, key):
+        def body(st, k):
+            k1, k2, k3 = jax.random.split(k, 3)
+            obs = jax.random.normal(k1, (128, 4))
+            act = jax.random.uniform(k2, (128, 2), minval=-1, maxval=1)
+            r = -jnp.sum((act - best(obs)) ** 2, axis=1)
+            return td3.update(cfg, st, Transition(obs, act, r, obs, jnp.ones(128), jnp.zeros(128)), k3)
+        return jax.lax.scan(body, st, jax.random.split(key, 1500))
+
+    test_obs = jax.random.normal(jax.random.PRNGKey(9), (256, 4))
+    err0 = float(jnp.mean(jnp.sum((td3.policy(cfg, st, test_obs) - best(test_obs)) ** 2, 1)))
+    st, info = train(st, jax.random.PRNGKey(1))
+    err = float(jnp.mean(jnp.sum((td3.policy(cfg, st, test_obs) - best(test_obs)) ** 2, 1)))
+    assert err < 0.1 * err0 and err < 0.05, (err0, err)

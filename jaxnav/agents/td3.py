@@ -15,6 +15,7 @@ so both run as one batched matmul. Exploration noise comes from `jaxnav.agents.e
 """
 from __future__ import annotations
 
+import dataclasses
 from dataclasses import dataclass
 
 import jax
@@ -46,9 +47,20 @@ class TD3Config(ddpg.DDPGConfig):
     # pessimism with narrow nets flattened Q and froze the actor (FastTD3's README: if stuck, try
     # turning clipped double Q off)
     clipped_double_q: bool = True
+    # Distributional critics (C51, Bellemare et al. 2017; FastTD3's critic): num_atoms > 0 makes each
+    # critic a categorical distribution over `num_atoms` returns evenly spaced on [v_min, v_max]
+    # (reward_scale units), trained by cross-entropy to the projected target distribution; the
+    # actor ascends its mean. 0: the usual scalar critics.
+    num_atoms: int = 0
+    v_min: float = -100.0
+    v_max: float = 100.0
 
     def validate(self):
         super().validate()
+        if self.num_atoms < 0 or self.num_atoms == 1:
+            raise ValueError(f"num_atoms must be 0 (scalar critic) or >= 2, got {self.num_atoms}")
+        if self.num_atoms and not self.v_min < self.v_max:
+            raise ValueError(f"a distributional critic needs v_min < v_max, got {self.v_min}, {self.v_max}")
         if self.policy_delay < 1:
             raise ValueError(f"policy_delay must be >= 1, got {self.policy_delay}")
         if self.target_noise < 0 or self.target_noise_clip < 0:
@@ -70,13 +82,50 @@ def check_spaces(obs_space, action_space) -> None:
 
 
 def _q_both(critic, params, obs, action):
-    return jax.vmap(critic.apply, in_axes=(0, None, None))(params, obs, action)  # [2, B]
+    return jax.vmap(critic.apply, in_axes=(0, None, None))(params, obs, action)  # [2, B] (C51: [2, B, atoms])
+
+
+def networks(cfg: TD3Config, obs_size: int, action_size: int):
+    """(actor, critic): DDPG's, with `num_atoms` logits out of the critic when distributional."""
+    actor, critic = ddpg.networks(cfg, obs_size, action_size)
+    if cfg.num_atoms:
+        if not isinstance(critic, nets.Critic):
+            raise ValueError(f"a distributional critic needs activation 'relu' or critic_branch, got {cfg.activation!r}")
+        critic = dataclasses.replace(critic, out_size=cfg.num_atoms)
+    return actor, critic
+
+
+def support(cfg: TD3Config) -> jax.Array:
+    return jnp.linspace(cfg.v_min, cfg.v_max, cfg.num_atoms)
+
+
+def q_value(cfg: TD3Config, out: jax.Array) -> jax.Array:
+    """A critic's output as Q: itself (scalar critic) or the mean of its distribution."""
+    if not cfg.num_atoms:
+        return out
+    return jnp.sum(jax.nn.softmax(out, axis=-1) * support(cfg), axis=-1)
+
+
+def project(cfg: TD3Config, probs: jax.Array, reward: jax.Array, discount: jax.Array) -> jax.Array:
+    """C51's projection of the distribution of r + discount * Z (`probs` [B, atoms] over the support,
+    `reward`, `discount` [B]) back onto the support: each shifted atom, clipped to [v_min, v_max], splits
+    its mass between its two neighbouring atoms in proportion to closeness. Returns [B, atoms]."""
+    z = support(cfg)
+    dz = (cfg.v_max - cfg.v_min) / (cfg.num_atoms - 1)
+    tz = jnp.clip(reward[:, None] + discount[:, None] * z[None, :], cfg.v_min, cfg.v_max)
+    b = (tz - cfg.v_min) / dz
+    lower = jnp.clip(jnp.floor(b), 0, cfg.num_atoms - 1)
+    upper = jnp.clip(lower + 1, 0, cfg.num_atoms - 1)
+    w_upper = b - lower  # 0 when tz sits on an atom: all its mass stays there
+    rows = jnp.arange(probs.shape[0])[:, None]
+    out = jnp.zeros_like(probs).at[rows, lower.astype(jnp.int32)].add(probs * (1.0 - w_upper))
+    return out.at[rows, upper.astype(jnp.int32)].add(probs * w_upper)
 
 
 def init(cfg: TD3Config, key, obs_space, action_space, num_envs: int) -> AgentState:
     check_spaces(obs_space, action_space)
     obs_size, action_size = obs_space.size, action_space.size
-    actor, critic = ddpg.networks(cfg, obs_size, action_size)
+    actor, critic = networks(cfg, obs_size, action_size)
     ka, kc, ke = jax.random.split(key, 3)
     pa = actor.init(ka)
     pc = jax.vmap(critic.init)(jax.random.split(kc, 2))
@@ -91,8 +140,9 @@ act = ddpg.act
 
 def td_target(cfg: TD3Config, st: AgentState, batch: Transition, key, discount=None):
     """y = r + gamma (1 - terminated) min_i Q'_i(s', smoothed mu'(s')) (mean_i with
-    `clipped_double_q=False`; n-step: `discount` = gamma^k)."""
-    actor, critic = ddpg.networks(cfg, batch.obs.shape[-1], batch.action.shape[-1])
+    `clipped_double_q=False`; n-step: `discount` = gamma^k). Distributional critics: the projected
+    target distribution [B, atoms] (of the target critic with the smaller mean, or the two averaged)."""
+    actor, critic = networks(cfg, batch.obs.shape[-1], batch.action.shape[-1])
     next_obs = ddpg._obs(cfg, st, batch.next_obs)
     # Target policy smoothing: a' = clip(mu'(s') + clip(N(0, 0.2), -0.5, 0.5)).
     next_actor = st.target_actor if cfg.use_target_actor else st.actor
@@ -102,24 +152,36 @@ def td_target(cfg: TD3Config, st: AgentState, batch: Transition, key, discount=N
     a_next = jnp.clip(a_next + noise, -1.0, 1.0)
     # Clipped double Q; bootstrap through truncation, never through termination.
     q_both = _q_both(critic, st.target_critic, next_obs, a_next)
+    disc = ddpg.bootstrap_discount(cfg, discount) * (1.0 - batch.terminated)
+    reward = batch.reward * cfg.reward_scale
+    if cfg.num_atoms:
+        probs = jax.nn.softmax(q_both, axis=-1)  # [2, B, atoms]
+        if cfg.clipped_double_q:
+            first = q_value(cfg, q_both[0]) <= q_value(cfg, q_both[1])
+            probs = jnp.where(first[:, None], probs[0], probs[1])
+        else:
+            probs = jnp.mean(probs, axis=0)
+        return jax.lax.stop_gradient(project(cfg, probs, reward, jnp.broadcast_to(disc, reward.shape)))
     q_next = jnp.min(q_both, axis=0) if cfg.clipped_double_q else jnp.mean(q_both, axis=0)
-    y = batch.reward * cfg.reward_scale + ddpg.bootstrap_discount(cfg, discount) * (1.0 - batch.terminated) * q_next
-    return jax.lax.stop_gradient(y)
+    return jax.lax.stop_gradient(reward + disc * q_next)
 
 
 def update(cfg: TD3Config, st: AgentState, batch: Transition, key, weights=None,
            demo_mask=None, per_sample: bool = False, discount=None):
-    actor, critic = ddpg.networks(cfg, batch.obs.shape[-1], batch.action.shape[-1])
+    actor, critic = networks(cfg, batch.obs.shape[-1], batch.action.shape[-1])
     opt_a, opt_c = ddpg.optimisers(cfg)
     obs = ddpg._obs(cfg, st, batch.obs)
-    y = td_target(cfg, st, batch, key, discount)
+    y = td_target(cfg, st, batch, key, discount)  # C51: the target distribution [B, atoms]
     use_bc = cfg.bc_weight > 0 and demo_mask is not None
     zero = jnp.zeros((), jnp.float32)
 
     def critic_loss(pc):
-        q = _q_both(critic, pc, obs, batch.action)
+        out = _q_both(critic, pc, obs, batch.action)
         w = 1.0 if weights is None else weights[None]
-        return jnp.sum(jnp.mean(w * jnp.square(q - y[None]), axis=1)), q
+        if cfg.num_atoms:  # cross-entropy to the projected target, per critic
+            per = -jnp.sum(y[None] * jax.nn.log_softmax(out, axis=-1), axis=-1)
+            return jnp.sum(jnp.mean(w * per, axis=1)), q_value(cfg, out)
+        return jnp.sum(jnp.mean(w * jnp.square(out - y[None]), axis=1)), out
 
     (c_loss, q), gc = jax.value_and_grad(critic_loss, has_aux=True)(st.critic)
     uc, critic_opt = opt_c.update(gc, st.critic_opt, st.critic)
@@ -127,15 +189,16 @@ def update(cfg: TD3Config, st: AgentState, batch: Transition, key, weights=None,
     updates = st.updates + 1
 
     pc1 = jax.tree.map(lambda x: x[0], pc)
+    q1 = lambda o, a: q_value(cfg, critic.apply(pc1, o, a))  # noqa: E731  (the first critic as Q)
+    y_q = jnp.sum(y * support(cfg), axis=-1) if cfg.num_atoms else y
 
     def actor_step(_):
         def actor_loss(pa):
             pi = actor.apply(pa, obs)
-            loss = -jnp.mean(critic.apply(pc1, obs, pi))
+            loss = -jnp.mean(q1(obs, pi))
             bc = passed = zero
             if use_bc:
-                bc, passed = bc_loss(cfg, lambda o, a: critic.apply(pc1, o, a), pi, obs,
-                                          batch, demo_mask)
+                bc, passed = bc_loss(cfg, q1, pi, obs, batch, demo_mask)
                 loss = loss + cfg.bc_weight * bc
             return loss, (bc, passed)
 
@@ -158,7 +221,7 @@ def update(cfg: TD3Config, st: AgentState, batch: Transition, key, weights=None,
     if use_bc:  # 0 on updates where the actor did not move
         info.update(bc_loss=bc, bc_filter_pass=passed)
     if per_sample:  # first critic, critic units; q_pi: updated critic, pre-update actor
-        q_pi = critic.apply(pc1, obs, actor.apply(st.actor, obs))
-        info.update(td_error=jax.lax.stop_gradient(q[0] - y), q_sa=jax.lax.stop_gradient(q[0]),
+        q_pi = q1(obs, actor.apply(st.actor, obs))
+        info.update(td_error=jax.lax.stop_gradient(q[0] - y_q), q_sa=jax.lax.stop_gradient(q[0]),
                     q_pi=jax.lax.stop_gradient(q_pi))
     return st, info
