@@ -37,3 +37,25 @@ def test_reward_and_q_curves_have_legends_titles_and_unclipped_rates(tmp_path, m
     (q,) = figs["q_curve.png"].axes
     assert q.get_title() and q.get_legend() is not None
     assert (tmp_path / "reward_curve.png").read_bytes()[:4] == b"\x89PNG"
+
+
+def test_trajectory_map_names_each_outcome_once_with_its_count(tmp_path, monkeypatch):
+    figs = {}
+    orig = Figure.savefig
+
+    def keep(self, path, *a, **k):
+        figs["map"] = self
+        return orig(self, path, *a, **k)
+
+    monkeypatch.setattr(Figure, "savefig", keep)
+
+    class NoWorld:
+        pass
+
+    line = np.stack([np.linspace(0, 1, 5), np.zeros(5)], -1)
+    result = {"outcome_names": ["success", "collision", "timeout"], "goal": "success", "missions": 3,
+              "outcomes": ["success", "success", "collision"], "success": 2, "collision": 1, "timeout": 0,
+              "_trajectories": [line, line + 1, line - 1], "_targets": np.ones((3, 2))}
+    plots.plot_trajectories(NoWorld(), result, str(tmp_path / "t.png"), title="t")
+    labels = [t.get_text() for t in figs["map"].axes[0].get_legend().get_texts()]
+    assert labels == ["success (2)", "collision (1)", "timeout (0)", "start", "targets"]

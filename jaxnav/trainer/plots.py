@@ -124,8 +124,6 @@ def plot_trajectories(env, result: dict, path: str, title: str = "") -> bool:
     ax.set_xlabel("x (m)")
     ax.set_ylabel("y (m)")
     ax.set_title(title or ", ".join(f"{result[n]}/{result['missions']} {n}" for n in names), fontsize=10)
-    for i, n in enumerate(names):   # one legend entry per outcome colour
-        ax.plot([], [], color=colors[n], lw=1.5, label=f"{n} ({result.get(n, '?')})")
     ax.legend(loc="upper right", fontsize=8)
     fig.tight_layout()
     fig.savefig(path, dpi=110)
