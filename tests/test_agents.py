@@ -439,3 +439,31 @@ def test_c51_td3_solves_a_contextual_bandit():
     st, info = train(st, jax.random.PRNGKey(1))
     err = float(jnp.mean(jnp.sum((td3.policy(cfg, st, test_obs) - best(test_obs)) ** 2, 1)))
     assert err < 0.1 * err0 and err < 0.05, (err0, err)
+
+
+@pytest.mark.parametrize("name", ["ddpg", "td3"])
+def test_preact_penalty_pulls_a_saturated_actor_back(name):
+    """A tanh actor driven to |pre| ~ 10 gets ~no gradient from Q; the pre-tanh penalty brings it back."""
+    m = MODULES[name]
+
+    def pre_after(penalty):
+        cfg = _small(m, normalize_obs=False, layer_norm=False, reward_scale=1.0, preact_penalty=penalty,
+                     policy_delay=1) if name == "td3" else _small(m, normalize_obs=False, layer_norm=False,
+                                                                   reward_scale=1.0, preact_penalty=penalty)
+        st = m.init(cfg, jax.random.PRNGKey(0), OBS4, ACT2, 8)
+        actor = st.actor
+        actor[-1]["b"] = actor[-1]["b"] + 10.0  # saturated: tanh'(10) ~ 8e-9
+        st = st._replace(actor=actor)
+        a, _ = ddpg.networks(cfg, 4, 2)
+        b = _batch(jax.random.PRNGKey(1))
+        pi, pen = ddpg.actor_outputs(cfg, a, st.actor, b.obs)
+        np.testing.assert_allclose(np.asarray(pi), np.asarray(a.apply(st.actor, b.obs)), atol=1e-6)
+        upd = jax.jit(lambda s, k: m.update(cfg, s, b, k)[0])
+        for i in range(200):
+            st = upd(st, jax.random.PRNGKey(i))
+        pre = dataclasses.replace(a, final_activation="linear").apply(st.actor, b.obs)
+        return float(jnp.mean(jnp.abs(pre)))
+
+    stuck, freed = pre_after(0.0), pre_after(1e-2)
+    assert stuck > 9.0, stuck
+    assert freed < 0.8 * stuck, (freed, stuck)

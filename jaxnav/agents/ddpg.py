@@ -20,6 +20,7 @@ noise comes from `jaxnav.agents.explore` (shared with TD3); the presets' values 
 """
 from __future__ import annotations
 
+import dataclasses
 from dataclasses import dataclass
 from typing import Any, NamedTuple, Optional, Tuple
 
@@ -60,6 +61,11 @@ class DDPGConfig(base.OffPolicyConfig, explore.NoiseConfig):
     # learning from demonstrations (used only when update() gets a demo_mask)
     bc_weight: float = 0.0  # actor loss += bc_weight * mean over demos of |pi(s) - a|^2
     bc_q_filter: bool = True  # only where Q(s, a_demo) > Q(s, pi(s)) (Nair et al. 2018)
+    # actor loss += preact_penalty * mean of the squared pre-tanh outputs. A tanh actor pushed into
+    # saturation (|pre| ~ 10) gets no gradient from Q and stays there: measured on stalled corridor
+    # runs, whose deterministic policy stopped short of every obstacle, median |pre| 3.8-7.8 and
+    # 90th percentile 10-13 (against 2.6-4 and 4-6 in runs that solved). 0: off.
+    preact_penalty: float = 0.0
 
     def validate(self):
         base.OffPolicyConfig.validate(self)
@@ -69,6 +75,8 @@ class DDPGConfig(base.OffPolicyConfig, explore.NoiseConfig):
                 raise ValueError(f"{name} must be > 0, got {getattr(self, name)}")
         if not 0 < self.tau <= 1:
             raise ValueError(f"tau must be in (0, 1], got {self.tau}")
+        if self.preact_penalty < 0:
+            raise ValueError(f"preact_penalty must be >= 0, got {self.preact_penalty}")
         if self.bc_weight < 0:
             raise ValueError(f"bc_weight must be >= 0, got {self.bc_weight}")
         return self
@@ -194,6 +202,14 @@ def td_target(cfg: DDPGConfig, st: AgentState, batch: Transition, key=None, disc
     return jax.lax.stop_gradient(y)
 
 
+def actor_outputs(cfg, actor, params, obs):
+    """(pi(s), the actor-loss term `preact_penalty` * mean(pre-tanh outputs ^ 2) (0.0 when off))."""
+    if not cfg.preact_penalty:
+        return actor.apply(params, obs), 0.0
+    pre = dataclasses.replace(actor, final_activation="linear").apply(params, obs)
+    return jnp.tanh(pre), cfg.preact_penalty * jnp.mean(jnp.square(pre))
+
+
 def weighted_mean(x, weights=None):
     return jnp.mean(x) if weights is None else jnp.mean(weights * x)
 
@@ -215,9 +231,9 @@ def update(cfg: DDPGConfig, st: AgentState, batch: Transition, key, weights=None
     pc = optim.apply_updates(st.critic, uc)
 
     def actor_loss(pa):
-        pi = actor.apply(pa, obs)
+        pi, penalty = actor_outputs(cfg, actor, pa, obs)
         q_pi = critic.apply(pc, obs, pi)
-        loss, aux = -jnp.mean(q_pi), {"q_pi": q_pi}
+        loss, aux = -jnp.mean(q_pi) + penalty, {"q_pi": q_pi}
         if use_bc:
             bc, passed = bc_loss(cfg, lambda o, a: critic.apply(pc, o, a), pi, obs, batch, demo_mask)
             loss = loss + cfg.bc_weight * bc

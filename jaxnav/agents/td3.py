@@ -194,8 +194,8 @@ def update(cfg: TD3Config, st: AgentState, batch: Transition, key, weights=None,
 
     def actor_step(_):
         def actor_loss(pa):
-            pi = actor.apply(pa, obs)
-            loss = -jnp.mean(q1(obs, pi))
+            pi, penalty = ddpg.actor_outputs(cfg, actor, pa, obs)
+            loss = -jnp.mean(q1(obs, pi)) + penalty
             bc = passed = zero
             if use_bc:
                 bc, passed = bc_loss(cfg, q1, pi, obs, batch, demo_mask)
