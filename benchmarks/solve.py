@@ -2,7 +2,7 @@
 
     python -m benchmarks.solve                              # SB3 for jaxnav's measured median time to solve
     python -m benchmarks.solve --budget-s 600 --seed 0      # an explicit budget
-    python -m benchmarks.solve --jaxnav runs/corridor-td3-parallel_nstep-s0/summary.json
+    python -m benchmarks.solve --jaxnav runs/corridor-td3-parallel_c51-s0/summary.json
 
 SB3 TD3 trains on the real jaxnav corridor through the Gymnasium adapter (`jaxnav.gym.make_sb3_vec`,
 one jitted batched step; 1000-step training episodes like jaxnav's default) until its wall-clock
@@ -34,7 +34,8 @@ MISSIONS = 20
 def jaxnav_row(summary: dict) -> dict:
     tts = summary.get("time_to_solve")
     ev = summary["eval"]
-    who = "jaxnav TD3 (parallel_nstep, 512 robots" + (", + human data)" if summary.get("demos") else ")")
+    who = (f"jaxnav {summary.get('algo', 'td3').upper()} ({summary.get('preset', '?')}, {summary.get('num_envs', '?')} robots"
+           + (", + human data)" if summary.get("demos") else ")"))
     return {"who": who, "seed": summary["seed"],
             "success": ev["success"], "collision": ev["collision"], "timeout": ev.get("timeout"),
             "missions": ev["missions"], "env_steps": summary["env_steps"],

@@ -40,12 +40,15 @@ import time
 
 # Defaults measured on this project's 2-core CPU (README: "Solving the corridor and the maze"): TD3
 # with n-step returns, 512 robots, training episodes of 1000 steps (the study's 500 are too short for
-# targets 11-16 m away at 0.26 m/s), evaluated every 2 chunks (~100k transitions) on the 20 fixed
+# targets 11-16 m away at 0.26 m/s), evaluated after every chunk (~50k transitions, ~0.2 s) on the 20 fixed
 # missions, stopping at the first 20/20; the step budgets cap a run that does not solve at about
 # 5 min (corridor) / 10 min (maze) on 2 cores.
-DEFAULTS = dict(algo="td3", preset="parallel_nstep", num_envs=512, steps=2_000_000, episode_length=1000,
-                eval_every=2, until_solved=True)
+DEFAULTS = dict(algo="td3", preset="parallel_c51", num_envs=512, steps=2_000_000, episode_length=1000,
+                eval_every=1, until_solved=True)
 STEPS = {"maze": 4_000_000}  # per-env default budgets where they differ
+# per-env default presets where they differ: the maze solved 5/5 seeds in 113-184 s with parallel_nstep and
+# took 300 s on seed 0 with parallel_c51 (README "Solving the corridor and the maze")
+PRESETS = {"maze": "parallel_nstep"}
 # --full: the study's run (hrse_corridor.md): plain DDPG, its nets and schedule,
 # one robot, 80k steps (160 trials x 500 steps).
 FULL = dict(algo="ddpg", preset="hrse", num_envs=1, steps=80_000, episode_length=None, eval_every=0,
@@ -59,7 +62,7 @@ def parse_args(argv=None):
     p = cli.ArgumentParser(prog="python -m experiments.corridor", description=__doc__,
                                 formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--algo", choices=agents.list_agents(), default=None)
-    p.add_argument("--preset", default=None, help="hrse | keras_rl | parallel | parallel_nstep (default)")
+    p.add_argument("--preset", default=None, help="hrse | keras_rl | parallel | parallel_nstep | parallel_c51 (default; TD3 only)")
     p.add_argument("--num-envs", type=int, default=None)
     p.add_argument("--steps", type=int, default=None, help="env transitions in total")
     p.add_argument("--seed", type=int, default=0)
@@ -75,7 +78,7 @@ def parse_args(argv=None):
                    help="steps per training episode (default 1000; --full: the task's, 500 for the study's worlds)")
     p.add_argument("--eval-every", type=int, default=None,
                    help="chunks between in-training evaluations on the --eval-missions fixed missions "
-                        "(0: off; default 2, --full: 0)")
+                        "(0: off; default 1, --full: 0)")
     p.add_argument("--until-solved", action=argparse.BooleanOptionalAction, default=None,
                    help="stop at the first evaluation where every mission reaches its target "
                         "(default on; --full: off)")
@@ -163,7 +166,9 @@ def main(argv=None):
 
     base = FULL if args.full else DEFAULTS
     algo = args.algo or base["algo"]
-    preset = args.preset or base["preset"]
+    # parallel_c51 is TD3's (DDPG has no distributional critic): another algorithm gets parallel_nstep
+    preset = args.preset or (base["preset"] if args.full else PRESETS.get(args.env, base["preset"])
+                             if algo == base["algo"] else "parallel_nstep")
     num_envs = args.num_envs if args.num_envs is not None else base["num_envs"]
     steps = args.steps if args.steps is not None else (base["steps"] if args.full
                                                         else STEPS.get(args.env, base["steps"]))
@@ -171,7 +176,7 @@ def main(argv=None):
     eval_every = args.eval_every if args.eval_every is not None else base["eval_every"]
     until_solved = args.until_solved if args.until_solved is not None else base["until_solved"]
     if until_solved and not eval_every:
-        eval_every = 2
+        eval_every = 1
     chunk = args.chunk_steps or max(1, 50_000 // max(num_envs, 1))
     if args.full and args.chunk_steps is None:
         chunk = 5000

@@ -232,6 +232,35 @@ def test_gaussian_sigma_redrawn_only_at_episode_start_and_within_range():
     assert mag[s > 0.3].mean() > 1.5 * mag[s < 0.2].mean()
 
 
+def test_correlated_gaussian_noise_is_ar1_with_the_envs_sigma():
+    cfg = _small(td3, sigma_min=0.2, sigma_max=0.2, noise_rho=0.9)
+    n = 2048
+    es = explore.init(cfg, jax.random.PRNGKey(0), n, ACT2)
+    zero = jnp.zeros((n, 2))
+    xs = []
+    new = jnp.ones(n, bool)
+    for t in range(40):
+        a, es = explore.explore(cfg, es, zero, jax.random.PRNGKey(t + 1), new)
+        new = jnp.zeros(n, bool)
+        xs.append(np.asarray(es.ou))
+    x = np.stack(xs)  # [T, N, 2] unit-variance AR(1) states
+    assert abs(x.std() - 1.0) < 0.05                       # stationary from the first step
+    lag1 = np.mean(x[1:] * x[:-1]) / np.mean(x * x)
+    assert abs(lag1 - 0.9) < 0.03, lag1
+    np.testing.assert_allclose(np.asarray(a), np.clip(0.2 * x[-1], -1, 1), atol=1e-6)  # scaled by sigma
+    # a new episode restarts the process: no correlation with the previous state
+    _, es2 = explore.explore(cfg, es, zero, jax.random.PRNGKey(99), jnp.ones(n, bool))
+    assert abs(np.mean(np.asarray(es2.ou) * x[-1])) < 0.1
+    # rho = 0 is the white noise of before, draw for draw
+    white = _small(td3, sigma_min=0.2, sigma_max=0.2)
+    es0 = explore.init(white, jax.random.PRNGKey(0), n, ACT2)
+    a0, _ = explore.explore(white, es0, zero, jax.random.PRNGKey(5), jnp.zeros(n, bool))
+    want = np.clip(0.2 * np.asarray(jax.random.normal(jax.random.split(jax.random.PRNGKey(5), 3)[0], (n, 2))), -1, 1)
+    np.testing.assert_allclose(np.asarray(a0), want, atol=1e-6)
+    with pytest.raises(ValueError, match="noise_rho"):
+        _small(td3, noise_rho=1.0)
+
+
 def test_ou_noise_is_correlated_and_resets():
     cfg = ddpg.make_config("keras_rl")
     es = explore.init(cfg, jax.random.PRNGKey(0), 64, ACT2)

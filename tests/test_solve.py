@@ -146,6 +146,11 @@ def test_td3_mean_of_target_critics_and_per_sample_discount():
     np.testing.assert_allclose(td3.td_target(cfg, st, b, k, disc), r + disc * q.min(0), rtol=1e-5)
     assert td3.make_config("parallel_nstep").clipped_double_q is False
     assert td3.make_config("parallel").clipped_double_q is True and td3.make_config("parallel").n_step == 1
+    c51 = td3.make_config("parallel_c51")  # the corridor's default: parallel_nstep + C51 critics
+    assert (c51.num_atoms, c51.v_min, c51.v_max) == (101, -100.0, 100.0)
+    assert dataclasses.replace(c51, num_atoms=0, v_min=-100.0, v_max=100.0) == td3.make_config("parallel_nstep")
+    from experiments import corridor
+    assert corridor.DEFAULTS["preset"] == "parallel_c51" and corridor.DEFAULTS["eval_every"] == 1
 
 
 def _fake_runs():
@@ -186,7 +191,9 @@ def test_peer_table_names_both_rows():
     from benchmarks import solve as bsolve
     jrow = bsolve.jaxnav_row({"seed": 0, "eval": {"success": 20, "collision": 0, "timeout": 0, "missions": 20},
                               "env_steps": 700_000, "wall_s": {"train_and_compile": 150.0},
-                              "time_to_solve": {"env_steps": 700_000, "wall_s": 140.0}})
+                              "time_to_solve": {"env_steps": 700_000, "wall_s": 140.0},
+                              "algo": "td3", "preset": "parallel_c51", "num_envs": 512})
+    assert jrow["who"] == "jaxnav TD3 (parallel_c51, 512 robots)"
     srow = {"who": "SB3 TD3 (256-256, 8 envs)", "seed": 0, "success": 3, "collision": 10, "timeout": 7,
             "missions": 20, "env_steps": 20_000, "wall_s": 150.0}
     md = bsolve.table({"budget_s": 150.0, "rows": [jrow, srow], "machine": {"cpu_model": "x"},

@@ -36,18 +36,25 @@ class NoiseConfig:
     ou_dt: float = 0.01
     sigma_min: float = 0.1        # 'gaussian': per-env sigma ~ U[sigma_min, sigma_max],
     sigma_max: float = 0.1        # redrawn when that env's episode ends
+    # 'gaussian': correlation of each env's noise from one step to the next, an AR(1) process
+    # x' = rho x + sqrt(1 - rho^2) e (stationary N(0, 1), times the env's sigma), restarted at each
+    # new episode. 0: white noise; 0.9 at 10 Hz keeps a turn or a straight run going for about a second,
+    # so exploration covers distance instead of jittering in place.
+    noise_rho: float = 0.0
 
     def validate(self):
         if self.noise not in KINDS:
             raise ValueError(f"unknown noise {self.noise!r}; known: {KINDS}")
         if not 0 <= self.sigma_min <= self.sigma_max:
             raise ValueError(f"need 0 <= sigma_min <= sigma_max, got {self.sigma_min}, {self.sigma_max}")
+        if not 0 <= self.noise_rho < 1:
+            raise ValueError(f"noise_rho must be in [0, 1), got {self.noise_rho}")
         return self
 
 
 class ExploreState(NamedTuple):
     eps: jax.Array        # scalar: 'epsilon' perturbation probability
-    ou: jax.Array         # [num_envs, action_size]: Ornstein-Uhlenbeck state
+    ou: jax.Array         # [num_envs, action_size]: Ornstein-Uhlenbeck state ('gaussian' with noise_rho: AR(1) state)
     sigma: jax.Array      # [num_envs]: per-env Gaussian sigma
     one_sided: jax.Array  # [action_size] bool: the action space's one-sided dimensions
 
@@ -82,6 +89,12 @@ def explore(cfg, es: ExploreState, action, key, new_episode):
     elif cfg.noise == "gaussian":
         fresh = jax.random.uniform(k3, (n,), minval=cfg.sigma_min, maxval=cfg.sigma_max)
         sigma = jnp.where(new_episode, fresh, es.sigma)
-        action = action + sigma[:, None] * jax.random.normal(k1, action.shape)
+        e = jax.random.normal(k1, action.shape)
+        if cfg.noise_rho > 0:
+            # a fresh episode starts from the stationary distribution, not from zero
+            prev = jnp.where(new_episode[:, None], jax.random.normal(k2, action.shape), es.ou)
+            e = cfg.noise_rho * prev + jnp.sqrt(1.0 - cfg.noise_rho ** 2) * e
+            es = es._replace(ou=e)
+        action = action + sigma[:, None] * e
         es = es._replace(sigma=sigma)
     return jnp.clip(action, -1.0, 1.0), es
