@@ -1,7 +1,14 @@
 """Train DQN (or QR-DQN) on a ROBOTIS TurtleBot3 stage over several seeds at once, evaluate, plot.
 
-    python -m experiments.robotis --stage 1            # DQN, `robotis` preset, 3 seeds vmapped
+    python -m experiments.robotis --stage 1            # DQN, `robotis-fast` preset, 3 seeds vmapped
+    python -m experiments.robotis --stage 1 --preset robotis   # the ROBOTIS recipe itself
     python -m experiments.robotis --stage 2 --steps 100000 --algo qrdqn
+
+Default preset `robotis-fast`: the ROBOTIS recipe without its online-net bootstrap and with
+epsilon decaying linearly over the first 10 % of the run (see `jaxnav.agents.dqn`). Presets
+with a linear epsilon (`robotis-fast`, `sb3`) explore over the first 10 % of `--steps`. The
+replay buffer holds the whole run (min(the preset's size, steps x envs), or `--buffer-size`),
+so a checkpoint stays small (60k transitions of stage 2: 14 MB) and nothing is overwritten.
 
 The seeds train side by side as one jitted, vmapped loop (`jaxnav.trainer.run_seeds`), each
 with its own env(s) (`--num-envs`, 1 as in the original). Output in `--out` (default
@@ -45,17 +52,19 @@ def parse_args(argv=None):
                            formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--stage", type=int, default=1)
     p.add_argument("--algo", default="dqn", help="dqn | qrdqn")
-    p.add_argument("--preset", default="robotis", help="robotis | sb3 | parallel")
+    p.add_argument("--preset", default="robotis-fast", help="robotis-fast | robotis | sb3 | parallel")
     p.add_argument("--steps", type=int, default=60_000, help="env transitions per seed")
     p.add_argument("--seeds", type=int, nargs="+", default=[0, 1, 2])
     p.add_argument("--num-envs", type=int, default=1)
+    p.add_argument("--buffer-size", type=int, default=None,
+                   help="replay capacity (default: min(the preset's, steps x envs))")
     p.add_argument("--chunk-steps", type=int, default=500, help="vector steps per jitted chunk (one log row)")
     p.add_argument("--eval-missions", type=int, default=50)
     p.add_argument("--eval-episodes", type=int, default=10)
     p.add_argument("--out", default=None)
     p.add_argument("--no-progress", action="store_true")
     args = p.parse_args(argv)
-    cli.check(args, positive=("steps", "num_envs", "chunk_steps", "eval_missions", "eval_episodes"),
+    cli.check(args, positive=("steps", "num_envs", "chunk_steps", "eval_missions", "eval_episodes", "buffer_size"),
               out_dir="out")
 
     def bad(msg):
@@ -133,8 +142,11 @@ def main(argv=None):
     env_name = f"robotis-stage{args.stage}"
     env = jaxnav.make(env_name)
     acfg = agents.make_config(args.algo, args.preset)
-    if args.preset == "sb3":   # SB3 explores over the first 10 % of training
-        acfg = dataclasses.replace(acfg, exploration_steps=max(1, args.steps * args.num_envs // 10))
+    total = args.steps * args.num_envs
+    if acfg.eps_schedule == "linear":   # as SB3: explore over the first 10 % of training
+        acfg = dataclasses.replace(acfg, exploration_steps=max(1, total // 10))
+    buffer = args.buffer_size or min(acfg.buffer_size, max(total, acfg.batch_size, acfg.learning_starts, args.num_envs))
+    acfg = dataclasses.replace(acfg, buffer_size=buffer).validate()
     tcfg = trainer.TrainConfig(algo=args.algo, preset=args.preset, num_envs=args.num_envs,
                                total_steps=args.steps * args.num_envs, chunk_steps=args.chunk_steps)
     out = args.out or os.path.join("runs", f"{env_name}-{args.algo}-{args.preset}")

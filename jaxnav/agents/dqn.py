@@ -13,6 +13,13 @@ Presets (`PRESETS`):
   the online net bootstraps itself; epsilon 1.0 times 0.99 per finished episode down to
   0.05. Keras' `mse` over the 5 outputs, with the untaken actions' targets set to the
   prediction, is (Q(s, a) - y)^2 / 5: `loss="mse"` with `loss_scale=1/5`.
+* ``robotis-fast``: the ``robotis`` preset with two changes, found by ablation against SB3
+  on robotis-stage1 (README "Discrete actions"): no online-net bootstrap (the target net from
+  the first update; bootstrapping from the online net inflated max Q to 150-600 within 2000
+  steps and locked the greedy policy into circling for the reward) and epsilon decaying
+  linearly from 1 to 0.05 over `exploration_steps` transitions (an experiment sets 10 % of
+  its run) instead of x0.99 per episode (still 0.79 after 5000 steps of stage 1). Everything
+  else (RMSprop, Keras mse, dropout 0.2, target copy per episode, batch 64) is ROBOTIS'.
 * ``sb3``: stable-baselines3's DQN defaults (the reward-shaping study): 64-64 relu, Adam lr
   1e-4, buffer 1e6, learning_starts 100, batch 32, gamma 0.99, train every 4 steps, target
   copied every 10k steps, epsilon 1 -> 0.05 linearly over `exploration_steps` (SB3: the
@@ -109,6 +116,7 @@ ROBOTIS = dict(hidden=(64, 64), dropout=0.2, optimizer="rmsprop", lr=2.5e-4, rms
                loss="mse", loss_scale=0.2, gamma=0.99, batch_size=64, learning_starts=64,
                buffer_size=1_000_000, update_every=1, updates_per_step=1, target_update="episode",
                online_bootstrap_steps=2000, eps_schedule="episode", eps_start=1.0, eps_decay=0.99, eps_end=0.05)
+ROBOTIS_FAST = dict(ROBOTIS, online_bootstrap_steps=0, eps_schedule="linear", exploration_steps=6000)
 SB3 = dict(hidden=(64, 64), optimizer="adam", lr=1e-4, adam_eps=1e-8, max_grad_norm=10.0, loss="huber",
            gamma=0.99, batch_size=32, learning_starts=100, random_steps=100, buffer_size=1_000_000,
            update_every=4, updates_per_step=1, target_update="steps", target_update_every=10_000,
@@ -118,7 +126,8 @@ PARALLEL = dict(hidden=(256, 256), layer_norm=True, optimizer="adam", lr=3e-4, m
                 update_every=1, updates_per_step=2, target_update="polyak", tau=0.05, eps_schedule="linear",
                 eps_start=1.0, eps_end=0.01, exploration_steps=200_000, eps_spread=True)
 PRESETS = {name: DQNConfig(**values) for name, values in
-           (("robotis", ROBOTIS), ("sb3", SB3), ("parallel", PARALLEL))}
+           (("robotis", ROBOTIS), ("robotis-fast", ROBOTIS_FAST), ("sb3", SB3),
+                                      ("parallel", PARALLEL))}
 
 
 def make_config(preset: str, **overrides) -> DQNConfig:
