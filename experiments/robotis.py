@@ -43,6 +43,7 @@ import numpy as np
 import jaxnav
 from jaxnav import agents, cli, trainer
 from jaxnav.trainer import checkpoint, logging
+from jaxnav.trainer.evaluate import make_evaluator
 
 GOALS = {1: 0.95, 2: 0.95, 3: 0.90, 4: 0.90}
 
@@ -81,13 +82,13 @@ def parse_args(argv=None):
     return args
 
 
-def episode_eval(env, algo, acfg, agent_state, key, episodes: int):
+def episode_eval(env, algo, acfg, agent_states, keys, episodes: int):
     """Greedy policy over `episodes` training-style episodes (goals respawn; a collision or the
-    500-step limit ends one): goals per episode and whether each ended without a collision."""
+    500-step limit ends one) for every seed at once (agents and keys stacked on a seed axis,
+    one compile): goals per episode and whether each ended without a collision, per seed."""
     mod = agents.get(algo)
     length = env.episode_length
 
-    @jax.jit
     def run(agent_state, key):
         s0 = jax.vmap(env.reset)(jax.random.split(key, episodes))
 
@@ -102,9 +103,9 @@ def episode_eval(env, algo, acfg, agent_state, key, episodes: int):
         (_, _, goals, crashed), _ = jax.lax.scan(step, (s0, z + 1.0, z, z), None, length=length)
         return goals, crashed
 
-    goals, crashed = jax.device_get(run(agent_state, key))
-    return {"goals_per_episode": float(np.mean(goals)), "collision_free": float(np.mean(crashed == 0)),
-            "goals": goals.tolist(), "collided": crashed.astype(int).tolist()}
+    goals, crashed = jax.device_get(jax.jit(jax.vmap(run))(agent_states, keys))
+    return [{"goals_per_episode": float(np.mean(g)), "collision_free": float(np.mean(c == 0)),
+             "goals": g.tolist(), "collided": c.astype(int).tolist()} for g, c in zip(goals, crashed)]
 
 
 def plot(rows_per_seed, seeds, out, title):
@@ -168,6 +169,14 @@ def main(argv=None):
     sched = trainer.schedule(tcfg, acfg)
     per_seed = []
     mod = agents.get(args.algo)
+    # every seed's missions (key 1000 + seed) and episodes in one compiled, vmapped evaluator each
+    eval_keys = jnp.stack([jax.random.PRNGKey(1000 + seed) for seed in args.seeds])
+    names = list(env.outcomes.names)
+    evaluator = make_evaluator(env, mod, acfg, args.eval_missions, env.episode_length, eval_keys, res.carry.agent,
+                               batched=True)
+    counts = np.asarray(jax.device_get(evaluator(res.carry.agent, eval_keys)[0]))
+    episodes = episode_eval(env, args.algo, acfg, res.carry.agent,
+                            jax.vmap(lambda k: jax.random.fold_in(k, 1))(eval_keys), args.eval_episodes)
     for i, seed in enumerate(args.seeds):
         rows = res.rows[i]
         carry = jax.tree.map(lambda x: x[i], res.carry)
@@ -183,12 +192,13 @@ def main(argv=None):
             "algo": args.algo, "env": env_name, "num_chunks": sched.num_chunks, "steps_per_chunk": sched.steps_per_chunk,
             "outcomes": list(env.outcomes.names), "demo_config": None, "chunk": sched.num_chunks,
             "wall_s": res.chunks_s, "env_steps": sched.num_chunks * sched.steps_per_chunk})
-        key = jax.random.PRNGKey(1000 + seed)
-        ev = trainer.evaluate(env, mod, acfg, carry.agent, key, missions=args.eval_missions)
-        ep = episode_eval(env, args.algo, acfg, carry.agent, jax.random.fold_in(key, 1), args.eval_episodes)
-        if i == 0:
-            trainer.plot_trajectories(env, ev, os.path.join(out, "trajectories.png"),
-                                      title=f"{env_name} seed {seed}: {ev['success']}/{ev['missions']} reached")
+        ev = {"missions": args.eval_missions, **{n: int(c) for n, c in zip(names, counts[i])}}
+        ep = episodes[i]
+        if i == 0:   # the first seed's missions in full, for the figure (the same missions as its counts)
+            full = trainer.evaluate(env, mod, acfg, carry.agent, eval_keys[0], missions=args.eval_missions)
+            ev["mean_success_time_s"] = full.get("mean_success_time_s")
+            trainer.plot_trajectories(env, full, os.path.join(out, "trajectories.png"),
+                                      title=f"{env_name} seed {seed}: {full['success']}/{full['missions']} reached")
         first, last = rows[: max(1, len(rows) // 10)], rows[-max(1, len(rows) // 10):]
 
         def goals_per_ep(rs):
