@@ -1,7 +1,14 @@
 """Train DQN (or QR-DQN) on a ROBOTIS TurtleBot3 stage over several seeds at once, evaluate, plot.
 
-    python -m experiments.robotis --stage 1            # DQN, `robotis` preset, 3 seeds vmapped
+    python -m experiments.robotis --stage 1            # DQN, `robotis-fast` preset, 3 seeds vmapped
+    python -m experiments.robotis --stage 1 --preset robotis   # the ROBOTIS recipe itself
     python -m experiments.robotis --stage 2 --steps 100000 --algo qrdqn
+
+Default preset `robotis-fast`: the ROBOTIS recipe without its online-net bootstrap and with
+epsilon decaying linearly over the first 10 % of the run (see `jaxnav.agents.dqn`). Presets
+with a linear epsilon (`robotis-fast`, `sb3`) explore over the first 10 % of `--steps`. The
+replay buffer holds the whole run (min(the preset's size, steps x envs), or `--buffer-size`),
+so a checkpoint stays small (60k transitions of stage 2: 14 MB) and nothing is overwritten.
 
 The seeds train side by side as one jitted, vmapped loop (`jaxnav.trainer.run_seeds`), each
 with its own env(s) (`--num-envs`, 1 as in the original). Output in `--out` (default
@@ -36,6 +43,7 @@ import numpy as np
 import jaxnav
 from jaxnav import agents, cli, trainer
 from jaxnav.trainer import checkpoint, logging
+from jaxnav.trainer.evaluate import make_evaluator
 
 GOALS = {1: 0.95, 2: 0.95, 3: 0.90, 4: 0.90}
 
@@ -45,17 +53,19 @@ def parse_args(argv=None):
                            formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--stage", type=int, default=1)
     p.add_argument("--algo", default="dqn", help="dqn | qrdqn")
-    p.add_argument("--preset", default="robotis", help="robotis | sb3 | parallel")
+    p.add_argument("--preset", default="robotis-fast", help="robotis-fast | robotis | sb3 | parallel")
     p.add_argument("--steps", type=int, default=60_000, help="env transitions per seed")
     p.add_argument("--seeds", type=int, nargs="+", default=[0, 1, 2])
     p.add_argument("--num-envs", type=int, default=1)
+    p.add_argument("--buffer-size", type=int, default=None,
+                   help="replay capacity (default: min(the preset's, steps x envs))")
     p.add_argument("--chunk-steps", type=int, default=500, help="vector steps per jitted chunk (one log row)")
     p.add_argument("--eval-missions", type=int, default=50)
     p.add_argument("--eval-episodes", type=int, default=10)
     p.add_argument("--out", default=None)
     p.add_argument("--no-progress", action="store_true")
     args = p.parse_args(argv)
-    cli.check(args, positive=("steps", "num_envs", "chunk_steps", "eval_missions", "eval_episodes"),
+    cli.check(args, positive=("steps", "num_envs", "chunk_steps", "eval_missions", "eval_episodes", "buffer_size"),
               out_dir="out")
 
     def bad(msg):
@@ -72,13 +82,13 @@ def parse_args(argv=None):
     return args
 
 
-def episode_eval(env, algo, acfg, agent_state, key, episodes: int):
+def episode_eval(env, algo, acfg, agent_states, keys, episodes: int):
     """Greedy policy over `episodes` training-style episodes (goals respawn; a collision or the
-    500-step limit ends one): goals per episode and whether each ended without a collision."""
+    500-step limit ends one) for every seed at once (agents and keys stacked on a seed axis,
+    one compile): goals per episode and whether each ended without a collision, per seed."""
     mod = agents.get(algo)
     length = env.episode_length
 
-    @jax.jit
     def run(agent_state, key):
         s0 = jax.vmap(env.reset)(jax.random.split(key, episodes))
 
@@ -93,9 +103,9 @@ def episode_eval(env, algo, acfg, agent_state, key, episodes: int):
         (_, _, goals, crashed), _ = jax.lax.scan(step, (s0, z + 1.0, z, z), None, length=length)
         return goals, crashed
 
-    goals, crashed = jax.device_get(run(agent_state, key))
-    return {"goals_per_episode": float(np.mean(goals)), "collision_free": float(np.mean(crashed == 0)),
-            "goals": goals.tolist(), "collided": crashed.astype(int).tolist()}
+    goals, crashed = jax.device_get(jax.jit(jax.vmap(run))(agent_states, keys))
+    return [{"goals_per_episode": float(np.mean(g)), "collision_free": float(np.mean(c == 0)),
+             "goals": g.tolist(), "collided": c.astype(int).tolist()} for g, c in zip(goals, crashed)]
 
 
 def plot(rows_per_seed, seeds, out, title):
@@ -133,8 +143,11 @@ def main(argv=None):
     env_name = f"robotis-stage{args.stage}"
     env = jaxnav.make(env_name)
     acfg = agents.make_config(args.algo, args.preset)
-    if args.preset == "sb3":   # SB3 explores over the first 10 % of training
-        acfg = dataclasses.replace(acfg, exploration_steps=max(1, args.steps * args.num_envs // 10))
+    total = args.steps * args.num_envs
+    if acfg.eps_schedule == "linear":   # as SB3: explore over the first 10 % of training
+        acfg = dataclasses.replace(acfg, exploration_steps=max(1, total // 10))
+    buffer = args.buffer_size or min(acfg.buffer_size, max(total, acfg.batch_size, acfg.learning_starts, args.num_envs))
+    acfg = dataclasses.replace(acfg, buffer_size=buffer).validate()
     tcfg = trainer.TrainConfig(algo=args.algo, preset=args.preset, num_envs=args.num_envs,
                                total_steps=args.steps * args.num_envs, chunk_steps=args.chunk_steps)
     out = args.out or os.path.join("runs", f"{env_name}-{args.algo}-{args.preset}")
@@ -156,6 +169,14 @@ def main(argv=None):
     sched = trainer.schedule(tcfg, acfg)
     per_seed = []
     mod = agents.get(args.algo)
+    # every seed's missions (key 1000 + seed) and episodes in one compiled, vmapped evaluator each
+    eval_keys = jnp.stack([jax.random.PRNGKey(1000 + seed) for seed in args.seeds])
+    names = list(env.outcomes.names)
+    evaluator = make_evaluator(env, mod, acfg, args.eval_missions, env.episode_length, eval_keys, res.carry.agent,
+                               batched=True)
+    counts = np.asarray(jax.device_get(evaluator(res.carry.agent, eval_keys)[0]))
+    episodes = episode_eval(env, args.algo, acfg, res.carry.agent,
+                            jax.vmap(lambda k: jax.random.fold_in(k, 1))(eval_keys), args.eval_episodes)
     for i, seed in enumerate(args.seeds):
         rows = res.rows[i]
         carry = jax.tree.map(lambda x: x[i], res.carry)
@@ -171,12 +192,13 @@ def main(argv=None):
             "algo": args.algo, "env": env_name, "num_chunks": sched.num_chunks, "steps_per_chunk": sched.steps_per_chunk,
             "outcomes": list(env.outcomes.names), "demo_config": None, "chunk": sched.num_chunks,
             "wall_s": res.chunks_s, "env_steps": sched.num_chunks * sched.steps_per_chunk})
-        key = jax.random.PRNGKey(1000 + seed)
-        ev = trainer.evaluate(env, mod, acfg, carry.agent, key, missions=args.eval_missions)
-        ep = episode_eval(env, args.algo, acfg, carry.agent, jax.random.fold_in(key, 1), args.eval_episodes)
-        if i == 0:
-            trainer.plot_trajectories(env, ev, os.path.join(out, "trajectories.png"),
-                                      title=f"{env_name} seed {seed}: {ev['success']}/{ev['missions']} reached")
+        ev = {"missions": args.eval_missions, **{n: int(c) for n, c in zip(names, counts[i])}}
+        ep = episodes[i]
+        if i == 0:   # the first seed's missions in full, for the figure (the same missions as its counts)
+            full = trainer.evaluate(env, mod, acfg, carry.agent, eval_keys[0], missions=args.eval_missions)
+            ev["mean_success_time_s"] = full.get("mean_success_time_s")
+            trainer.plot_trajectories(env, full, os.path.join(out, "trajectories.png"),
+                                      title=f"{env_name} seed {seed}: {full['success']}/{full['missions']} reached")
         first, last = rows[: max(1, len(rows) // 10)], rows[-max(1, len(rows) // 10):]
 
         def goals_per_ep(rs):
