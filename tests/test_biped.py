@@ -68,20 +68,29 @@ def test_standing_is_stable_for_a_long_time(model):
 
 def test_cpg_converges_critically_damped_and_exactly():
     cfg = cpg.CPGConfig()
-    target = cpg.targets(cfg, jnp.array([0.2, 1.0, -1.0]))
+    target = cpg.targets(cfg, jnp.array([0.0, 1.0, -1.0]))
     np.testing.assert_allclose(target, [3.0, 1.0, -0.3], rtol=1e-6)
+    # "stand" mapping: the centre stands at 3 Hz, a[1] <= 0 stands, the ends reach 0 and f_max
+    np.testing.assert_allclose(cpg.targets(cfg, jnp.zeros(3)), [3.0, 0.0, 0.0], atol=1e-7)
+    np.testing.assert_allclose(cpg.targets(cfg, jnp.array([-1.0, -0.5, 0.5])), [0.0, 0.0, 0.15], atol=1e-7)
+    np.testing.assert_allclose(cpg.targets(cfg, jnp.array([1.0, 0.5, 0.0])), [5.0, 0.5, 0.0], atol=1e-6)
+    lin = cpg.CPGConfig(mapping="linear")
+    np.testing.assert_allclose(cpg.targets(lin, jnp.array([0.2, 1.0, -1.0])), [3.0, 1.0, -0.3], rtol=1e-6)
+    np.testing.assert_allclose(cpg.targets(lin, jnp.zeros(3)), [2.5, 0.5, 0.0], rtol=1e-6)
+    with pytest.raises(ValueError, match="mapping"):
+        cpg.CPGConfig(mapping="nope")
     # exact step == fine Euler integration of p'' = w^2 (p* - p) - 2 w p'
     p, v, dt = np.zeros(3), np.zeros(3), 0.05
     h = 1e-5
     for _ in range(int(dt / h)):
         acc = cfg.omega ** 2 * (np.asarray(target) - p) - 2 * cfg.omega * v
         p, v = p + h * v, v + h * acc
-    st = cpg.step(cfg, cpg.init(), jnp.array([0.2, 1.0, -1.0]), dt)
+    st = cpg.step(cfg, cpg.init(), jnp.array([0.0, 1.0, -1.0]), dt)
     np.testing.assert_allclose(st.params, p, rtol=1e-3, atol=1e-6)
     np.testing.assert_allclose(st.rates, v, rtol=1e-3, atol=1e-5)
     # no overshoot, settled after 1 s
     for _ in range(20):
-        st = cpg.step(cfg, st, jnp.array([0.2, 1.0, -1.0]), dt)
+        st = cpg.step(cfg, st, jnp.array([0.0, 1.0, -1.0]), dt)
         assert st.params[0] <= 3.0 + 1e-5
     np.testing.assert_allclose(st.params, target, atol=2e-3)
 
@@ -143,7 +152,7 @@ def native_rollout(native_env):
     """40 steps of 3 envs under a fixed CPG (3 Hz, amplitude 0.2, lean 0.05 rad) with pushes."""
     env = native_env
     n, steps = 3, 100
-    action = jnp.tile(jnp.array([0.2, -0.6, 1.0 / 6.0]), (n, 1))
+    action = jnp.tile(jnp.array([0.0, 0.2, 1.0 / 6.0]), (n, 1))
 
     @jax.jit
     def run(key):
@@ -222,7 +231,7 @@ def test_mjx_trajectory_follows_cpu_mujoco():
     CPG with pushes: qpos within 1e-3 and the central body height within 1e-4 m."""
     env = jaxnav.make("biped", push_magnitude=20.0, push_start=0.5, push_randomization=0.0)
     envn = jaxnav.make("biped", physics="native", push_magnitude=20.0, push_start=0.5, push_randomization=0.0)
-    action = jnp.tile(jnp.array([0.2, -0.6, 1.0 / 6.0]), (2, 1))
+    action = jnp.tile(jnp.array([0.0, 0.2, 1.0 / 6.0]), (2, 1))
 
     def run(e):
         @jax.jit

@@ -3,13 +3,23 @@
 The study's agent set 3 parameters of a CPG that produced the joint trajectories
 (sarah_biped.md; its equations were not published). This one is ours.
 
-Parameters p = (F, A, O), targets from the action a in [-1, 1]^3:
+Parameters p = (F, A, O), targets from the action a in [-1, 1]^3 (`mapping="stand"`, the
+default: the centre of the action space, a = 0, stands still at the reward's best frequency):
 
-    F* = f_max * (a[0] + 1) / 2        oscillation frequency, Hz, in [0, f_max] (f_max 5 Hz; the
-                                       study's reward peaks at F = 3 Hz and pays the same for F < 0.5)
-    A* = (a[1] + 1) / 2                amplitude in [0, 1] (scales every oscillation below)
+    F* = f_c + (f_c if a[0] < 0 else f_max - f_c) a[0]
+                                       oscillation frequency, Hz, in [0, f_max], piecewise linear
+                                       with F*(0) = f_c (f_c 3 Hz, where the study's reward peaks;
+                                       f_max 5 Hz; the reward pays the same for any F < 0.5)
+    A* = max(a[1], 0)                  amplitude in [0, 1] (scales every oscillation below); every
+                                       a[1] <= 0 stands still
     O* = o_max * a[2]                  hip pitch offset, rad, in [-o_max, o_max] (o_max 0.3): leans
                                        the legs under the body, the push-recovery lever
+
+`mapping="linear"` (the first design): F* = f_max (a[0] + 1) / 2, A* = (a[1] + 1) / 2, O* as
+above; there the centre a = 0 walks at A = 0.5, which topples this robot (a gait above A ~ 0.3
+does), so a freshly initialised actor (outputs near 0) and its exploration noise fell within
+about 30 steps and an agent had to learn to saturate a[1] at -1 before anything else. With
+"stand" the actor starts at the standing action and learns to move away from it.
 
 Each parameter converges to its target as a critically damped second-order system
 (no overshoot, no jump in the joint targets when the agent's action jumps):
@@ -42,10 +52,15 @@ import jax
 import jax.numpy as jnp
 
 
+MAPPINGS = ("stand", "linear")
+
+
 @dataclasses.dataclass(frozen=True)
 class CPGConfig:
     f_max: float = 5.0          # Hz at a[0] = 1
     o_max: float = 0.3          # rad of hip offset at a[2] = +-1
+    f_center: float = 3.0       # Hz at a[0] = 0 (mapping "stand")
+    mapping: str = "stand"      # "stand" (a = 0 stands at f_center) or "linear" (the first design)
     omega: float = 10.0         # rad/s, the parameters' critically damped convergence rate
     hip_swing: float = 0.25     # rad of hip pitch swing at A = 1
     leg_lift: float = 0.06      # m of leg shortening at A = 1
@@ -56,6 +71,10 @@ class CPGConfig:
     leg_range: tuple = (-0.10, 0.05)
 
     def __post_init__(self):
+        if self.mapping not in MAPPINGS:
+            raise ValueError(f"CPGConfig.mapping={self.mapping!r} is not valid: use one of {list(MAPPINGS)}")
+        if not 0 < self.f_center < self.f_max:
+            raise ValueError(f"CPGConfig.f_center must be in (0, f_max={self.f_max}), got {self.f_center}")
         for name in ("f_max", "omega"):
             if not getattr(self, name) > 0:
                 raise ValueError(f"CPGConfig.{name} must be > 0, got {getattr(self, name)}")
@@ -78,7 +97,11 @@ def init() -> CPGState:
 def targets(cfg: CPGConfig, action) -> jax.Array:
     """(F*, A*, O*) for an action in [-1, 1]^3 (clipped)."""
     a = jnp.clip(jnp.asarray(action, jnp.float32), -1.0, 1.0)
-    return jnp.stack([cfg.f_max * 0.5 * (a[..., 0] + 1.0), 0.5 * (a[..., 1] + 1.0), cfg.o_max * a[..., 2]], -1)
+    if cfg.mapping == "linear":
+        return jnp.stack([cfg.f_max * 0.5 * (a[..., 0] + 1.0), 0.5 * (a[..., 1] + 1.0), cfg.o_max * a[..., 2]], -1)
+    a0 = a[..., 0]
+    freq = cfg.f_center + jnp.where(a0 < 0, cfg.f_center, cfg.f_max - cfg.f_center) * a0
+    return jnp.stack([freq, jnp.maximum(a[..., 1], 0.0), cfg.o_max * a[..., 2]], -1)
 
 
 def converge(p, v, target, omega: float, dt: float):
