@@ -34,12 +34,16 @@ import time
 DEFAULTS = dict(algo="td3", preset="parallel", num_envs=32, steps=150_000)
 # the parallel preset shrunk for 16 observations and 3 actions on a loaded 2-core CPU: the update
 # (not the native physics) is what costs; batch 1024 x 2 updates of 256-wide nets per vector step
-# ran at 47 env steps/s with 16 envs under load 18
 # ran at 47 env steps/s with 16 envs under load 18; 256 envs x 1 update per vector step gave only 254
 # updates in 70k steps (nothing learned). gamma 0.98: the study's 0.9 sees 10 steps (0.5 s) ahead,
 # shorter than a fall.
+# sigma_max 0.2 (the preset's 0.5): with the "stand" CPG mapping noise of 0.5 on the amplitude
+# walks the robot into a fall within a few steps, so training episodes rarely met a push
 PARALLEL_OVERRIDES = dict(actor_hidden=(64, 64), critic_hidden=(64, 64), batch_size=256, buffer_size=200_000,
-                          learning_starts=5_000, updates_per_step=1, gamma=0.98)
+                          learning_starts=5_000, updates_per_step=1, gamma=0.98, sigma_max=0.2)
+# the training push curriculum: twice as many pushes per step of experience as the test's
+# (period 2.5 s instead of 5 s, the first at 1.5 s instead of 3 s); same magnitudes
+TRAIN_PUSH = dict(push_period=2.5, push_start=1.5)
 # the study's run (sarah_biped.md): keras-rl DDPG, its nets, OU noise, 1 env, 1,000,000 steps
 FULL = dict(algo="ddpg", preset="keras_rl", num_envs=1, steps=1_000_000)
 SUCCESS_REWARD = 30.0    # the study's success bar
@@ -57,6 +61,15 @@ def parse_args(argv=None):
     p.add_argument("--seeds", type=int, nargs="+", default=[0])
     p.add_argument("--physics", choices=("native", "mjx"), default="native")
     p.add_argument("--push", type=float, default=None, help="push magnitude, N (default: the task's)")
+    p.add_argument("--train-push-period", type=float, default=None,
+                   help=f"s between pushes in training (default {TRAIN_PUSH['push_period']}, with --full the "
+                        "task's; the test always uses the task's 5 s)")
+    p.add_argument("--train-push-start", type=float, default=None,
+                   help=f"s: the first push in training (default {TRAIN_PUSH['push_start']}, with --full the "
+                        "task's; the test: the task's 3 s)")
+    p.add_argument("--sigma-max", type=float, default=None,
+                   help="exploration noise: per-env Gaussian sigma drawn from [sigma_min, this] "
+                        "(default: the parallel preset's override, 0.2)")
     p.add_argument("--reward", choices=("study", "shaped"), default="shaped",
                    help="training reward: the study's, or the study's + --alive-bonus per step "
                         "(the test always scores the study's)")
@@ -73,8 +86,8 @@ def parse_args(argv=None):
     p.add_argument("--no-progress", action="store_true")
     p.add_argument("--no-filmstrip", action="store_true")
     args = p.parse_args(argv)
-    cli.check(args, positive=("num_envs", "steps", "evals", "test_episodes", "test_steps", "chunk_steps"),
-              nonnegative=("push",), out_dir="out", resume="resume")
+    cli.check(args, positive=("num_envs", "steps", "evals", "test_episodes", "test_steps", "chunk_steps", "train_push_period"),
+              nonnegative=("push", "train_push_start", "sigma_max"), out_dir="out", resume="resume")
     if args.resume and len(args.seeds) > 1:
         p.error("--resume continues one run: give one seed")
     return args
@@ -86,6 +99,13 @@ def env_overrides(args, training: bool) -> dict:
         over["push_magnitude"] = args.push
     if training and args.reward == "shaped":
         over.update(reward="shaped", alive_bonus=args.alive_bonus)
+    if training:
+        for flag, key in (("train_push_period", "push_period"), ("train_push_start", "push_start")):
+            value = getattr(args, flag)
+            if value is None and not args.full:
+                value = TRAIN_PUSH[key]
+            if value is not None:
+                over[key] = value
     return over
 
 
@@ -272,7 +292,10 @@ def run_seed(args, seed: int) -> dict:
     else:
         tcfg = trainer.TrainConfig(algo=algo, preset=preset, num_envs=num_envs, total_steps=steps,
                                    chunk_steps=chunk, seed=seed, checkpoint_every=0)
-        over = PARALLEL_OVERRIDES if preset == "parallel" and not args.full else {}
+        over = dict(PARALLEL_OVERRIDES) if preset == "parallel" and not args.full else {}
+        if args.sigma_max is not None:
+            over["sigma_max"] = args.sigma_max
+            over["sigma_min"] = min(args.sigma_max, over.get("sigma_min", agents.make_config(algo, preset).sigma_min))
         acfg = agents.make_config(algo, preset, **over)
         trainer.check_configs(tcfg, acfg)
     train_env = jaxnav.make("biped", **env_overrides(args, training=True))
