@@ -9,11 +9,14 @@
 The task is `jaxnav.make("biped")` (jaxnav/envs/biped.py): 16 observations, 3 CPG actions,
 the study's reward and alive band, alternating pushes. Training runs in `jaxnav.trainer.train`
 in --evals segments (each ends in a checkpoint and exact resume); after each, the
-deterministic policy runs the study's test: --test-episodes episodes of up to 3000 steps
-under pushes from both directions (the first push's direction alternates between episodes).
-Solved: every test episode survives 3000 steps with reward > 30 (the study's success bar).
-time_to_solve is the training wall time (compile included) at the first evaluation that
-passed, else null.
+deterministic policy runs the study's test (in-training: its own episodes, key 20000 + seed):
+--test-episodes episodes of up to 3000 steps under pushes from both directions (the first
+push's direction alternates between episodes). Training stops at the first in-training test
+that passes (--no-until-solved: never early). Then the final test (the headline, `eval` in
+summary.json) runs the study's test on fresh episodes (key 10000 + seed). Solved: every test
+episode survives 3000 steps with reward > 30 (the study's success bar). time_to_solve is the
+training wall time (compile included) at the first in-training test that passed, if the final
+test passed too, else null.
 
 Writes into --out (default runs/biped-<algo>-<preset>-s<seed>): metrics.csv, tb/
 (TensorBoard), checkpoint.npz, reward_curve.png, test_table.png (the study's table 4.2),
@@ -47,6 +50,7 @@ TRAIN_PUSH = dict(push_period=2.5, push_start=1.5)
 # the study's run (sarah_biped.md): keras-rl DDPG, its nets, OU noise, 1 env, 1,000,000 steps
 FULL = dict(algo="ddpg", preset="keras_rl", num_envs=1, steps=1_000_000)
 SUCCESS_REWARD = 30.0    # the study's success bar
+TEST_KEY, VAL_KEY = 10_000, 20_000  # + seed: the final test's episodes, the in-training tests' episodes
 TEST_STEPS = 3000        # the study's test episode cap
 
 
@@ -79,7 +83,10 @@ def parse_args(argv=None):
     p.add_argument("--full", action="store_true", help="the study's scale (explicit flags win)")
     p.add_argument("--out", default=None)
     p.add_argument("--resume", default=None, metavar="DIR")
-    p.add_argument("--evals", type=int, default=2, help="training segments, each followed by a test")
+    p.add_argument("--evals", type=int, default=5,
+                   help="training segments, each followed by an in-training test (its own episodes)")
+    p.add_argument("--no-until-solved", action="store_true",
+                   help="train all --steps even after an in-training test passed (default: stop there)")
     p.add_argument("--test-episodes", type=int, default=10)
     p.add_argument("--test-steps", type=int, default=TEST_STEPS, help="steps per test episode (the study's 3000)")
     p.add_argument("--chunk-steps", type=int, default=None)
@@ -115,13 +122,24 @@ def test_episodes(env, algo, acfg, agent_state, key, episodes: int = 10, steps: 
     both directions come first). Returns a dict (rewards, steps, survived, push counts per
     direction survived) and the traces of episode 0 (per-step metrics)."""
     import jax
-    import jax.numpy as jnp
-    import numpy as np
 
     from jaxnav import agents
-    algo = agents.get(algo) if isinstance(algo, str) else algo
+    cache_key = (id(env), algo if isinstance(algo, str) else id(algo), acfg, episodes, steps)
+    run = _TEST_FNS.get(cache_key)
+    if run is None:
+        run = _TEST_FNS[cache_key] = jax.jit(_test_fn(env, agents.get(algo) if isinstance(algo, str) else algo,
+                                                      acfg, episodes, steps))
+    alive, ret, n, pos, neg, trace = jax.device_get(run(agent_state, key))
+    return _test_result(env, alive, ret, n, pos, neg, trace, episodes, steps)
 
-    @jax.jit
+
+_TEST_FNS = {}  # compiled test rollouts, one per (env, algo, agent config, episodes, steps)
+
+
+def _test_fn(env, algo, acfg, episodes, steps):
+    import jax
+    import jax.numpy as jnp
+
     def run(agent_state, key):
         s = jax.vmap(env.reset)(jax.random.split(key, episodes))
         sign = jnp.where(jnp.arange(episodes) % 2 == 0, 1.0, -1.0)
@@ -144,8 +162,11 @@ def test_episodes(env, algo, acfg, agent_state, key, episodes: int = 10, steps: 
         (_, alive, ret, n, pos, neg), trace = jax.lax.scan(step, (s, jnp.ones(episodes), z, z, z, z), None,
                                                            length=steps)
         return alive, ret, n, pos, neg, trace
+    return run
 
-    alive, ret, n, pos, neg, trace = jax.device_get(run(agent_state, key))
+
+def _test_result(env, alive, ret, n, pos, neg, trace, episodes, steps):
+    import numpy as np
     dt = env.dt
     rewards = [round(float(r), 2) for r in ret]
     survived = [bool(a > 0) and int(k) == steps for a, k in zip(alive, n)]
@@ -272,6 +293,7 @@ def _finite(x):
 
 
 def run_seed(args, seed: int) -> dict:
+    t_start = time.perf_counter()
     import jax
 
     import jaxnav
@@ -305,7 +327,7 @@ def run_seed(args, seed: int) -> dict:
 
     evals, solved_at, wall, res = [], None, 0.0, None
     resume = args.resume
-    ev = trace = None
+    stopped_early = False
     while True:
         t0 = time.perf_counter()
         res = trainer.train(train_env, tcfg, acfg, out_dir=out, resume=resume, progress=not args.no_progress,
@@ -315,20 +337,34 @@ def run_seed(args, seed: int) -> dict:
             break
         chunks_done = res.history[-1]["chunk"] + 1 if res.history else sched.num_chunks
         t1 = time.perf_counter()
-        ev, trace = test_episodes(test_env, res.tcfg.algo, res.acfg, res.carry.agent,
-                                  jax.random.PRNGKey(10_000 + res.tcfg.seed), episodes=args.test_episodes,
-                                  steps=args.test_steps)
+        # in-training test: the study's test on its own episodes (key 20000 + seed), not the final's
+        val, _ = test_episodes(test_env, res.tcfg.algo, res.acfg, res.carry.agent,
+                               jax.random.PRNGKey(VAL_KEY + res.tcfg.seed), episodes=args.test_episodes,
+                               steps=args.test_steps)
         t_eval = time.perf_counter() - t1
         evals.append({"env_steps": chunks_done * sched.steps_per_chunk, "train_wall_s": round(wall, 1),
-                      "eval_s": round(t_eval, 1), "survived": ev["survived"], "mean_reward": ev["mean_reward"],
-                      "solved": ev["solved"]})
-        print(f"  eval after {evals[-1]['env_steps']:,d} steps ({wall:.0f} s): survived {ev['survived']}/"
-              f"{ev['episodes']}, mean reward {ev['mean_reward']:.1f}, solved {ev['solved']}", flush=True)
-        if ev["solved"] and solved_at is None:
+                      "eval_s": round(t_eval, 1), "survived": val["survived"], "mean_reward": val["mean_reward"],
+                      "solved": val["solved"]})
+        print(f"  eval after {evals[-1]['env_steps']:,d} steps ({wall:.0f} s): survived {val['survived']}/"
+              f"{val['episodes']}, mean reward {val['mean_reward']:.1f}, solved {val['solved']}", flush=True)
+        if val["solved"] and solved_at is None:
             solved_at = wall
         resume, acfg = out, None
         if chunks_done >= sched.num_chunks:
             break
+        if val["solved"] and not args.no_until_solved:
+            stopped_early = True
+            break
+    # the final test (the headline): the study's test on fresh episodes (key 10000 + seed)
+    t1 = time.perf_counter()
+    ev, trace = test_episodes(test_env, res.tcfg.algo, res.acfg, res.carry.agent,
+                              jax.random.PRNGKey(TEST_KEY + res.tcfg.seed), episodes=args.test_episodes,
+                              steps=args.test_steps)
+    test_s = time.perf_counter() - t1
+    print(f"  final test ({test_s:.0f} s): survived {ev['survived']}/{ev['episodes']}, mean reward "
+          f"{ev['mean_reward']:.1f}, solved {ev['solved']}", flush=True)
+    if not ev["solved"]:
+        solved_at = None  # only a policy that passes the final test counts as solved
 
     title = f"biped {res.tcfg.algo}/{res.tcfg.preset} x{res.tcfg.num_envs} seed {res.tcfg.seed}"
     with open(os.path.join(out, "metrics.csv")) as f:
@@ -343,7 +379,10 @@ def run_seed(args, seed: int) -> dict:
         "seed": res.tcfg.seed, "physics": args.physics, "env_steps": res.env_steps,
         "train_reward": args.reward, "alive_bonus": args.alive_bonus if args.reward == "shaped" else 0.0,
         "push": dataclasses.asdict(test_env.config)["push_magnitude"],
-        "wall_s": {"train_and_compile": round(wall, 1), "compile_last_segment": round(res.compile_s, 1)},
+        "wall_s": {"train_and_compile": round(wall, 1), "compile_last_segment": round(res.compile_s, 1),
+                   "evals": round(sum(e["eval_s"] for e in evals), 1), "final_test": round(test_s, 1),
+                   "total": round(time.perf_counter() - t_start, 1)},
+        "stopped_early": stopped_early,
         "env_steps_per_s": round(sorted(sps)[len(sps) // 2], 1) if sps else None,
         "eval": ev, "evals": evals, "time_to_solve": round(solved_at, 1) if solved_at is not None else None,
         "filmstrip": film,

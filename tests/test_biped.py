@@ -263,7 +263,7 @@ def test_experiment_smoke(tmp_path):
     out = tmp_path / "run"
     res = exp.main(["--num-envs", "4", "--steps", "400", "--chunk-steps", "50", "--evals", "2",
                     "--test-episodes", "2", "--test-steps", "40", "--out", str(out), "--no-progress",
-                    "--no-filmstrip"])
+                    "--no-filmstrip", "--no-until-solved"])
     summary = json.loads((out / "summary.json").read_text())
     ev = summary["eval"]
     assert ev["episodes"] == 2 and len(ev["rewards"]) == 2 and len(ev["steps"]) == 2
