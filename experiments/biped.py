@@ -293,7 +293,7 @@ def _finite(x):
 
 
 def run_seed(args, seed: int) -> dict:
-    t_start = time.perf_counter()
+    t_start, cpu_start = time.perf_counter(), time.process_time()
     import jax
 
     import jaxnav
@@ -381,7 +381,9 @@ def run_seed(args, seed: int) -> dict:
         "push": dataclasses.asdict(test_env.config)["push_magnitude"],
         "wall_s": {"train_and_compile": round(wall, 1), "compile_last_segment": round(res.compile_s, 1),
                    "evals": round(sum(e["eval_s"] for e in evals), 1), "final_test": round(test_s, 1),
-                   "total": round(time.perf_counter() - t_start, 1)},
+                   "total": round(time.perf_counter() - t_start, 1),
+                   # CPU seconds of this process (all its threads): a load-independent measure on a shared machine
+                   "cpu_total": round(time.process_time() - cpu_start, 1)},
         "stopped_early": stopped_early,
         "env_steps_per_s": round(sorted(sps)[len(sps) // 2], 1) if sps else None,
         "eval": ev, "evals": evals, "time_to_solve": round(solved_at, 1) if solved_at is not None else None,
