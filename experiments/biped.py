@@ -9,11 +9,14 @@
 The task is `jaxnav.make("biped")` (jaxnav/envs/biped.py): 16 observations, 3 CPG actions,
 the study's reward and alive band, alternating pushes. Training runs in `jaxnav.trainer.train`
 in --evals segments (each ends in a checkpoint and exact resume); after each, the
-deterministic policy runs the study's test: --test-episodes episodes of up to 3000 steps
-under pushes from both directions (the first push's direction alternates between episodes).
-Solved: every test episode survives 3000 steps with reward > 30 (the study's success bar).
-time_to_solve is the training wall time (compile included) at the first evaluation that
-passed, else null.
+deterministic policy runs the study's test (in-training: its own episodes, key 20000 + seed):
+--test-episodes episodes of up to 3000 steps under pushes from both directions (the first
+push's direction alternates between episodes). Training stops at the first in-training test
+that passes (--no-until-solved: never early). Then the final test (the headline, `eval` in
+summary.json) runs the study's test on fresh episodes (key 10000 + seed). Solved: every test
+episode survives 3000 steps with reward > 30 (the study's success bar). time_to_solve is the
+training wall time (compile included) at the first in-training test that passed, if the final
+test passed too, else null.
 
 Writes into --out (default runs/biped-<algo>-<preset>-s<seed>): metrics.csv, tb/
 (TensorBoard), checkpoint.npz, reward_curve.png, test_table.png (the study's table 4.2),
@@ -34,15 +37,20 @@ import time
 DEFAULTS = dict(algo="td3", preset="parallel", num_envs=32, steps=150_000)
 # the parallel preset shrunk for 16 observations and 3 actions on a loaded 2-core CPU: the update
 # (not the native physics) is what costs; batch 1024 x 2 updates of 256-wide nets per vector step
-# ran at 47 env steps/s with 16 envs under load 18
 # ran at 47 env steps/s with 16 envs under load 18; 256 envs x 1 update per vector step gave only 254
 # updates in 70k steps (nothing learned). gamma 0.98: the study's 0.9 sees 10 steps (0.5 s) ahead,
 # shorter than a fall.
+# sigma_max 0.2 (the preset's 0.5): with the "stand" CPG mapping noise of 0.5 on the amplitude
+# walks the robot into a fall within a few steps, so training episodes rarely met a push
 PARALLEL_OVERRIDES = dict(actor_hidden=(64, 64), critic_hidden=(64, 64), batch_size=256, buffer_size=200_000,
-                          learning_starts=5_000, updates_per_step=1, gamma=0.98)
+                          learning_starts=5_000, updates_per_step=1, gamma=0.98, sigma_max=0.2)
+# the training push curriculum: twice as many pushes per step of experience as the test's
+# (period 2.5 s instead of 5 s, the first at 1.5 s instead of 3 s); same magnitudes
+TRAIN_PUSH = dict(push_period=2.5, push_start=1.5)
 # the study's run (sarah_biped.md): keras-rl DDPG, its nets, OU noise, 1 env, 1,000,000 steps
 FULL = dict(algo="ddpg", preset="keras_rl", num_envs=1, steps=1_000_000)
 SUCCESS_REWARD = 30.0    # the study's success bar
+TEST_KEY, VAL_KEY = 10_000, 20_000  # + seed: the final test's episodes, the in-training tests' episodes
 TEST_STEPS = 3000        # the study's test episode cap
 
 
@@ -57,6 +65,15 @@ def parse_args(argv=None):
     p.add_argument("--seeds", type=int, nargs="+", default=[0])
     p.add_argument("--physics", choices=("native", "mjx"), default="native")
     p.add_argument("--push", type=float, default=None, help="push magnitude, N (default: the task's)")
+    p.add_argument("--train-push-period", type=float, default=None,
+                   help=f"s between pushes in training (default {TRAIN_PUSH['push_period']}, with --full the "
+                        "task's; the test always uses the task's 5 s)")
+    p.add_argument("--train-push-start", type=float, default=None,
+                   help=f"s: the first push in training (default {TRAIN_PUSH['push_start']}, with --full the "
+                        "task's; the test: the task's 3 s)")
+    p.add_argument("--sigma-max", type=float, default=None,
+                   help="exploration noise: per-env Gaussian sigma drawn from [sigma_min, this] "
+                        "(default: the parallel preset's override, 0.2)")
     p.add_argument("--reward", choices=("study", "shaped"), default="shaped",
                    help="training reward: the study's, or the study's + --alive-bonus per step "
                         "(the test always scores the study's)")
@@ -66,15 +83,18 @@ def parse_args(argv=None):
     p.add_argument("--full", action="store_true", help="the study's scale (explicit flags win)")
     p.add_argument("--out", default=None)
     p.add_argument("--resume", default=None, metavar="DIR")
-    p.add_argument("--evals", type=int, default=2, help="training segments, each followed by a test")
+    p.add_argument("--evals", type=int, default=5,
+                   help="training segments, each followed by an in-training test (its own episodes)")
+    p.add_argument("--no-until-solved", action="store_true",
+                   help="train all --steps even after an in-training test passed (default: stop there)")
     p.add_argument("--test-episodes", type=int, default=10)
     p.add_argument("--test-steps", type=int, default=TEST_STEPS, help="steps per test episode (the study's 3000)")
     p.add_argument("--chunk-steps", type=int, default=None)
     p.add_argument("--no-progress", action="store_true")
     p.add_argument("--no-filmstrip", action="store_true")
     args = p.parse_args(argv)
-    cli.check(args, positive=("num_envs", "steps", "evals", "test_episodes", "test_steps", "chunk_steps"),
-              nonnegative=("push",), out_dir="out", resume="resume")
+    cli.check(args, positive=("num_envs", "steps", "evals", "test_episodes", "test_steps", "chunk_steps", "train_push_period"),
+              nonnegative=("push", "train_push_start", "sigma_max"), out_dir="out", resume="resume")
     if args.resume and len(args.seeds) > 1:
         p.error("--resume continues one run: give one seed")
     return args
@@ -86,6 +106,13 @@ def env_overrides(args, training: bool) -> dict:
         over["push_magnitude"] = args.push
     if training and args.reward == "shaped":
         over.update(reward="shaped", alive_bonus=args.alive_bonus)
+    if training:
+        for flag, key in (("train_push_period", "push_period"), ("train_push_start", "push_start")):
+            value = getattr(args, flag)
+            if value is None and not args.full:
+                value = TRAIN_PUSH[key]
+            if value is not None:
+                over[key] = value
     return over
 
 
@@ -95,13 +122,24 @@ def test_episodes(env, algo, acfg, agent_state, key, episodes: int = 10, steps: 
     both directions come first). Returns a dict (rewards, steps, survived, push counts per
     direction survived) and the traces of episode 0 (per-step metrics)."""
     import jax
-    import jax.numpy as jnp
-    import numpy as np
 
     from jaxnav import agents
-    algo = agents.get(algo) if isinstance(algo, str) else algo
+    cache_key = (id(env), algo if isinstance(algo, str) else id(algo), acfg, episodes, steps)
+    run = _TEST_FNS.get(cache_key)
+    if run is None:
+        run = _TEST_FNS[cache_key] = jax.jit(_test_fn(env, agents.get(algo) if isinstance(algo, str) else algo,
+                                                      acfg, episodes, steps))
+    alive, ret, n, pos, neg, trace = jax.device_get(run(agent_state, key))
+    return _test_result(env, alive, ret, n, pos, neg, trace, episodes, steps)
 
-    @jax.jit
+
+_TEST_FNS = {}  # compiled test rollouts, one per (env, algo, agent config, episodes, steps)
+
+
+def _test_fn(env, algo, acfg, episodes, steps):
+    import jax
+    import jax.numpy as jnp
+
     def run(agent_state, key):
         s = jax.vmap(env.reset)(jax.random.split(key, episodes))
         sign = jnp.where(jnp.arange(episodes) % 2 == 0, 1.0, -1.0)
@@ -124,8 +162,11 @@ def test_episodes(env, algo, acfg, agent_state, key, episodes: int = 10, steps: 
         (_, alive, ret, n, pos, neg), trace = jax.lax.scan(step, (s, jnp.ones(episodes), z, z, z, z), None,
                                                            length=steps)
         return alive, ret, n, pos, neg, trace
+    return run
 
-    alive, ret, n, pos, neg, trace = jax.device_get(run(agent_state, key))
+
+def _test_result(env, alive, ret, n, pos, neg, trace, episodes, steps):
+    import numpy as np
     dt = env.dt
     rewards = [round(float(r), 2) for r in ret]
     survived = [bool(a > 0) and int(k) == steps for a, k in zip(alive, n)]
@@ -252,6 +293,7 @@ def _finite(x):
 
 
 def run_seed(args, seed: int) -> dict:
+    t_start, cpu_start = time.perf_counter(), time.process_time()
     import jax
 
     import jaxnav
@@ -272,7 +314,10 @@ def run_seed(args, seed: int) -> dict:
     else:
         tcfg = trainer.TrainConfig(algo=algo, preset=preset, num_envs=num_envs, total_steps=steps,
                                    chunk_steps=chunk, seed=seed, checkpoint_every=0)
-        over = PARALLEL_OVERRIDES if preset == "parallel" and not args.full else {}
+        over = dict(PARALLEL_OVERRIDES) if preset == "parallel" and not args.full else {}
+        if args.sigma_max is not None:
+            over["sigma_max"] = args.sigma_max
+            over["sigma_min"] = min(args.sigma_max, over.get("sigma_min", agents.make_config(algo, preset).sigma_min))
         acfg = agents.make_config(algo, preset, **over)
         trainer.check_configs(tcfg, acfg)
     train_env = jaxnav.make("biped", **env_overrides(args, training=True))
@@ -282,7 +327,7 @@ def run_seed(args, seed: int) -> dict:
 
     evals, solved_at, wall, res = [], None, 0.0, None
     resume = args.resume
-    ev = trace = None
+    stopped_early = False
     while True:
         t0 = time.perf_counter()
         res = trainer.train(train_env, tcfg, acfg, out_dir=out, resume=resume, progress=not args.no_progress,
@@ -292,20 +337,34 @@ def run_seed(args, seed: int) -> dict:
             break
         chunks_done = res.history[-1]["chunk"] + 1 if res.history else sched.num_chunks
         t1 = time.perf_counter()
-        ev, trace = test_episodes(test_env, res.tcfg.algo, res.acfg, res.carry.agent,
-                                  jax.random.PRNGKey(10_000 + res.tcfg.seed), episodes=args.test_episodes,
-                                  steps=args.test_steps)
+        # in-training test: the study's test on its own episodes (key 20000 + seed), not the final's
+        val, _ = test_episodes(test_env, res.tcfg.algo, res.acfg, res.carry.agent,
+                               jax.random.PRNGKey(VAL_KEY + res.tcfg.seed), episodes=args.test_episodes,
+                               steps=args.test_steps)
         t_eval = time.perf_counter() - t1
         evals.append({"env_steps": chunks_done * sched.steps_per_chunk, "train_wall_s": round(wall, 1),
-                      "eval_s": round(t_eval, 1), "survived": ev["survived"], "mean_reward": ev["mean_reward"],
-                      "solved": ev["solved"]})
-        print(f"  eval after {evals[-1]['env_steps']:,d} steps ({wall:.0f} s): survived {ev['survived']}/"
-              f"{ev['episodes']}, mean reward {ev['mean_reward']:.1f}, solved {ev['solved']}", flush=True)
-        if ev["solved"] and solved_at is None:
+                      "eval_s": round(t_eval, 1), "survived": val["survived"], "mean_reward": val["mean_reward"],
+                      "solved": val["solved"]})
+        print(f"  eval after {evals[-1]['env_steps']:,d} steps ({wall:.0f} s): survived {val['survived']}/"
+              f"{val['episodes']}, mean reward {val['mean_reward']:.1f}, solved {val['solved']}", flush=True)
+        if val["solved"] and solved_at is None:
             solved_at = wall
         resume, acfg = out, None
         if chunks_done >= sched.num_chunks:
             break
+        if val["solved"] and not args.no_until_solved:
+            stopped_early = True
+            break
+    # the final test (the headline): the study's test on fresh episodes (key 10000 + seed)
+    t1 = time.perf_counter()
+    ev, trace = test_episodes(test_env, res.tcfg.algo, res.acfg, res.carry.agent,
+                              jax.random.PRNGKey(TEST_KEY + res.tcfg.seed), episodes=args.test_episodes,
+                              steps=args.test_steps)
+    test_s = time.perf_counter() - t1
+    print(f"  final test ({test_s:.0f} s): survived {ev['survived']}/{ev['episodes']}, mean reward "
+          f"{ev['mean_reward']:.1f}, solved {ev['solved']}", flush=True)
+    if not ev["solved"]:
+        solved_at = None  # only a policy that passes the final test counts as solved
 
     title = f"biped {res.tcfg.algo}/{res.tcfg.preset} x{res.tcfg.num_envs} seed {res.tcfg.seed}"
     with open(os.path.join(out, "metrics.csv")) as f:
@@ -320,7 +379,12 @@ def run_seed(args, seed: int) -> dict:
         "seed": res.tcfg.seed, "physics": args.physics, "env_steps": res.env_steps,
         "train_reward": args.reward, "alive_bonus": args.alive_bonus if args.reward == "shaped" else 0.0,
         "push": dataclasses.asdict(test_env.config)["push_magnitude"],
-        "wall_s": {"train_and_compile": round(wall, 1), "compile_last_segment": round(res.compile_s, 1)},
+        "wall_s": {"train_and_compile": round(wall, 1), "compile_last_segment": round(res.compile_s, 1),
+                   "evals": round(sum(e["eval_s"] for e in evals), 1), "final_test": round(test_s, 1),
+                   "total": round(time.perf_counter() - t_start, 1),
+                   # CPU seconds of this process (all its threads): a load-independent measure on a shared machine
+                   "cpu_total": round(time.process_time() - cpu_start, 1)},
+        "stopped_early": stopped_early,
         "env_steps_per_s": round(sorted(sps)[len(sps) // 2], 1) if sps else None,
         "eval": ev, "evals": evals, "time_to_solve": round(solved_at, 1) if solved_at is not None else None,
         "filmstrip": film,
