@@ -43,12 +43,12 @@ import time
 # targets 11-16 m away at 0.26 m/s), evaluated after every chunk (~50k transitions, ~0.2 s) on the 20 fixed
 # missions, stopping at the first 20/20; the step budgets cap a run that does not solve at about
 # 5 min (corridor) / 10 min (maze) on 2 cores.
-DEFAULTS = dict(algo="td3", preset="parallel_c51", num_envs=512, steps=2_000_000, episode_length=1000,
+DEFAULTS = dict(algo="td3", preset="parallel_nstep", num_envs=512, steps=2_000_000, episode_length=1000,
                 eval_every=1, until_solved=True)
 STEPS = {"maze": 4_000_000}  # per-env default budgets where they differ
-# per-env default presets where they differ: the maze solved 5/5 seeds in 113-184 s with parallel_nstep and
-# took 300 s on seed 0 with parallel_c51 (README "Solving the corridor and the maze")
-PRESETS = {"maze": "parallel_nstep"}
+# per-env default presets where they differ (none now: parallel_c51 solved corridor seeds 0-2, faster, but
+# stalled on 3-4, and took 300 s on maze seed 0 against 113 s; README "Solving the corridor and the maze")
+PRESETS: dict = {}
 # --full: the study's run (hrse_corridor.md): plain DDPG, its nets and schedule,
 # one robot, 80k steps (160 trials x 500 steps).
 FULL = dict(algo="ddpg", preset="hrse", num_envs=1, steps=80_000, episode_length=None, eval_every=0,
@@ -62,7 +62,7 @@ def parse_args(argv=None):
     p = cli.ArgumentParser(prog="python -m experiments.corridor", description=__doc__,
                                 formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--algo", choices=agents.list_agents(), default=None)
-    p.add_argument("--preset", default=None, help="hrse | keras_rl | parallel | parallel_nstep | parallel_c51 (default; TD3 only)")
+    p.add_argument("--preset", default=None, help="hrse | keras_rl | parallel | parallel_nstep (default) | parallel_c51 (TD3 only)")
     p.add_argument("--num-envs", type=int, default=None)
     p.add_argument("--steps", type=int, default=None, help="env transitions in total")
     p.add_argument("--seed", type=int, default=0)
@@ -166,7 +166,7 @@ def main(argv=None):
 
     base = FULL if args.full else DEFAULTS
     algo = args.algo or base["algo"]
-    # parallel_c51 is TD3's (DDPG has no distributional critic): another algorithm gets parallel_nstep
+    # a TD3-only default preset (e.g. parallel_c51) falls back to parallel_nstep for another algorithm
     preset = args.preset or (base["preset"] if args.full else PRESETS.get(args.env, base["preset"])
                              if algo == base["algo"] else "parallel_nstep")
     num_envs = args.num_envs if args.num_envs is not None else base["num_envs"]

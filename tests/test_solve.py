@@ -146,11 +146,11 @@ def test_td3_mean_of_target_critics_and_per_sample_discount():
     np.testing.assert_allclose(td3.td_target(cfg, st, b, k, disc), r + disc * q.min(0), rtol=1e-5)
     assert td3.make_config("parallel_nstep").clipped_double_q is False
     assert td3.make_config("parallel").clipped_double_q is True and td3.make_config("parallel").n_step == 1
-    c51 = td3.make_config("parallel_c51")  # the corridor's default: parallel_nstep + C51 critics
+    c51 = td3.make_config("parallel_c51")  # parallel_nstep + C51 critics
     assert (c51.num_atoms, c51.v_min, c51.v_max) == (101, -100.0, 100.0)
     assert dataclasses.replace(c51, num_atoms=0, v_min=-100.0, v_max=100.0) == td3.make_config("parallel_nstep")
     from experiments import corridor
-    assert corridor.DEFAULTS["preset"] == "parallel_c51" and corridor.DEFAULTS["eval_every"] == 1
+    assert corridor.DEFAULTS["preset"] == "parallel_nstep" and corridor.DEFAULTS["eval_every"] == 1
 
 
 def _fake_runs():
