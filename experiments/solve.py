@@ -77,11 +77,16 @@ def parse_args(argv=None):
 
 
 def _median_range(xs):
+    """median / min / max over the seeds that solved, and `median_all_seeds`: the median over every
+    seed with an unsolved one counted as the slowest (None when that median is an unsolved seed)."""
     import numpy as np
+    every = [float("inf") if x is None else float(x) for x in xs]
     xs = [x for x in xs if x is not None]
     if not xs:
         return None
-    return {"median": float(np.median(xs)), "min": float(np.min(xs)), "max": float(np.max(xs))}
+    m_all = float(np.median(every))
+    return {"median": float(np.median(xs)), "min": float(np.min(xs)), "max": float(np.max(xs)),
+            "median_all_seeds": m_all if np.isfinite(m_all) else None}
 
 
 def plot_eval(path, runs, title):
@@ -141,6 +146,9 @@ def write_outputs(out, summary, runs, smooth_k, title):
                                              **(_median_range(ratios) or {})}
         ma, mb = summary["TD3"]["env_steps"], summary["TD3 + human data"]["env_steps"]
         summary["ratio_of_medians"] = mb["median"] / ma["median"] if ma and mb else None
+        summary["ratio_of_medians_all_seeds"] = (mb["median_all_seeds"] / ma["median_all_seeds"]
+                                                 if ma and mb and ma["median_all_seeds"] and mb["median_all_seeds"]
+                                                 else None)
     with open(os.path.join(out, "solve.json"), "w") as f:
         json.dump(summary, f, indent=1)
     fields = ["method", "seed"] + sorted({k for rec in runs.values() for rs in rec["rows"] for r in rs for k in r})
@@ -164,9 +172,15 @@ def write_outputs(out, summary, runs, smooth_k, title):
 
     curves = {name: {"reward": [curve(rs, "ep_return") for rs in rec["rows"]],
                      "q": [curve(rs, "q_mean") for rs in rec["rows"]]} for name, rec in runs.items()}
+    def med(name):
+        m = summary[name]["env_steps"]
+        if not m:
+            return "-"
+        every = f"{m['median_all_seeds'] / 1e6:.2f}M" if m["median_all_seeds"] else "not solved"
+        return f"{m['median'] / 1e6:.2f}M over the solved, {every} over all seeds"
+
     rt = "; ".join(f"{name}: solved {summary[name]['solved']}/{len(summary['seeds'])} seeds, median "
-                   + (f"{summary[name]['env_steps']['median'] / 1e6:.2f}M" if summary[name]["env_steps"] else "-")
-                   + " env steps to 20/20" for name in runs)
+                   + med(name) + " (env steps to 20/20)" for name in runs)
     compare.plot(os.path.join(out, "solve_curves.png"), steps_axis, curves, "ep_return", title, rt)
     return rt
 
@@ -246,6 +260,9 @@ def from_runs(args):
     if len(runs) == 2:
         wa, wb = summary["TD3"]["wall_s"], summary["TD3 + human data"]["wall_s"]
         summary["ratio_of_median_wall_s"] = wb["median"] / wa["median"] if wa and wb else None
+        summary["ratio_of_median_wall_s_all_seeds"] = (wb["median_all_seeds"] / wa["median_all_seeds"]
+                                                       if wa and wb and wa["median_all_seeds"]
+                                                       and wb["median_all_seeds"] else None)
         with open(os.path.join(args.out, "solve.json"), "w") as f:
             json.dump(summary, f, indent=1)
     print(rt)
