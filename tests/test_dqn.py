@@ -110,6 +110,22 @@ def test_quantile_huber_loss_by_hand_and_against_sb3_contrib():
                                ref, rtol=1e-5)
 
 
+@pytest.mark.parametrize("kappa", [1.0, 0.5])
+def test_sorted_quantile_huber_loss_equals_the_dense_one_values_and_gradients(kappa):
+    # by hand first (as above), then random quantiles with ties and |u| = kappa boundaries, N != N'
+    got = qrdqn.quantile_huber_loss_sorted(jnp.array([[0.0, 2.0]]), jnp.array([[1.0, 3.0]]))
+    np.testing.assert_allclose(float(got[0]), ((0.125 + 0.125) + (0.625 + 0.375)) / 2, rtol=1e-6)
+    for scale, n_cur, n_tgt in ((1.0, 20, 13), (50.0, 200, 200)):
+        cur = jax.random.normal(jax.random.PRNGKey(0), (8, n_cur)) * scale + 30
+        tgt = jax.random.normal(jax.random.PRNGKey(1), (8, n_tgt)) * scale + 30
+        tgt = tgt.at[0, :3].set(cur[0, :3]).at[1, :2].set(cur[1, 5] + kappa)
+        grad = lambda f: jax.value_and_grad(lambda c: jnp.sum(f(c, tgt, kappa)))(cur)  # noqa: E731
+        (v_d, g_d), (v_s, g_s) = grad(qrdqn.quantile_huber_loss_dense), grad(qrdqn.quantile_huber_loss_sorted)
+        np.testing.assert_allclose(float(v_s), float(v_d), rtol=1e-5)
+        np.testing.assert_allclose(np.asarray(g_s), np.asarray(g_d), atol=1e-5 * max(1.0, float(jnp.max(jnp.abs(g_d)))))
+    assert qrdqn.quantile_huber_loss(cur, tgt, kappa).shape == (8,)   # 200 x 200 pairs: the sorted path
+
+
 def test_qrdqn_update_by_hand_on_a_linear_quantile_head():
     cfg = qrdqn.make_config("sb3", hidden=(), n_quantiles=2, gamma=0.5, max_grad_norm=None)
     st = qrdqn.init(cfg, jax.random.PRNGKey(0), spaces.Box(0, 1, (2,)), spaces.Discrete(2), 1)

@@ -75,17 +75,60 @@ def taus(n: int) -> jax.Array:
     return (jnp.arange(n, dtype=jnp.float32) + 0.5) / n
 
 
-def quantile_huber_loss(current, target, kappa: float = 1.0):
+def quantile_huber_loss_dense(current, target, kappa: float = 1.0):
     """current [B, N] quantiles of Q(s, a), target [B, N'] -> per-sample loss [B] (summed over
-    the current quantiles, averaged over the target ones)."""
+    the current quantiles, averaged over the target ones), the pairwise [B, N, N'] way."""
     u = target[:, None, :] - current[:, :, None]                     # [B, N, N']
     a = jnp.abs(u)
     m = jnp.minimum(a, kappa)
     huber = 0.5 * m * m + kappa * (a - m)                            # = Huber_kappa(u), fewer ops than a where
     tau = taus(current.shape[1])[None, :, None]
     weight = jnp.where(jax.lax.stop_gradient(u) < 0, 1.0 - tau, tau)  # = |tau - 1{u < 0}|
-    # on this CPU the [B, N, N'] tensor is what a QR-DQN update costs (13 ms at 32 x 200 x 200, 70x DQN's update)
     return jnp.mean(jnp.sum(weight * huber, axis=1), axis=-1) / kappa
+
+
+DENSE_MAX_PAIRS = 100 * 100   # up to this many (i, j) pairs per sample the dense form is as fast on CPU
+
+
+def quantile_huber_loss(current, target, kappa: float = 1.0):
+    """`quantile_huber_loss_dense` for few quantiles, `quantile_huber_loss_sorted` for many (the
+    same values; forward + gradient at B 32: N 200: 16.4 -> 4.0 ms, N 50: dense 0.71, sorted 0.91 ms)."""
+    if current.shape[1] * target.shape[1] <= DENSE_MAX_PAIRS:
+        return quantile_huber_loss_dense(current, target, kappa)
+    return quantile_huber_loss_sorted(current, target, kappa)
+
+
+def quantile_huber_loss_sorted(current, target, kappa: float = 1.0):
+    """The same loss as `quantile_huber_loss_dense` (the target is a constant: stop-gradient), in
+    O(B N log N) rather than O(B N N'): sort the target quantiles once; for each current quantile
+    theta_i the targets split into four runs by T_j < theta_i - kappa, < theta_i, <= theta_i + kappa
+    (binary searches), where Huber is linear or quadratic in T_j, so each run's sum comes from
+    prefix sums of T_j and T_j^2. Centred on the per-sample target mean (float32 cancellation).
+    The dense [B, N, N'] tensor is what made a QR-DQN update (B 32, N 200) 70x DQN's on this CPU."""
+    n_t = target.shape[1]
+    target = jax.lax.stop_gradient(target)
+    shift = jnp.mean(target, axis=1, keepdims=True)
+    ts = jnp.sort(target - shift, axis=1)                                        # [B, N']
+    th = current - shift                                                          # [B, N]
+    zero = jnp.zeros_like(ts[:, :1])
+    s1 = jnp.concatenate([zero, jnp.cumsum(ts, 1)], 1)                            # [B, N' + 1]
+    s2 = jnp.concatenate([zero, jnp.cumsum(ts * ts, 1)], 1)
+    q = jax.lax.stop_gradient(th)
+    left = jax.vmap(lambda row, v: jnp.searchsorted(row, v, side="left"))
+    right = jax.vmap(lambda row, v: jnp.searchsorted(row, v, side="right"))
+    ia, ib, ic = left(ts, q - kappa), left(ts, q), right(ts, q + kappa)          # counts below each bound
+    at = lambda x, i: jnp.take_along_axis(x, i, 1)                                # noqa: E731
+    na, nb, nc = (i.astype(th.dtype) for i in (ia, ib, ic))
+    s1a, s1b, s1c, s2a, s2b, s2c = at(s1, ia), at(s1, ib), at(s1, ic), at(s2, ia), at(s2, ib), at(s2, ic)
+
+    def sq(s2_, s1_, n_):   # sum over a run of 0.5 (T_j - theta)^2
+        return 0.5 * (s2_ - 2.0 * th * s1_ + n_ * th * th)
+
+    n_d = n_t - nc
+    below = kappa * (na * th - s1a) - 0.5 * kappa * kappa * na + sq(s2b - s2a, s1b - s1a, nb - na)   # u < 0
+    above = sq(s2c - s2b, s1c - s1b, nc - nb) + kappa * ((s1[:, -1:] - s1c) - n_d * th) - 0.5 * kappa * kappa * n_d
+    tau = taus(current.shape[1])[None]
+    return jnp.sum((1.0 - tau) * below + tau * above, axis=1) / n_t / kappa
 
 
 def _quantiles(cfg, params, obs, n_actions, dropout_key=None):
