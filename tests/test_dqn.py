@@ -1,6 +1,7 @@
 """DQN / QR-DQN: RMSprop against optax, losses on hand-computed cases, exploration and target
 schedules, training through the real trainer with exact resume, and the space checks."""
 import csv
+import dataclasses
 
 import jax
 import jax.numpy as jnp
@@ -108,6 +109,20 @@ def test_quantile_huber_loss_by_hand_and_against_sb3_contrib():
     ref = float(theirs(torch.tensor(cur), torch.tensor(tgt), sum_over_quantiles=True))
     np.testing.assert_allclose(float(jnp.mean(qrdqn.quantile_huber_loss(jnp.asarray(cur), jnp.asarray(tgt)))),
                                ref, rtol=1e-5)
+
+
+def test_robotis_fast_is_the_robotis_recipe_without_online_bootstrap_and_with_linear_epsilon():
+    fast, rob = dqn.make_config("robotis-fast"), dqn.make_config("robotis")
+    changed = {k for k in dataclasses.asdict(rob) if getattr(fast, k) != getattr(rob, k)}
+    assert changed == {"online_bootstrap_steps", "eps_schedule", "exploration_steps"}
+    assert fast.online_bootstrap_steps == 0 and fast.eps_schedule == "linear"
+    # the bootstrap net is the target net from the first update, and epsilon falls with transitions acted
+    st = dqn.init(fast, jax.random.PRNGKey(0), spaces.Box(0, 1, (3,)), spaces.Discrete(5), 1)
+    st = st._replace(q=jax.tree.map(lambda x: x + 1.0, st.q), steps=jnp.int32(10))
+    assert all(bool(jnp.all(a == b)) for a, b in zip(jax.tree.leaves(dqn.bootstrap_params(fast, st)),
+                                                     jax.tree.leaves(st.target_q)))
+    np.testing.assert_allclose(float(dqn.epsilon(fast, st._replace(steps=jnp.int32(3000)), 0.0)),
+                               1.0 + 0.5 * (0.05 - 1.0), rtol=1e-6)
 
 
 @pytest.mark.parametrize("kappa", [1.0, 0.5])
