@@ -230,12 +230,10 @@ def agent_overrides(algo: str, preset: str, items: Optional[Iterable[str]], flag
                 value = text.lower() in ("true", "1")
             elif isinstance(current, int):
                 value = int(text)
-            elif isinstance(current, float) or (current is None and key.endswith(("lr", "norm"))):
+            elif isinstance(current, float) or current is None:  # None: an optional number (max_grad_norm)
                 value = None if text.lower() == "none" else float(text)
             elif isinstance(current, tuple):
                 value = tuple(int(v) for v in text.split(",") if v.strip())
-            elif current is None:
-                value = None if text.lower() == "none" else float(text)
             else:
                 value = text
         except ValueError as e:

@@ -288,13 +288,15 @@ def test_epsilon_noise_decays_per_transition_and_pushes_linear_forward():
     assert np.abs(a[:, 0]).max() <= 0.2  # (u - 0.5) * 0.4
 
 
-@pytest.mark.parametrize("name", ["ddpg", "td3"])
-def test_actor_critic_solves_a_contextual_bandit(name):
+@pytest.mark.parametrize("name,extra", [("ddpg", {}), ("td3", {}),
+                                        ("td3", dict(num_atoms=51, v_min=-10.0, v_max=1.0))],  # C51 critics
+                         ids=["ddpg", "td3", "td3-c51"])
+def test_actor_critic_solves_a_contextual_bandit(name, extra):
     """One-step task, reward -(a - target(s))^2: the critic must learn Q and the
     actor must follow its gradient to the best action."""
     m = MODULES[name]
     cfg = _small(m, batch_size=128, actor_lr=1e-3, critic_lr=1e-3, layer_norm=False,
-                 normalize_obs=False, reward_scale=1.0, max_grad_norm=None)
+                 normalize_obs=False, reward_scale=1.0, max_grad_norm=None, **extra)
     st = m.init(cfg, jax.random.PRNGKey(0), OBS4, ACT2, 8)
 
     def best(obs):
@@ -443,31 +445,6 @@ def test_c51_td3_target_mean_and_learning():
         td3.make_config("parallel", num_atoms=1)
     with pytest.raises(ValueError, match="v_min < v_max"):
         td3.make_config("parallel", num_atoms=11, v_min=1.0, v_max=1.0)
-
-
-def test_c51_td3_solves_a_contextual_bandit():
-    cfg = _small(td3, batch_size=128, actor_lr=1e-3, critic_lr=1e-3, layer_norm=False, normalize_obs=False,
-                 reward_scale=1.0, max_grad_norm=None, num_atoms=51, v_min=-10.0, v_max=1.0)
-    st = td3.init(cfg, jax.random.PRNGKey(0), OBS4, ACT2, 8)
-
-    def best(obs):
-        return jnp.tanh(obs[:, :2])
-
-    @jax.jit
-    def train(st, key):
-        def body(st, k):
-            k1, k2, k3 = jax.random.split(k, 3)
-            obs = jax.random.normal(k1, (128, 4))
-            act = jax.random.uniform(k2, (128, 2), minval=-1, maxval=1)
-            r = -jnp.sum((act - best(obs)) ** 2, axis=1)
-            return td3.update(cfg, st, Transition(obs, act, r, obs, jnp.ones(128), jnp.zeros(128)), k3)
-        return jax.lax.scan(body, st, jax.random.split(key, 1500))
-
-    test_obs = jax.random.normal(jax.random.PRNGKey(9), (256, 4))
-    err0 = float(jnp.mean(jnp.sum((td3.policy(cfg, st, test_obs) - best(test_obs)) ** 2, 1)))
-    st, info = train(st, jax.random.PRNGKey(1))
-    err = float(jnp.mean(jnp.sum((td3.policy(cfg, st, test_obs) - best(test_obs)) ** 2, 1)))
-    assert err < 0.1 * err0 and err < 0.05, (err0, err)
 
 
 @pytest.mark.parametrize("name", ["ddpg", "td3"])
