@@ -49,6 +49,8 @@ STEPS = {"maze": 4_000_000}  # per-env default budgets where they differ
 # per-env default presets where they differ (none now: parallel_c51 solved corridor seeds 0-2, faster, but
 # stalled on 3-4, and took 300 s on maze seed 0 against 113 s; README "Solving the corridor and the maze")
 PRESETS: dict = {}
+# training-start curriculum per env (NavConfig.random_start_fraction; others and --full: 0, the study's start)
+RANDOM_STARTS = {"corridor": 0.5}
 # --full: the study's run (hrse_corridor.md): plain DDPG, its nets and schedule,
 # one robot, 80k steps (160 trials x 500 steps).
 FULL = dict(algo="ddpg", preset="hrse", num_envs=1, steps=80_000, episode_length=None, eval_every=0,
@@ -104,6 +106,10 @@ def parse_args(argv=None):
     p.add_argument("--set", nargs="+", default=None, metavar="KEY=VALUE", dest="agent_set",
                    help="agent config overrides on the preset, e.g. --set batch_size=512 actor_lr=1e-3 "
                         "(fields of the algorithm's config; recorded in the checkpoint and summary.json)")
+    p.add_argument("--random-starts", type=float, default=None, metavar="FRACTION",
+                   help="training curriculum: this share of training episodes starts at a random free pose "
+                        "(NavConfig.random_start_fraction); evaluation always uses the study's start "
+                        "(default: %s)" % ", ".join(f"{k} {v}" for k, v in RANDOM_STARTS.items()))
     p.add_argument("--devices", type=int, default=None, metavar="N",
                    help="data-parallel over N devices (on CPU: N forced host devices; README 'Scaling')")
     p.add_argument("--compare", action="store_true",
@@ -156,6 +162,8 @@ def main(argv=None):
     from jaxnav import cli
     if args.resume and args.agent_set:
         raise cli.UsageError("--set with --resume: a resumed run keeps its checkpoint's agent config")
+    if args.resume and args.random_starts is not None:
+        raise cli.UsageError("--random-starts with --resume: a resumed run keeps its training env")
     cli.check(args, positive=CLI_POSITIVE, nonnegative=("checkpoint_every", "anneal_updates"), out_dir="out",
               resume="resume", files=("demos",))
     env_over = cli.env_overrides(args.env, world=args.world, robot=args.robot)  # checked like jaxnav.make
@@ -186,6 +194,7 @@ def main(argv=None):
         tcfg = trainer.TrainConfig(**meta["train_config"])
         env_name = meta.get("env") or args.env
         env_over = _env_file(args.resume).get("overrides", {}) or env_over
+        train_over = _env_file(args.resume).get("train_overrides", {})
         acfg = None
         out = args.out or args.resume
     else:
@@ -200,6 +209,11 @@ def main(argv=None):
         acfg = agents.make_config(algo, preset, **over)  # ValueError on a bad preset, before any compile
         trainer.check_configs(tcfg, acfg)
         env_name = args.env
+        fraction = args.random_starts if args.random_starts is not None else (
+            0.0 if args.full else RANDOM_STARTS.get(env_name, 0.0))
+        if not 0.0 <= fraction <= 1.0:
+            raise cli.UsageError(f"--random-starts {fraction}: a share of episodes, in [0, 1]")
+        train_over = {"random_start_fraction": fraction} if fraction > 0 else {}
         tag = f"-demos-{args.demo_replay}" if args.demos else ""
         out = args.out or os.path.join("runs", f"{env_name}-{algo}-{preset}{tag}-s{args.seed}")
     demo_cfg = _demo_config(args) if args.demos else None  # ValueError before any compile
@@ -209,11 +223,12 @@ def main(argv=None):
     if args.eval_missions < 1 or args.eval_steps < 1:
         raise ValueError("--eval-missions and --eval-steps must be >= 1")
 
-    env = jaxnav.make(env_name, **env_over)
-    if env_over:
+    env = jaxnav.make(env_name, **env_over)  # the study's task: what every evaluation runs
+    train_env = jaxnav.make(env_name, **env_over, **train_over) if train_over else env
+    if env_over or train_over:
         os.makedirs(out, exist_ok=True)
         with open(os.path.join(out, ENV_FILE), "w") as f:
-            json.dump({"env": env_name, "overrides": env_over}, f)
+            json.dump({"env": env_name, "overrides": env_over, "train_overrides": train_over}, f)
     demos = None
     if args.demos:
         from jaxnav.demos import load
@@ -223,9 +238,9 @@ def main(argv=None):
             json.dump({"paths": [os.path.abspath(p) for p in args.demos], "transitions": demos.count}, f)
         print(f"{demos.count} demonstration transitions from {len(args.demos)} file(s)")
     t0 = time.perf_counter()
-    res = trainer.train(env, tcfg, acfg, out_dir=out, resume=args.resume, progress=not args.no_progress,
+    res = trainer.train(train_env, tcfg, acfg, out_dir=out, resume=args.resume, progress=not args.no_progress,
                         env_name=env_name, demos=demos, demo_cfg=demo_cfg, devices=args.devices,
-                        checkpoint_replay=False if args.checkpoint_no_replay else None)
+                        checkpoint_replay=False if args.checkpoint_no_replay else None, eval_env=env)
     t_train = time.perf_counter() - t0
 
     t1 = time.perf_counter()
@@ -263,6 +278,7 @@ def main(argv=None):
                         if k in hist[-1]} if hist else None,
         "eval": {k: v for k, v in ev.items() if not k.startswith("_")},
         "eval_steps": args.eval_steps, "world_drawn": world,
+        "training_env_overrides": train_over,  # e.g. the random-start curriculum (evaluation: the study's task)
         "load_average": [round(x, 2) for x in os.getloadavg()],  # timings on a shared machine
         "demos": {"paths": args.demos, "transitions": demos.count,
                   "demo_replay": trainer.read_meta(os.path.join(out, trainer.CHECKPOINT)).get("demo_config")}

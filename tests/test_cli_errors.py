@@ -99,6 +99,8 @@ CASES = [
     ("experiments.corridor", ["--set", "layer_norm=maybe"], ["layer_norm", "true or false"]),
     ("experiments.corridor", ["--set", "batch_size=0"], ["--set batch_size=0", "batch_size"]),
     ("experiments.corridor", ["--resume", "{tmp}/run", "--set", "tau=0.1"], ["--set with --resume"]),
+    ("experiments.corridor", ["--random-starts", "1.5"], ["--random-starts 1.5", "[0, 1]"]),
+    ("experiments.corridor", ["--resume", "{tmp}/run", "--random-starts", "0"], ["--random-starts with --resume"]),
     ("experiments.corridor", ["--world", "{tmp}/broken.xml"], ["--world", "broken.xml", "not a readable MJCF"]),
     ("experiments.corridor", ["--world", "{tmp}/sdf.xml"], ["--world", "sdf.xml", "<mujoco>", "<sdf>"]),
     ("experiments.corridor", ["--robot", "r2d2"], ["--robot r2d2", "burger", "waffle_pi"]),

@@ -302,3 +302,39 @@ def test_auto_reset_of_a_few_envs_in_a_large_batch(batched):
     np.testing.assert_array_equal(np.asarray(s1.info["step_count"])[crashed], 0)
     assert np.all(np.asarray(s1.info["step_count"])[keep] == 1)
     np.testing.assert_allclose(np.asarray(s1.info["next_obs"])[crashed, :24].min(-1) * 3.5, 0.2, atol=0.05)
+
+
+def test_random_training_starts_are_free_poses_and_keep_the_study_stream(corridor):
+    """random_start_fraction: that share of resets starts at a free pose of the table (footprint clear,
+    every beam beyond near_range, the scan equal to a fresh cast there); targets, noise and the rest
+    of the stream are those of the study's env, and the study's start otherwise."""
+    env0, reset0, _ = corridor
+    env = jaxnav.make("corridor", random_start_fraction=0.5)
+    keys = jax.random.split(jax.random.PRNGKey(3), 400)
+    s = jax.jit(jax.vmap(env.reset))(keys)
+    s0 = jax.jit(jax.vmap(env0.reset))(keys)
+    np.testing.assert_array_equal(np.asarray(s.info["target"]), np.asarray(s0.info["target"]))
+    q = np.asarray(s.pipeline_state.qpos)
+    at_start = np.all(q == np.asarray(env.start_pose, np.float32), axis=1)
+    assert 0.4 < at_start.mean() < 0.6, at_start.mean()
+    np.testing.assert_allclose(np.asarray(s.obs)[at_start], np.asarray(s0.obs)[at_start], atol=1e-5)
+    moved = ~at_start
+    rule = env.target_rule
+    assert q[moved, 0].min() >= -14 - rule.size[0] / 2 and q[moved, 0].max() <= 14 + rule.size[0] / 2
+    assert np.abs(q[moved, 1]).max() <= rule.size[1] / 2 and len(np.unique(q[moved, 0])) > 100
+    # the stored scan is the cast at that pose (noise off: the same finalised ranges)
+    quiet = jaxnav.make("corridor", random_start_fraction=1.0, lidar=lidar.LidarConfig(noise_sigma=0.0))
+    sq = jax.jit(jax.vmap(quiet.reset))(keys[:32])
+    ranges = np.asarray(sq.info["ranges"])
+    cast = jax.jit(jax.vmap(lambda st: quiet.step(st, STOP)))(sq)  # STOP: the pose barely changes
+    assert ranges.min() > quiet.config.near_range
+    np.testing.assert_allclose(ranges, np.asarray(cast.info["ranges"]), atol=1e-5)
+    for k in range(32):
+        x, y, yaw = np.asarray(sq.pipeline_state.qpos[k])
+        assert not bool(nav.footprint.overlaps(x, y, yaw, quiet.robot.footprint_center, quiet.robot.footprint_half,
+                                               quiet._rects, quiet._circles))
+    for bad, match in ((dict(random_start_fraction=1.5), "random_start_fraction"),
+                       (dict(random_start_fraction=0.5, semantics="trial"), "episodic"),
+                       (dict(random_start_fraction=0.5, random_start_clearance=-1.0), "clearance")):
+        with pytest.raises(ValueError, match=match):
+            jaxnav.make("corridor", **bad)

@@ -200,3 +200,25 @@ def test_peer_table_names_both_rows():
                        "load_average": [1, 1, 1]})
     assert "| 20/20 | 0 | 0 | 700,000 | 150 | 700,000 steps, 140 s |" in md
     assert "| 3/20 | 10 | 7 | 20,000 | 150 | not solved |" in md
+
+
+def test_eval_env_is_what_the_in_training_evaluation_runs():
+    """train(eval_env=...) evaluates on that task (here targets 5 m away, outside the square the
+    robot may not leave: never reached), not on the training env; mismatched spaces are refused."""
+    acfg = agents.make_config("td3", "parallel", **NET)
+    tcfg = _tcfg(total_steps=64 * 50 * 2, eval_every=1, until_solved=False)
+    far = PointEnv(goal_radius=5.0)
+    res = train.train(PointEnv(), tcfg, acfg, wrap_fn=wrap, progress=False, eval_env=far)
+    ev = train.evaluate(far, "td3", res.acfg, res.carry.agent, jax.random.PRNGKey(10_000), missions=20,
+                        episode_length=50)
+    last = res.history[-1]
+    assert last["eval_success"] == ev["success"] == 0
+    assert (last["eval_collision"], last["eval_timeout"]) == (ev["collision"], ev["timeout"])
+
+    class Wider(PointEnv):
+        @property
+        def observation_space(self):
+            from jaxnav import spaces
+            return spaces.Box(-np.inf, np.inf, (5,))
+    with pytest.raises(ValueError, match="eval_env's observation_space"):
+        train.train(PointEnv(), tcfg, acfg, wrap_fn=wrap, progress=False, eval_env=Wider())

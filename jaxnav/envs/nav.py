@@ -132,6 +132,12 @@ class NavConfig:
     linear_punish_below: float = 0.2      # on the sigmoid output, not m/s
     substeps: int = 20                    # dynamic mode: physics steps per control step (5 ms)
     physics: str = "mjx"                  # dynamic mode: "mjx" (pure JAX) or "native" (MuJoCo C via mujoco.rollout)
+    # Training starts (a curriculum, not the study's task): this share of resets puts the robot at a
+    # random free pose (`random_start_clearance` m around its footprint, every beam beyond near_range)
+    # in the box spanned by the start pose and the target region, with a random heading; the rest
+    # start at start_pose. 0: always start_pose (the study). Kinematic mode, episodic semantics.
+    random_start_fraction: float = 0.0
+    random_start_clearance: float = 0.15
 
     def __post_init__(self):
         def choice(name, value, options):
@@ -160,6 +166,13 @@ class NavConfig:
             object.__setattr__(self, "start_pose", tuple(float(v) for v in self.start_pose))
         if self.target_rule is not None and not isinstance(self.target_rule, TargetRule):
             raise ValueError(f"target_rule must be a TargetRule or None (the world's), got {self.target_rule!r}")
+        if not 0.0 <= self.random_start_fraction <= 1.0:
+            raise ValueError(f"random_start_fraction must be in [0, 1], got {self.random_start_fraction}")
+        if self.random_start_clearance < 0:
+            raise ValueError(f"random_start_clearance must be >= 0, got {self.random_start_clearance}")
+        if self.random_start_fraction > 0 and (self.mode != "kinematic" or self.semantics != "episodic"):
+            raise ValueError(f"random_start_fraction > 0 needs mode='kinematic' and semantics='episodic' "
+                             f"(got mode={self.mode!r}, semantics={self.semantics!r})")
 
     @property
     def lidar_config(self) -> lidar.LidarConfig:
@@ -243,8 +256,8 @@ def _hash32(x):
     return x ^ (x >> 16)
 
 
-def _draws(rng, num_beams: int, noise_draw: str = "exact"):
-    """One key -> (next key, N(0, 1) noise per beam, 4 uniforms for a target).
+def _draws(rng, num_beams: int, noise_draw: str = "exact", uniforms: int = 4):
+    """One key -> (next key, N(0, 1) noise per beam, `uniforms` uniforms: 4 for a target, then extras).
 
     The key is split once per step (threefry); the per-beam numbers come from hashing
     the fresh key's words with the beam index. In a batch of thousands of envs, drawing
@@ -253,7 +266,8 @@ def _draws(rng, num_beams: int, noise_draw: str = "exact"):
     """
     k_draw, k_next = jax.random.split(rng)
     words = jax.random.key_data(k_draw) if jnp.issubdtype(k_draw.dtype, jax.dtypes.prng_key) else k_draw
-    counter = jnp.arange(num_beams + 4, dtype=jnp.uint32) * jnp.uint32(0x9E3779B9)
+    # extra uniforms only append counters: the first num_beams + 4 numbers stay those of 4 uniforms
+    counter = jnp.arange(num_beams + uniforms, dtype=jnp.uint32) * jnp.uint32(0x9E3779B9)
     bits = _hash32(_hash32(words[0].astype(jnp.uint32) ^ counter) ^ words[1].astype(jnp.uint32))
     # 24 high bits -> a uniform in the open interval (0, 1), so the inverse normal CDF stays finite
     u = noise_lib.uniform_open(bits[num_beams:])
@@ -301,6 +315,7 @@ class NavEnv(JaxnavEnv):
         x0, y0, yaw0 = self.start_pose
         self._start_raw = np.asarray(jax.jit(self._raw_scan)(self._data0, jnp.float32(x0), jnp.float32(y0),
                                                              jnp.float32(yaw0)))
+        self.random_starts = self._free_poses() if cfg.random_start_fraction > 0 else None
 
     # ------------------------------------------------------------------ brax API
     @property
@@ -326,11 +341,21 @@ class NavEnv(JaxnavEnv):
 
     def reset(self, rng: jax.Array) -> State:
         cfg = self.config
-        k_next, noise, uniform = _draws(rng, self.lidar_config.num_beams, self.lidar_config.noise_draw)
+        random_starts = self.random_starts is not None
+        k_next, noise, uniform = _draws(rng, self.lidar_config.num_beams, self.lidar_config.noise_draw,
+                                        6 if random_starts else 4)
         target = target_from_uniform(uniform, self.target_rule)
         data = self._data0.replace(mocap_pos=self._data0.mocap_pos.at[self._target_mocap, :2].set(target))
         x, y, yaw = (jnp.float32(v) for v in self.start_pose)
-        ranges = self.lidar_config.finalize(jnp.asarray(self._start_raw), noise)
+        raw = jnp.asarray(self._start_raw)
+        if random_starts:
+            poses, scans = (jnp.asarray(a) for a in self.random_starts)
+            index = jnp.clip(jnp.floor(uniform[5] * poses.shape[0]).astype(jnp.int32), 0, poses.shape[0] - 1)
+            use = uniform[4] < cfg.random_start_fraction
+            x, y, yaw = (jnp.where(use, poses[index, k], v) for k, v in enumerate((x, y, yaw)))
+            raw = jnp.where(use, scans[index], raw)
+            data = data.replace(qpos=data.qpos.at[:3].set(jnp.stack([x, y, yaw])))
+        ranges = self.lidar_config.finalize(raw, noise)
         distance, angle = target_geometry(x, y, yaw, target)
         zero = jnp.zeros(())
         obs = observation(ranges, distance, angle, zero, zero, self.lidar_config.range_max)
@@ -474,6 +499,36 @@ class NavEnv(JaxnavEnv):
         if self._native is not None:
             return self._native.unpack(data, self._native.step(self._native.pack(data), ctrl))
         return jax.lax.fori_loop(0, self.config.substeps, lambda _, d: mjx.step(self._mjx_model, d), data)
+
+    def _free_poses(self, count: int = 2048, seed: int = 0):
+        """(poses [count, 3], raw scans [count, beams]) of random free poses for `random_start_fraction`:
+        uniform in the box spanned by the start pose and the target region (fixed seed: the same
+        table every time), kept where the footprint grown by `random_start_clearance` touches
+        nothing and every beam reads beyond near_range (so a start is neither a crash nor penalised)."""
+        cfg, rule = self.config, self.target_rule
+        xs = [self.start_pose[0]] + [c + h * rule.size[0] / 2 for c in rule.x_centres for h in (-1, 1)]
+        ys = [self.start_pose[1]] + [c + h * rule.size[1] / 2 for c in rule.y_centres for h in (-1, 1)]
+        rng = np.random.default_rng(seed)
+        cand = np.stack([rng.uniform(min(xs), max(xs), 8 * count), rng.uniform(min(ys), max(ys), 8 * count),
+                         rng.uniform(-np.pi, np.pi, 8 * count)], -1).astype(np.float32)
+        half = jnp.asarray(self.robot.footprint_half, jnp.float32) + cfg.random_start_clearance
+
+        @jax.jit
+        @jax.vmap
+        def check(pose):
+            x, y, yaw = pose[0], pose[1], pose[2]
+            hit = footprint.overlaps(x, y, yaw, self.robot.footprint_center, half, self._rects, self._circles)
+            data = self._data0.replace(qpos=self._data0.qpos.at[:3].set(pose))
+            raw = self._raw_scan(data, x, y, yaw)
+            return ~hit & (jnp.min(raw) > cfg.near_range), raw
+
+        ok, raw = (np.asarray(a) for a in check(jnp.asarray(cand)))
+        if ok.sum() < count:
+            raise ValueError(f"random_start_fraction: only {int(ok.sum())} of {len(cand)} random poses in x "
+                             f"[{min(xs):.1f}, {max(xs):.1f}], y [{min(ys):.1f}, {max(ys):.1f}] are free; "
+                             f"lower random_start_clearance")
+        keep = np.flatnonzero(ok)[:count]
+        return cand[keep], raw[keep]
 
     def _start_data(self):
         x, y, yaw = self.start_pose

@@ -69,12 +69,24 @@ def _columns(loop: Loop, compiled) -> tuple[list, list, list]:
     return info_cols, metric_cols, logging.columns(loop.outcomes, info_cols, metric_cols, loop.replay.demos)
 
 
+def _eval_env(env, eval_env):
+    """`eval_env` (default `env`), checked to have `env`'s observation and action spaces."""
+    if eval_env is None:
+        return env
+    from jaxnav.envs import base as env_base
+    for what in ("observation_space", "action_space"):
+        a, b = getattr(env_base, what)(env), getattr(env_base, what)(eval_env)
+        if a != b:
+            raise ValueError(f"eval_env's {what} {b.describe()} differs from the training env's {a.describe()}")
+    return eval_env
+
+
 def train(env, tcfg: Optional[TrainConfig], acfg=None, out_dir: Optional[str] = None,
           resume: Optional[str] = None, wrap_fn: Optional[Callable] = None,
           progress: bool = True, tensorboard: bool = True,
           stop_after_chunks: Optional[int] = None, env_name: str = "", demos=None,
           demo_cfg: Optional[DemoConfig] = None, devices: Any = None,
-          checkpoint_replay: Optional[bool] = None) -> TrainResult:
+          checkpoint_replay: Optional[bool] = None, eval_env=None) -> TrainResult:
     """Train `tcfg.algo` on `env` (an Env or a name for `jaxnav.make`).
 
     With `tcfg.eval_every` > 0 the deterministic policy is evaluated every that many chunks (and
@@ -91,6 +103,8 @@ def train(env, tcfg: Optional[TrainConfig], acfg=None, out_dir: Optional[str] = 
     devices: data-parallel over a device mesh (an int, devices or a Mesh; `jaxnav.trainer.distributed`).
     checkpoint_replay: False writes checkpoints without the replay buffer (much smaller; a
     resume from one is not bit-identical); None: True, or on resume the checkpoint's choice.
+    eval_env: the task the in-training evaluation runs (default `env`), e.g. the study's task
+    where `env` trains with a curriculum (NavConfig.random_start_fraction); same spaces as `env`.
     """
     t_call, cpu_call = time.perf_counter(), time.process_time()
     if resume is not None:
@@ -120,6 +134,7 @@ def train(env, tcfg: Optional[TrainConfig], acfg=None, out_dir: Optional[str] = 
         import jaxnav
         env_name = env_name or env
         env = jaxnav.make(env)
+    eval_env = _eval_env(env, eval_env)
     loop = make_loop(env, tcfg, acfg, demos, demo_cfg, wrap_fn)
     n = tcfg.num_envs
     sched = schedule(tcfg, acfg)
@@ -142,7 +157,7 @@ def train(env, tcfg: Optional[TrainConfig], acfg=None, out_dir: Optional[str] = 
     if tcfg.eval_every:
         from jaxnav.envs import base as env_base
         from jaxnav.trainer.evaluate import make_evaluator
-        eval_steps = tcfg.eval_steps or env_base.episode_length(env) or loop.episode_length
+        eval_steps = tcfg.eval_steps or env_base.episode_length(eval_env) or loop.episode_length
         eval_seed = 10_000 + tcfg.seed if tcfg.eval_seed is None else tcfg.eval_seed
         eval_key = jax.random.PRNGKey(eval_seed)
     t0 = time.perf_counter()
@@ -158,8 +173,8 @@ def train(env, tcfg: Optional[TrainConfig], acfg=None, out_dir: Optional[str] = 
                     carry, prev_wall = first_carry()
                     if tcfg.eval_every:
                         t_e = time.perf_counter()
-                        evaluator = make_evaluator(env, loop.algo, acfg, tcfg.eval_missions, int(eval_steps),
-                                                   eval_key, carry.agent)
+                        evaluator = make_evaluator(eval_env, loop.algo, acfg, tcfg.eval_missions,
+                                                   int(eval_steps), eval_key, carry.agent)
                         eval_s += time.perf_counter() - t_e
                 finally:
                     chunk_fn = compiling.result()
@@ -172,7 +187,7 @@ def train(env, tcfg: Optional[TrainConfig], acfg=None, out_dir: Optional[str] = 
     if tcfg.eval_every:
         if evaluator is None:
             t_e = time.perf_counter()
-            evaluator = make_evaluator(env, loop.algo, acfg, tcfg.eval_missions, int(eval_steps), eval_key,
+            evaluator = make_evaluator(eval_env, loop.algo, acfg, tcfg.eval_missions, int(eval_steps), eval_key,
                                        carry.agent)
             eval_s += time.perf_counter() - t_e
         fields = fields + [f"eval_{n}" for n in loop.outcomes.names] + ["eval_missions", "eval_s", "eval_elapsed_s"]
@@ -280,7 +295,8 @@ class SeedsResult:
 def run_seeds(env, tcfg: TrainConfig, acfg, seeds: Sequence[int], demos=None,
               demo_cfg: Optional[DemoConfig] = None, wrap_fn: Optional[Callable] = None,
               num_chunks: Optional[int] = None, label: str = "",
-              on_chunk: Optional[Callable[[int, int, list, float], None]] = None) -> SeedsResult:
+              on_chunk: Optional[Callable[[int, int, list, float], None]] = None,
+              eval_env=None) -> SeedsResult:
     """Train one configuration on several seeds at once: each seed's carry is built as in
     `train` and stacked, and one `jit(vmap(chunk))` steps them all (one compile).
 
@@ -289,10 +305,11 @@ def run_seeds(env, tcfg: TrainConfig, acfg, seeds: Sequence[int], demos=None,
     are written; a non-finite loss raises FloatingPointError naming the seed and chunk.
     `tcfg.eval_every` evaluates every seed on its own fixed missions (key 10_000 + seed, or
     `tcfg.eval_seed`) as in `train` (one vmapped evaluator); `tcfg.until_solved` stops once every
-    seed has solved (a solved seed keeps training until then).
+    seed has solved (a solved seed keeps training until then). eval_env: as in `train`.
     """
     if len(seeds) < 1 or len(set(seeds)) != len(seeds):
         raise ValueError(f"need one or more distinct seeds, got {list(seeds)}")
+    eval_env = _eval_env(env, eval_env)
     loop = make_loop(env, tcfg, acfg, demos, demo_cfg if demos is not None else None, wrap_fn)
     sched = schedule(tcfg, acfg)
     num_chunks = num_chunks or sched.num_chunks
@@ -311,10 +328,10 @@ def run_seeds(env, tcfg: TrainConfig, acfg, seeds: Sequence[int], demos=None,
     if tcfg.eval_every:
         from jaxnav.envs import base as env_base
         from jaxnav.trainer.evaluate import make_evaluator
-        eval_steps = int(tcfg.eval_steps or env_base.episode_length(env) or loop.episode_length)
+        eval_steps = int(tcfg.eval_steps or env_base.episode_length(eval_env) or loop.episode_length)
         eval_keys = jnp.stack([jax.random.PRNGKey(10_000 + s if tcfg.eval_seed is None else tcfg.eval_seed)
                                for s in seeds])
-        evaluator = make_evaluator(env, loop.algo, acfg, tcfg.eval_missions, eval_steps, eval_keys,
+        evaluator = make_evaluator(eval_env, loop.algo, acfg, tcfg.eval_missions, eval_steps, eval_keys,
                                    carry.agent, batched=True)
         fields = fields + [f"eval_{n}" for n in loop.outcomes.names] + ["eval_missions", "eval_s",
                                                                          "eval_elapsed_s"]
