@@ -4,7 +4,7 @@
     python -m experiments.solve --env maze --seeds 0 1 2 3 4
     python -m experiments.solve --no-demos --seeds 0 1
 
-Runs experiments.corridor's default recipe (`experiments.corridor.DEFAULTS`: TD3, 512 robots, 1000-step
+Runs experiments.corridor's default recipe (`experiments.corridor.DEFAULTS` and `RANDOM_STARTS`: TD3, 512 robots, 1000-step
 training episodes, in-training evaluation on the 20 fixed missions of each seed every
 --eval-every chunks) for every seed side by side as one vmapped, jitted chunk function
 (`jaxnav.trainer.run_seeds`: one compile per method), until every seed has solved (20/20
@@ -311,7 +311,9 @@ def main(argv=None):
         for pth in paths:
             if not os.path.exists(pth):
                 raise ValueError(f"demonstration file {pth} not found (pass --demos FILE, or --no-demos)")
-    env = jaxnav.make(args.env)
+    env = jaxnav.make(args.env)  # the study's task: every evaluation
+    fraction = corridor.RANDOM_STARTS.get(args.env, 0.0)  # the default recipe's training-start curriculum
+    train_env = jaxnav.make(args.env, random_start_fraction=fraction) if fraction > 0 else env
     methods = []
     if not args.only_demos:
         methods.append(("TD3", None))
@@ -335,7 +337,7 @@ def main(argv=None):
                 print(f"  {name:>16s} {rows[0]['env_steps']:>10,d} steps  eval success per seed {ev}  "
                       f"({time.perf_counter() - t0:.0f} s)", flush=True)
 
-        res = trainer.run_seeds(env, tcfg, acfg, args.seeds, demos=demos,
+        res = trainer.run_seeds(train_env, tcfg, acfg, args.seeds, demos=demos, eval_env=env,
                                 demo_cfg=dcfg if demos is not None else None, label=name, on_chunk=report)
         wall = time.perf_counter() - t0
         tts = res.time_to_solve
