@@ -333,7 +333,11 @@ def test_random_training_starts_are_free_poses_and_keep_the_study_stream(corrido
         x, y, yaw = np.asarray(sq.pipeline_state.qpos[k])
         assert not bool(nav.footprint.overlaps(x, y, yaw, quiet.robot.footprint_center, quiet.robot.footprint_half,
                                                quiet._rects, quiet._circles))
+    # "world": the box grows to every obstacle's extent (the corridor's side branch reaches y = 17)
+    world_poses, _ = jaxnav.make("corridor", random_start_fraction=0.5, random_start_region="world").random_starts
+    assert world_poses[:, 1].max() > 10 and world_poses[:, 1].max() < 17.6
     for bad, match in ((dict(random_start_fraction=1.5), "random_start_fraction"),
+                       (dict(random_start_fraction=0.5, random_start_region="moon"), "random_start_region"),
                        (dict(random_start_fraction=0.5, semantics="trial"), "episodic"),
                        (dict(random_start_fraction=0.5, random_start_clearance=-1.0), "clearance")):
         with pytest.raises(ValueError, match=match):

@@ -60,6 +60,7 @@ from jaxnav.sim import noise as noise_lib
 
 SEMANTICS = ("episodic", "trial")
 CRASH_SOURCES = ("lidar", "overlap", "either")
+START_REGIONS = ("task", "world")
 PHYSICS = ("mjx", "native")
 # The dynamic TurtleBot with MJX physics: throughput already falls from 846 env steps/s at 64
 # envs to 570 at 256 (benchmarks/results/dynamic-cpu-2core.json, each env step = 20 contact
@@ -134,10 +135,12 @@ class NavConfig:
     physics: str = "mjx"                  # dynamic mode: "mjx" (pure JAX) or "native" (MuJoCo C via mujoco.rollout)
     # Training starts (a curriculum, not the study's task): this share of resets puts the robot at a
     # random free pose (`random_start_clearance` m around its footprint, every beam beyond near_range)
-    # in the box spanned by the start pose and the target region, with a random heading; the rest
+    # with a random heading, in the box spanned by the start pose and the target region
+    # (random_start_region "task") or that box grown to every obstacle's extent ("world"); the rest
     # start at start_pose. 0: always start_pose (the study). Kinematic mode, episodic semantics.
     random_start_fraction: float = 0.0
     random_start_clearance: float = 0.15
+    random_start_region: str = "task"
 
     def __post_init__(self):
         def choice(name, value, options):
@@ -148,6 +151,7 @@ class NavConfig:
         choice("semantics", self.semantics, SEMANTICS)
         choice("crash_source", self.crash_source, CRASH_SOURCES)
         choice("physics", self.physics, PHYSICS)
+        choice("random_start_region", self.random_start_region, START_REGIONS)
         if isinstance(self.lidar, str):
             choice("lidar", self.lidar, lidar.PRESETS)
         elif not isinstance(self.lidar, lidar.LidarConfig):
@@ -502,12 +506,17 @@ class NavEnv(JaxnavEnv):
 
     def _free_poses(self, count: int = 2048, seed: int = 0):
         """(poses [count, 3], raw scans [count, beams]) of random free poses for `random_start_fraction`:
-        uniform in the box spanned by the start pose and the target region (fixed seed: the same
-        table every time), kept where the footprint grown by `random_start_clearance` touches
+        uniform in the box of `random_start_region` (fixed seed: the same table every time), kept where the footprint grown by `random_start_clearance` touches
         nothing and every beam reads beyond near_range (so a start is neither a crash nor penalised)."""
         cfg, rule = self.config, self.target_rule
         xs = [self.start_pose[0]] + [c + h * rule.size[0] / 2 for c in rule.x_centres for h in (-1, 1)]
         ys = [self.start_pose[1]] + [c + h * rule.size[1] / 2 for c in rule.y_centres for h in (-1, 1)]
+        if cfg.random_start_region == "world":  # also every obstacle's extent (e.g. side corridors)
+            rects, circles = np.asarray(self._rects), np.asarray(self._circles)
+            cx, cy, c, s_, hx, hy = (rects[:, k] for k in range(6))
+            ex, ey = np.abs(c) * hx + np.abs(s_) * hy, np.abs(s_) * hx + np.abs(c) * hy
+            xs += list(cx - ex) + list(cx + ex) + list(circles[:, 0] - circles[:, 2]) + list(circles[:, 0] + circles[:, 2])
+            ys += list(cy - ey) + list(cy + ey) + list(circles[:, 1] - circles[:, 2]) + list(circles[:, 1] + circles[:, 2])
         rng = np.random.default_rng(seed)
         cand = np.stack([rng.uniform(min(xs), max(xs), 8 * count), rng.uniform(min(ys), max(ys), 8 * count),
                          rng.uniform(-np.pi, np.pi, 8 * count)], -1).astype(np.float32)
