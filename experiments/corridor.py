@@ -49,8 +49,10 @@ STEPS = {"maze": 4_000_000}  # per-env default budgets where they differ
 # per-env default presets where they differ (none now: parallel_c51 solved corridor seeds 0-2, faster, but
 # stalled on 3-4, and took 300 s on maze seed 0 against 113 s; README "Solving the corridor and the maze")
 PRESETS: dict = {}
-# training-start curriculum per env (NavConfig.random_start_fraction; others and --full: 0, the study's start)
-RANDOM_STARTS = {"corridor": 0.5}
+# training-start curriculum per env (NavConfig.random_start_fraction; absent and --full: 0, the study's
+# start). None by default: with 0.5 the corridor solved seeds 0-2 but not 3-4 (3 of 5, against 4 of 5
+# without; README "Solving the corridor and the maze")
+RANDOM_STARTS: dict = {}
 # --full: the study's run (hrse_corridor.md): plain DDPG, its nets and schedule,
 # one robot, 80k steps (160 trials x 500 steps).
 FULL = dict(algo="ddpg", preset="hrse", num_envs=1, steps=80_000, episode_length=None, eval_every=0,
@@ -109,7 +111,7 @@ def parse_args(argv=None):
     p.add_argument("--random-starts", type=float, default=None, metavar="FRACTION",
                    help="training curriculum: this share of training episodes starts at a random free pose "
                         "(NavConfig.random_start_fraction); evaluation always uses the study's start "
-                        "(default: %s)" % ", ".join(f"{k} {v}" for k, v in RANDOM_STARTS.items()))
+                        "(default: %s)" % (", ".join(f"{k} {v}" for k, v in RANDOM_STARTS.items()) or "0"))
     p.add_argument("--devices", type=int, default=None, metavar="N",
                    help="data-parallel over N devices (on CPU: N forced host devices; README 'Scaling')")
     p.add_argument("--compare", action="store_true",

@@ -218,7 +218,7 @@ def test_experiment_cli_end_to_end_on_the_real_corridor(tmp_path):
     out = tmp_path / "run"
     s = corridor.main(["--algo", "ddpg", "--preset", "keras_rl", "--num-envs", "8", "--steps", "800",
                        "--chunk-steps", "50", "--eval-missions", "3", "--eval-steps", "40",
-                       "--eval-every", "1", "--out", str(out), "--no-progress"])
+                       "--eval-every", "1", "--out", str(out), "--no-progress", "--random-starts", "0.5"])
     for name in ("metrics.csv", "reward_curve.png", "q_curve.png", "trajectories.png", "summary.json",
                  "checkpoint.npz"):
         assert (out / name).exists(), name
@@ -241,7 +241,10 @@ def test_experiment_cli_end_to_end_on_the_real_corridor(tmp_path):
         assert not any(solved)
     else:
         assert summary["time_to_solve"]["env_steps"] == evals[solved.index(True)]["env_steps"]
-    # the last in-training evaluation used the same missions as the final one
+    # the last in-training evaluation used the same missions as the final one: the study's task, not
+    # the training env's random starts (recorded for --resume)
     assert (evals[-1]["success"], evals[-1]["collision"]) == (ev["success"], ev["collision"])
+    assert summary["training_env_overrides"] == {"random_start_fraction": 0.5}
+    assert json.loads((out / "env.json").read_text())["train_overrides"] == {"random_start_fraction": 0.5}
     with open(out / "metrics.csv") as f:
         assert "eval_success" in f.readline()
