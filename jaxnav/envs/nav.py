@@ -506,8 +506,9 @@ class NavEnv(JaxnavEnv):
 
     def _free_poses(self, count: int = 2048, seed: int = 0):
         """(poses [count, 3], raw scans [count, beams]) of random free poses for `random_start_fraction`:
-        uniform in the box of `random_start_region` (fixed seed: the same table every time), kept where the footprint grown by `random_start_clearance` touches
-        nothing and every beam reads beyond near_range (so a start is neither a crash nor penalised)."""
+        uniform in the box of `random_start_region` (fixed seed: the same table every time), kept
+        where the footprint grown by `random_start_clearance` touches nothing and every beam reads
+        beyond near_range (so a start is neither a crash nor penalised)."""
         cfg, rule = self.config, self.target_rule
         xs = [self.start_pose[0]] + [c + h * rule.size[0] / 2 for c in rule.x_centres for h in (-1, 1)]
         ys = [self.start_pose[1]] + [c + h * rule.size[1] / 2 for c in rule.y_centres for h in (-1, 1)]
