@@ -61,37 +61,65 @@ def env_worker(p: dict) -> dict:
 
     n, T, repeats = p["num_envs"], p["T"], p["repeats"]
     env = jaxnav.make("corridor", mode="kinematic", **{"lidar.noise_draw": p["noise_draw"]})
-    benv = wrap_for_training(env, num_envs=n)
     mesh = distributed.make_mesh(p["devices"])
     split = NamedSharding(mesh, P(distributed.AXIS))
+    per_device = p.get("partition", "gspmd") == "shard_map"
+    # gspmd: one global batch, XLA partitions it (the auto-reset's gather over finished envs and its
+    # batch-wide branch then cross devices every step); shard_map: each device steps its own n / D envs
+    benv = wrap_for_training(env, num_envs=n // p["devices"] if per_device else n)
 
     def constrain(tree):
+        if per_device:
+            return tree
         return jax.tree.map(lambda x: jax.lax.with_sharding_constraint(x, split)
                             if getattr(x, "ndim", 0) >= 1 and x.shape[0] == n else x, tree)
 
     def rollout(state, key):
         def body(carry, k):
             s, ret = carry
-            a = constrain(jax.random.uniform(k, (n, 2), minval=-1.0, maxval=1.0))
+            a = constrain(jax.random.uniform(k, (s.obs.shape[0], 2), minval=-1.0, maxval=1.0))
             s = constrain(benv.step(s, a))
             return (s, ret + jnp.sum(s.reward)), None
         (state, ret), _ = jax.lax.scan(body, (state, jnp.zeros(())), jax.random.split(key, T))
         return state, ret
 
-    state = jax.jit(benv.reset)(jax.random.PRNGKey(0))
-    shardings = jax.tree.map(lambda x: split if getattr(x, "ndim", 0) >= 1 and x.shape[0] == n
-                             else NamedSharding(mesh, P()), state)
-    state = distributed.place(state, shardings)
-    key = distributed.place(jax.random.PRNGKey(1), NamedSharding(mesh, P()))
+    if per_device:
+        from jax import shard_map
+        keyed = NamedSharding(mesh, P(distributed.AXIS))
+        reset = jax.jit(shard_map(lambda k: benv.reset(k[0]), mesh=mesh, in_specs=P(distributed.AXIS),
+                                  out_specs=P(distributed.AXIS), check_vma=False))
+        state = reset(distributed.place(jax.random.split(jax.random.PRNGKey(0), p["devices"]), keyed))
+        shardings = jax.tree.map(lambda x: x.sharding, state)
+
+        def one_device(state, keys):
+            state, ret = rollout(state, keys[0])
+            return state, ret[None]
+        step_fn = shard_map(one_device, mesh=mesh, in_specs=(P(distributed.AXIS), P(distributed.AXIS)),
+                            out_specs=(P(distributed.AXIS), P(distributed.AXIS)), check_vma=False)
+        key_sharding = keyed
+
+        def make_key(seed):
+            return distributed.place(jax.random.split(jax.random.PRNGKey(seed), p["devices"]), keyed)
+    else:
+        state = jax.jit(benv.reset)(jax.random.PRNGKey(0))
+        shardings = jax.tree.map(lambda x: split if getattr(x, "ndim", 0) >= 1 and x.shape[0] == n
+                                 else NamedSharding(mesh, P()), state)
+        state = distributed.place(state, shardings)
+        step_fn, key_sharding = rollout, NamedSharding(mesh, P())
+
+        def make_key(seed):
+            return distributed.place(jax.random.PRNGKey(seed), key_sharding)
+    key = make_key(1)
     t = time.perf_counter()
-    fn = jax.jit(rollout, in_shardings=(shardings, NamedSharding(mesh, P())),
-                 out_shardings=(shardings, NamedSharding(mesh, P())), donate_argnums=0).lower(state, key).compile()
+    fn = jax.jit(step_fn, in_shardings=(shardings, key_sharding),
+                 out_shardings=(shardings, key_sharding if per_device else NamedSharding(mesh, P())),
+                 donate_argnums=0).lower(state, key).compile()
     compile_s = time.perf_counter() - t
     state, ret = fn(state, key)
     jax.block_until_ready(ret)
     times = []
     for r in range(repeats):
-        k = distributed.place(jax.random.PRNGKey(2 + r), NamedSharding(mesh, P()))
+        k = make_key(2 + r)
         t = time.perf_counter()
         state, ret = fn(state, k)
         jax.block_until_ready((state, ret))
@@ -158,13 +186,15 @@ def run_processes(job: dict, processes: int, timeout: float) -> dict:
 def plan(args) -> list[dict]:
     devices = [int(d) for d in args.devices.split(",")]
     draws = args.draws.split(",")
+    partitions = args.partitions.split(",")
     env_T = 10 if args.quick else 50
     jobs = []
     for _ in range(args.rounds):
         for draw in draws:
             for d in devices:
-                jobs.append(dict(kind="env", devices=d, local_devices=d, processes=1, num_envs=args.num_envs,
-                                 noise_draw=draw, T=env_T, repeats=2 if args.quick else 5))
+                for part in partitions if d > 1 else ["gspmd"]:  # one device: nothing to partition
+                    jobs.append(dict(kind="env", devices=d, local_devices=d, processes=1, num_envs=args.num_envs,
+                                     noise_draw=draw, T=env_T, repeats=2 if args.quick else 5, partition=part))
         if not args.no_train:
             for d in devices:
                 jobs.append(dict(kind="train", devices=d, local_devices=d, processes=1, num_envs=args.num_envs,
@@ -175,12 +205,14 @@ def plan(args) -> list[dict]:
         kinds = ["env"] + ([] if args.no_train else ["train"])
         for kind in kinds:
             base = next(j for j in jobs if j["kind"] == kind)
-            jobs.append(dict(base, devices=args.processes, local_devices=1, processes=args.processes))
+            jobs.append(dict(base, devices=args.processes, local_devices=1, processes=args.processes,
+                             **({"partition": "gspmd"} if kind == "env" else {})))
     return jobs
 
 
 def _label(r: dict) -> str:
-    return f"{r['kind']} devices={r['devices']} processes={r['processes']} draw={r.get('noise_draw')}"
+    return (f"{r['kind']} devices={r['devices']} processes={r['processes']} draw={r.get('noise_draw')}"
+            + (f" partition={r['partition']}" if r.get("partition") else ""))
 
 
 def summarise(rows: list[dict]) -> list[dict]:
@@ -188,11 +220,13 @@ def summarise(rows: list[dict]) -> list[dict]:
     groups: dict = {}
     for r in rows:
         if "error" not in r:
-            groups.setdefault((r["kind"], r.get("noise_draw"), r["devices"], r["processes"]), []).append(r)
+            groups.setdefault((r["kind"], r.get("noise_draw"), r["devices"], r["processes"],
+                               r.get("partition") or "-"), []).append(r)
     table = []
-    for (kind, draw, d, p), rs in sorted(groups.items()):
+    for (kind, draw, d, p, part), rs in sorted(groups.items()):
         med = sorted(x["env_steps_per_s"]["median"] for x in rs)[len(rs) // 2]
-        table.append(dict(kind=kind, noise_draw=draw, devices=d, processes=p, num_envs=rs[0]["num_envs"],
+        table.append(dict(kind=kind, noise_draw=draw, devices=d, processes=p, partition=part,
+                          num_envs=rs[0]["num_envs"],
                           env_steps_per_s=med, rounds=len(rs),
                           load=[x.get("load_average_after") for x in rs]))
     for t in table:
@@ -214,12 +248,13 @@ def markdown(doc: dict) -> str:
              f"{doc['versions'].get('jax')} | `{doc['command']}`", "",
              "Median over rounds of each row's median rate; ratio to one device of the same kind and noise draw "
              "in the same run. Load = 1-min load average after each round's row.", "",
-             "| kind | noise draw | devices | processes | envs | env steps/s | vs 1 device | load |",
-             "|---|---|---:|---:|---:|---:|---:|---|"]
+             "| kind | noise draw | devices | processes | partition | envs | env steps/s | vs 1 device | load |",
+             "|---|---|---:|---:|---|---:|---:|---:|---|"]
     for t in doc["table"]:
         ratio = f"{t['vs_one_device']:.2f}x" if t["vs_one_device"] else "-"
         load = ", ".join(f"{x[0]:.1f}" for x in t["load"] if x)
-        lines.append(f"| {t['kind']} | {t['noise_draw']} | {t['devices']} | {t['processes']} | {t['num_envs']} | "
+        lines.append(f"| {t['kind']} | {t['noise_draw']} | {t['devices']} | {t['processes']} | "
+                     f"{t.get('partition', '-')} | {t['num_envs']} | "
                      f"{common.fmt_rate(t['env_steps_per_s'])} | {ratio} | {load} |")
     errors = [r for r in doc["rows"] if "error" in r]
     for r in errors:
@@ -243,6 +278,9 @@ def main(argv=None) -> int:
     ap.add_argument("--devices", default="1,2", help="comma-separated device counts (default 1,2)")
     ap.add_argument("--num-envs", type=int, default=4096)
     ap.add_argument("--draws", default="exact,table", help="lidar noise draws for the env rows (jaxnav.sim.noise)")
+    ap.add_argument("--partitions", default="gspmd,shard_map",
+                    help="env rows on > 1 device: gspmd (one global batch split by XLA) and/or shard_map "
+                         "(each device steps its own envs, no cross-device traffic)")
     ap.add_argument("--rounds", type=int, default=1, help="repeat the sweep (alternating device counts)")
     ap.add_argument("--processes", type=int, default=1, help="add rows from P local processes x 1 device")
     ap.add_argument("--no-train", action="store_true", help="env rows only")
@@ -261,6 +299,7 @@ def main(argv=None) -> int:
         common.usage_error(f"--num-envs {args.num_envs}: must be a multiple of every device count {devices} "
                            f"and of --processes {args.processes}")
     common.choice_list("--draws", args.draws, ("exact", "table"))
+    common.choice_list("--partitions", args.partitions, ("gspmd", "shard_map"))
     name = args.name or ("scaling-quick" if args.quick else "scaling-cpu-2core")
     common.check_name(name)
     out = common.out_dir(args.out)

@@ -176,6 +176,7 @@ CASES = [
     ("benchmarks.scaling", ["--devices", "0"], ["--devices", "[0]"]),
     ("benchmarks.scaling", ["--num-envs", "5"], ["--num-envs 5", "multiple"]),
     ("benchmarks.scaling", ["--draws", "fast"], ["--draws", "fast", "exact", "table"]),
+    ("benchmarks.scaling", ["--partitions", "pmap"], ["--partitions", "pmap", "gspmd", "shard_map"]),
     ("benchmarks.scaling", ["--name", "a/b"], ["--name", "a/b"]),
     ("benchmarks.biped", ["--out", "{tmp}/afile/prefix"], ["--out", "afile", "is a file"]),
     ("benchmarks.biped", ["--envs", "1,x"], ["--envs", "'1,x'", "integers"]),
