@@ -43,6 +43,8 @@ MODULE = "benchmarks.scaling"
 def _start(p: dict):
     """Before JAX starts: the device count, then jax.distributed for multi-process rows."""
     from jaxnav.trainer import distributed
+    if p.get("cores") and hasattr(os, "sched_setaffinity"):  # a reference row pinned to that many cores
+        os.sched_setaffinity(0, sorted(os.sched_getaffinity(0))[:p["cores"]])
     if os.environ.get("JAX_PLATFORMS", "cpu").split(",")[0] in ("", "cpu"):
         distributed.set_host_device_count(p["local_devices"])
     if p.get("processes", 1) > 1:
@@ -117,15 +119,19 @@ def env_worker(p: dict) -> dict:
     compile_s = time.perf_counter() - t
     state, ret = fn(state, key)
     jax.block_until_ready(ret)
-    times = []
+    times, cpu = [], []
     for r in range(repeats):
         k = make_key(2 + r)
-        t = time.perf_counter()
+        t, c = time.perf_counter(), time.process_time()
         state, ret = fn(state, k)
         jax.block_until_ready((state, ret))
         times.append(time.perf_counter() - t)
+        cpu.append(time.process_time() - c)
     rates = [n * T / x for x in times]
-    return {**p, "env_steps_per_s": common.stats(rates), "compile_s": compile_s, "T": T,
+    # cores this process kept busy (CPU seconds of all its threads / wall): one XLA device already
+    # runs a step's fusions on more than one core, which bounds what a second device can add
+    return {**p, "env_steps_per_s": common.stats(rates), "cpu_per_wall": round(sum(cpu) / sum(times), 2),
+            "compile_s": compile_s, "T": T,
             "devices": len(jax.devices()), "device": str(jax.devices()[0]), "peak_rss_mb": common.peak_rss_mb()}
 
 
@@ -195,6 +201,10 @@ def plan(args) -> list[dict]:
                 for part in partitions if d > 1 else ["gspmd"]:  # one device: nothing to partition
                     jobs.append(dict(kind="env", devices=d, local_devices=d, processes=1, num_envs=args.num_envs,
                                      noise_draw=draw, T=env_T, repeats=2 if args.quick else 5, partition=part))
+            if args.one_core:
+                jobs.append(dict(kind="env", devices=1, local_devices=1, processes=1, num_envs=args.num_envs,
+                                 noise_draw=draw, T=env_T, repeats=2 if args.quick else 5, partition="gspmd",
+                                 cores=1))
         if not args.no_train:
             for d in devices:
                 jobs.append(dict(kind="train", devices=d, local_devices=d, processes=1, num_envs=args.num_envs,
@@ -221,17 +231,19 @@ def summarise(rows: list[dict]) -> list[dict]:
     for r in rows:
         if "error" not in r:
             groups.setdefault((r["kind"], r.get("noise_draw"), r["devices"], r["processes"],
-                               r.get("partition") or "-"), []).append(r)
+                               r.get("partition") or "-", r.get("cores") or 0), []).append(r)
     table = []
-    for (kind, draw, d, p, part), rs in sorted(groups.items()):
+    for (kind, draw, d, p, part, cores), rs in sorted(groups.items()):
         med = sorted(x["env_steps_per_s"]["median"] for x in rs)[len(rs) // 2]
+        cpu = [x["cpu_per_wall"] for x in rs if x.get("cpu_per_wall") is not None]
         table.append(dict(kind=kind, noise_draw=draw, devices=d, processes=p, partition=part,
+                          cores=cores or None, cpu_per_wall=sorted(cpu)[len(cpu) // 2] if cpu else None,
                           num_envs=rs[0]["num_envs"],
                           env_steps_per_s=med, rounds=len(rs),
                           load=[x.get("load_average_after") for x in rs]))
     for t in table:
         one = next((u for u in table if u["kind"] == t["kind"] and u["noise_draw"] == t["noise_draw"]
-                    and u["devices"] == 1 and u["processes"] == 1), None)
+                    and u["devices"] == 1 and u["processes"] == 1 and not u["cores"]), None)
         t["vs_one_device"] = t["env_steps_per_s"] / one["env_steps_per_s"] if one else None
     return table
 
@@ -248,14 +260,16 @@ def markdown(doc: dict) -> str:
              f"{doc['versions'].get('jax')} | `{doc['command']}`", "",
              "Median over rounds of each row's median rate; ratio to one device of the same kind and noise draw "
              "in the same run. Load = 1-min load average after each round's row.", "",
-             "| kind | noise draw | devices | processes | partition | envs | env steps/s | vs 1 device | load |",
-             "|---|---|---:|---:|---|---:|---:|---:|---|"]
+             "| kind | noise draw | devices | processes | partition | envs | env steps/s | vs 1 device | cores busy | load |",
+             "|---|---|---:|---:|---|---:|---:|---:|---:|---|"]
     for t in doc["table"]:
         ratio = f"{t['vs_one_device']:.2f}x" if t["vs_one_device"] else "-"
         load = ", ".join(f"{x[0]:.1f}" for x in t["load"] if x)
+        part = t.get("partition", "-") + (f", pinned to {t['cores']} core" if t.get("cores") else "")
+        busy = f"{t['cpu_per_wall']:.2f}" if t.get("cpu_per_wall") is not None else "-"
         lines.append(f"| {t['kind']} | {t['noise_draw']} | {t['devices']} | {t['processes']} | "
-                     f"{t.get('partition', '-')} | {t['num_envs']} | "
-                     f"{common.fmt_rate(t['env_steps_per_s'])} | {ratio} | {load} |")
+                     f"{part} | {t['num_envs']} | "
+                     f"{common.fmt_rate(t['env_steps_per_s'])} | {ratio} | {busy} | {load} |")
     errors = [r for r in doc["rows"] if "error" in r]
     for r in errors:
         lines.append(f"\nerror in {_label(r)}: {r['error'][-300:]}")
@@ -281,6 +295,8 @@ def main(argv=None) -> int:
     ap.add_argument("--partitions", default="gspmd,shard_map",
                     help="env rows on > 1 device: gspmd (one global batch split by XLA) and/or shard_map "
                          "(each device steps its own envs, no cross-device traffic)")
+    ap.add_argument("--one-core", action="store_true",
+                    help="add a 1-device env row pinned to one core (how much of the machine one device already uses)")
     ap.add_argument("--rounds", type=int, default=1, help="repeat the sweep (alternating device counts)")
     ap.add_argument("--processes", type=int, default=1, help="add rows from P local processes x 1 device")
     ap.add_argument("--no-train", action="store_true", help="env rows only")

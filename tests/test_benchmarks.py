@@ -70,14 +70,17 @@ def test_training_quick(tmp_path):
 
 def test_scaling_quick_env_rows_both_partitions(tmp_path):
     """`python -m benchmarks.scaling --quick --no-train`: one device, and two devices as one global batch
-    (gspmd) and as one batch per device (shard_map), each a measured row with its ratio to one device."""
+    (gspmd) and as one batch per device (shard_map), and one device pinned to one core (--one-core), each
+    a measured row with its ratio to one device and the cores it kept busy."""
     proc = subprocess.run([sys.executable, "-m", "benchmarks.scaling", "--quick", "--no-train", "--devices", "1,2",
-                           "--draws", "exact", "--name", "smoke", "--out", str(tmp_path)],
+                           "--draws", "exact", "--one-core", "--name", "smoke", "--out", str(tmp_path)],
                           cwd=ROOT, capture_output=True, text=True, timeout=600)
     assert proc.returncode == 0, proc.stderr[-2000:]
     doc = json.loads((tmp_path / "smoke.json").read_text())
-    rows = {(t["devices"], t["partition"]): t for t in doc["table"]}
-    assert set(rows) == {(1, "gspmd"), (2, "gspmd"), (2, "shard_map")}
+    rows = {(t["devices"], t["partition"], t["cores"]): t for t in doc["table"]}
+    assert set(rows) == {(1, "gspmd", None), (2, "gspmd", None), (2, "shard_map", None), (1, "gspmd", 1)}
     assert all(t["env_steps_per_s"] > 0 and t["vs_one_device"] > 0 for t in rows.values())
-    assert rows[(1, "gspmd")]["vs_one_device"] == 1.0
+    assert rows[(1, "gspmd", None)]["vs_one_device"] == 1.0
+    # the reference row pinned to one core keeps at most that core busy
+    assert 0 < rows[(1, "gspmd", 1)]["cpu_per_wall"] <= 1.05
     assert "| shard_map |" in (tmp_path / "smoke.md").read_text()
