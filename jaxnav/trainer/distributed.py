@@ -157,7 +157,13 @@ def _constrain(tree, size: int, mesh: Mesh):
 
 
 class _ShardedEnv:
-    """The batched env with its state kept split over the mesh after every reset and step."""
+    """The batched env with its state split over the mesh; each device steps its own envs.
+
+    The step runs under `shard_map`: every device steps, and auto-resets, its own num_envs / D envs
+    (the auto-reset's gather of finished envs and its batch-wide branch stay on that device). As one
+    global batch partitioned by XLA (GSPMD) those crossed devices at every step, and 2 CPU devices
+    stepped slower than one (benchmarks.scaling, partition gspmd vs shard_map). Every env's
+    values are the same either way (its reset uses its own key)."""
 
     def __init__(self, benv, num_envs: int, mesh: Mesh):
         self._benv, self._n, self._mesh = benv, num_envs, mesh
@@ -165,9 +171,15 @@ class _ShardedEnv:
     def reset(self, rng):
         return _constrain(self._benv.reset(rng), self._n, self._mesh)
 
+    def _spec(self, x):
+        return P(AXIS) if hasattr(x, "shape") and len(x.shape) >= 1 and x.shape[0] == self._n else P()
+
     def step(self, state, action):
-        state = _constrain(state, self._n, self._mesh)
-        return _constrain(self._benv.step(state, _constrain(action, self._n, self._mesh)), self._n, self._mesh)
+        from jax import shard_map
+        specs = jax.tree.map(self._spec, state)
+        fn = shard_map(self._benv.step, mesh=self._mesh, in_specs=(specs, P(AXIS)), out_specs=specs,
+                       check_vma=False)
+        return fn(_constrain(state, self._n, self._mesh), _constrain(action, self._n, self._mesh))
 
     def __getattr__(self, name):
         return getattr(self._benv, name)
