@@ -67,6 +67,7 @@ def test_wheel_holds_every_package_and_model(installed):
     models = sorted(p.relative_to(ROOT / "models").as_posix() for p in (ROOT / "models").glob("*/*.xml"))
     assert models and all(f"jaxnav/models/{m}" in names for m in models)
     assert "experiments/corridor.py" in names and "experiments/compare.py" in names
+    assert "jaxnav/sim/_native_ffi.cc" in names  # the native FFI source, compiled on first use
 
 
 def test_installed_wheel_makes_and_steps_the_corridor_outside_the_checkout(installed):

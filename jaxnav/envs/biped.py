@@ -35,8 +35,9 @@ Pushes: a horizontal force along world x on the central body, `push_magnitude` N
 magnitude from U[1 - r, 1 + r] x push_magnitude and the first push's time from
 push_start + U[0, r] x push_period.
 
-Physics (`physics=`): "mjx" (pure JAX, default) or "native" (MuJoCo C through
-`jax.pure_callback`, `jaxnav.sim.native`: much faster on a CPU). Both step the same MJCF
+Physics (`physics=`): "mjx" (pure JAX, default) or "native" (MuJoCo C, `jaxnav.sim.native`: much
+faster on a CPU; `native_backend=` "auto" = an XLA FFI custom call where it builds, else
+`jax.pure_callback` into mujoco.rollout; "ffi" or "callback" to choose). Both step the same MJCF
 with `substeps` = control_dt / 5 ms physics steps per control step and read the sensors
 after the last one (MuJoCo's `sensordata` after `mj_step`).
 
@@ -73,6 +74,7 @@ FORCE_SENSORS = ("LF", "LB", "RF", "RB")
 class BipedConfig:
     model: str = "sarah"                  # models/robots/<model>.xml or a path to an MJCF file
     physics: str = "mjx"                  # "mjx" or "native" (MuJoCo C via mujoco.rollout)
+    native_backend: str = "auto"          # physics="native": "auto" (FFI if it builds), "ffi" or "callback"
     control_dt: float = 0.05              # s per step (10 physics steps of 5 ms)
     episode_length: int = 3000            # the study's test cap (applied by the training wrapper)
     # alive band of the central body (the study's)
@@ -93,6 +95,8 @@ class BipedConfig:
     def __post_init__(self):
         if self.physics not in PHYSICS:
             raise ValueError(f"physics={self.physics!r} is not valid: use one of {list(PHYSICS)}")
+        if self.native_backend not in native.BACKENDS:
+            raise ValueError(f"native_backend={self.native_backend!r} is not valid: use one of {list(native.BACKENDS)}")
         if self.reward not in REWARDS:
             raise ValueError(f"reward={self.reward!r} is not valid: use one of {list(REWARDS)}")
         if int(self.episode_length) < 1:
@@ -185,7 +189,8 @@ class BipedEnv(JaxnavEnv):
         self.leg_nominal = float(nominal[0]) if nominal else 0.0
         self._push_act = m.actuator("push_x").id
         self._mjx_model = mjx.put_model(m)
-        self._native = native.NativeStepper(m, cfg.substeps) if cfg.physics == "native" else None
+        self._native = native.NativeStepper(m, cfg.substeps, backend=cfg.native_backend) \
+            if cfg.physics == "native" else None
         self._data0 = self._start_data()
         self._start_xy = np.asarray(self._data0.qpos[:2])
 

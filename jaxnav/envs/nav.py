@@ -132,6 +132,7 @@ class NavConfig:
     linear_punish_below: float = 0.2      # on the sigmoid output, not m/s
     substeps: int = 20                    # dynamic mode: physics steps per control step (5 ms)
     physics: str = "mjx"                  # dynamic mode: "mjx" (pure JAX) or "native" (MuJoCo C via mujoco.rollout)
+    native_backend: str = "auto"          # physics="native": "auto" (XLA FFI if it builds), "ffi" or "callback"
 
     def __post_init__(self):
         def choice(name, value, options):
@@ -142,6 +143,7 @@ class NavConfig:
         choice("semantics", self.semantics, SEMANTICS)
         choice("crash_source", self.crash_source, CRASH_SOURCES)
         choice("physics", self.physics, PHYSICS)
+        choice("native_backend", self.native_backend, native.BACKENDS)
         if isinstance(self.lidar, str):
             choice("lidar", self.lidar, lidar.PRESETS)
         elif not isinstance(self.lidar, lidar.LidarConfig):
@@ -294,7 +296,7 @@ class NavEnv(JaxnavEnv):
         # this process's device: with jax.distributed, jax.devices()[0] (mjx's default) may be another host's
         self._mjx_model = mjx.put_model(self.mj_model, device=jax.local_devices()[0])
         self._target_mocap = int(self.mj_model.body("target").mocapid[0])
-        self._native = native.NativeStepper(self.mj_model, cfg.substeps) \
+        self._native = native.NativeStepper(self.mj_model, cfg.substeps, backend=cfg.native_backend) \
             if cfg.mode == "dynamic" and cfg.physics == "native" else None
         # the start pose is fixed, so the scan seen there is too: cast it once, not at every reset
         self._data0 = self._start_data()

@@ -8,10 +8,32 @@ thread pool. The lidar, reward and resets stay in JAX.
 
 The state crosses the callback as mjSTATE_FULLPHYSICS (time, qpos, qvel, act, ...),
 stored in float32 on the JAX side between control steps.
+
+Two backends (`NativeStepper(..., backend=)`):
+* "ffi": an XLA FFI custom call (`jax.ffi.ffi_call`) into `_native_ffi.cc`, which steps the batch
+  on a persistent pool of C++ threads, each owning an mjData (mujoco issue 2813's request): no
+  Python, no GIL and no NumPy copies per step. The library is compiled on first use with the
+  system C++ compiler (`$CXX` or g++, -O2) against jax's FFI headers and the mujoco wheel's
+  libmujoco, and cached in `$JAXNAV_CACHE_DIR` (default ~/.cache/jaxnav) under a hash of the
+  source, the compiler command and the jax/mujoco versions, so it is built once per install.
+* "callback": `jax.pure_callback` into `mujoco.rollout` (the first design).
+"auto" (the default) is "ffi" where the library builds and loads, else "callback" with one
+warning line saying why. Both run the same C calls per env (mj_setState, qacc_warmstart = 0,
+then per physics step ctrl and mj_step), so their results are bit-identical (tests/test_native.py).
 """
 from __future__ import annotations
 
+import ctypes
+import hashlib
 import os
+import shutil
+import subprocess
+import sys
+import tempfile
+import threading
+import warnings
+import weakref
+from pathlib import Path
 
 import jax
 import jax.numpy as jnp
@@ -20,19 +42,123 @@ import numpy as np
 from mujoco import rollout
 
 FULLPHYSICS = mujoco.mjtState.mjSTATE_FULLPHYSICS
+BACKENDS = ("auto", "ffi", "callback")
+FFI_TARGET = "jaxnav_native_step"
+_SOURCE = Path(__file__).with_name("_native_ffi.cc")
+_lock = threading.Lock()
+_lib: ctypes.CDLL | None = None
+_lib_error: str | None = None
+
+
+def _cache_dir() -> Path:
+    env = os.environ.get("JAXNAV_CACHE_DIR")
+    if env:
+        return Path(env)
+    return Path(os.environ.get("XDG_CACHE_HOME") or Path.home() / ".cache") / "jaxnav"
+
+
+def _compile_command(out: Path) -> list[str]:
+    mj_dir = Path(mujoco.__file__).parent
+    libs = sorted(mj_dir.glob("libmujoco.so*")) or sorted(mj_dir.glob("libmujoco*.dylib"))
+    if not libs:
+        raise RuntimeError(f"no libmujoco in {mj_dir}")
+    cxx = os.environ.get("CXX") or shutil.which("g++") or shutil.which("c++") or shutil.which("clang++")
+    if not cxx:
+        raise RuntimeError("no C++ compiler (set CXX or install g++)")
+    return [cxx, "-O2", "-std=c++17", "-shared", "-fPIC", "-w", f"-I{jax.ffi.include_dir()}",
+            f"-I{mj_dir / 'include'}", str(_SOURCE), "-o", str(out), str(libs[-1]),
+            f"-Wl,-rpath,{mj_dir}", "-lpthread"]
+
+
+def library_path() -> Path:
+    """Where the FFI library for this source, compiler and jax/mujoco versions is (or will be) cached."""
+    cmd = _compile_command(Path("OUT"))
+    key = hashlib.sha256("\0".join([_SOURCE.read_text(), *cmd, jax.__version__, mujoco.__version__,
+                                     sys.version]).encode()).hexdigest()[:16]
+    return _cache_dir() / f"native_ffi-{key}.so"
+
+
+def build(force: bool = False) -> Path:
+    """Compile `_native_ffi.cc` into the cache (once; atomic, so parallel processes may race safely)."""
+    path = library_path()
+    if path.exists() and not force:
+        return path
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(suffix=".so", dir=path.parent)
+    os.close(fd)
+    try:
+        out = subprocess.run(_compile_command(Path(tmp)), capture_output=True, text=True, timeout=600)
+        if out.returncode != 0:
+            raise RuntimeError(f"compiler exit {out.returncode}: {out.stderr.strip()[-400:]}")
+        os.replace(tmp, path)
+    finally:
+        if os.path.exists(tmp):
+            os.remove(tmp)
+    return path
+
+
+def ffi_library() -> ctypes.CDLL | None:
+    """The loaded FFI library with its target registered, or None (reason in `ffi_error()`)."""
+    global _lib, _lib_error
+    with _lock:
+        if _lib is not None or _lib_error is not None:
+            return _lib
+        try:
+            if os.environ.get("JAXNAV_NATIVE_FFI", "1") == "0":
+                raise RuntimeError("disabled by JAXNAV_NATIVE_FFI=0")
+            lib = ctypes.CDLL(str(build()))
+            lib.jaxnav_native_create.restype = ctypes.c_int64
+            lib.jaxnav_native_create.argtypes = [ctypes.c_void_p, ctypes.c_int, ctypes.c_char_p, ctypes.c_int]
+            lib.jaxnav_native_free.argtypes = [ctypes.c_int64]
+            lib.jaxnav_native_threads.restype = ctypes.c_int
+            jax.ffi.register_ffi_target(FFI_TARGET, jax.ffi.pycapsule(lib.JaxnavNativeStep), platform="cpu")
+            _lib = lib
+        except Exception as e:  # noqa: BLE001 - any failure means: use the callback
+            _lib_error = f"{type(e).__name__}: {e}".splitlines()[0][:300]
+        return _lib
+
+
+def ffi_error() -> str | None:
+    return _lib_error
 
 
 class NativeStepper:
-    """`step(state, ctrl)` runs `substeps` mj_step calls per env on a MuJoCo thread pool."""
+    """`step(state, ctrl)` runs `substeps` mj_step calls per env on a MuJoCo thread pool.
 
-    def __init__(self, mj_model: mujoco.MjModel, substeps: int, nthread: int | None = None):
+    backend: "auto" (FFI where it builds, else the callback with a warning), "ffi" (raise if the
+    library cannot be built or loaded) or "callback". The model is read when the stepper is made
+    (the FFI backend copies it into C): change `mj_model` before, not after. With "ffi" the thread
+    pool is the process's, started by the first stepper with `nthread` threads (all cores by default).
+    """
+
+    def __init__(self, mj_model: mujoco.MjModel, substeps: int, nthread: int | None = None,
+                 backend: str = "auto"):
+        if backend not in BACKENDS:
+            raise ValueError(f"native backend must be one of {BACKENDS}, got {backend!r}")
         self.model = mj_model
         self.substeps = int(substeps)
         self.nthread = int(nthread or os.cpu_count() or 1)
         self.nstate = mujoco.mj_stateSize(mj_model, FULLPHYSICS)
         self.nu = mj_model.nu
-        self._datas = [mujoco.MjData(mj_model) for _ in range(self.nthread)]
-        self._pool = rollout.Rollout(nthread=self.nthread)
+        self._handle = None
+        if backend in ("auto", "ffi"):
+            lib = ffi_library()
+            if lib is None:
+                if backend == "ffi":
+                    raise RuntimeError(f"native FFI backend unavailable ({ffi_error()}); use backend='callback'")
+                _warn_once(f"jaxnav native physics: FFI custom call unavailable ({ffi_error()}); "
+                           "using jax.pure_callback into mujoco.rollout (slower)")
+            else:
+                msg = ctypes.create_string_buffer(200)
+                handle = lib.jaxnav_native_create(mj_model._address, self.nthread, msg, 200)
+                if handle < 0:
+                    raise RuntimeError(f"native FFI stepper: {msg.value.decode()}")
+                self._handle = int(handle)
+                weakref.finalize(self, lib.jaxnav_native_free, self._handle)
+        self.backend = "ffi" if self._handle is not None else "callback"
+        if self.backend == "callback":
+            self._datas = [mujoco.MjData(mj_model) for _ in range(self.nthread)]
+            self._pool = rollout.Rollout(nthread=self.nthread)
 
     def pack(self, data) -> jax.Array:
         """The FULLPHYSICS vector of MJX data (time, qpos, qvel, act; this model has no history)."""
@@ -69,8 +195,18 @@ class NativeStepper:
         return (out[:, -1].reshape(batch + (self.nstate,)).astype(np.float32),
                 sensors[:, -1].reshape(batch + (self.model.nsensordata,)).astype(np.float32))
 
+    def _ffi(self, state, ctrl):
+        batch = state.shape[:-1]
+        shapes = (jax.ShapeDtypeStruct(state.shape, jnp.float32),
+                  jax.ShapeDtypeStruct(batch + (self.model.nsensordata,), jnp.float32))
+        call = jax.ffi.ffi_call(FFI_TARGET, shapes, vmap_method="broadcast_all")
+        return call(jnp.asarray(state, jnp.float32), jnp.asarray(ctrl, jnp.float32),
+                    handle=np.int64(self._handle), substeps=np.int64(self.substeps))
+
     def step_sensors(self, state: jax.Array, ctrl: jax.Array) -> tuple[jax.Array, jax.Array]:
         """`step`, and the sensor readings of the last physics step (as `d.sensordata` after mj_step)."""
+        if self.backend == "ffi":
+            return self._ffi(state, ctrl)
         batch = state.shape[:-1]
         shapes = (jax.ShapeDtypeStruct(state.shape, jnp.float32),
                   jax.ShapeDtypeStruct(batch + (self.model.nsensordata,), jnp.float32))
@@ -78,5 +214,22 @@ class NativeStepper:
                                  vmap_method="broadcast_all")
 
     def step(self, state: jax.Array, ctrl: jax.Array) -> jax.Array:
+        if self.backend == "ffi":
+            return self._ffi(state, ctrl)[0]
         return jax.pure_callback(self._host_step, jax.ShapeDtypeStruct(state.shape, jnp.float32), state,
                                  jnp.asarray(ctrl, jnp.float32), vmap_method="broadcast_all")
+
+
+_warned: set = set()
+
+
+def _warn_once(message: str) -> None:
+    if message not in _warned:
+        _warned.add(message)
+        warnings.warn(message, RuntimeWarning, stacklevel=3)
+
+
+if __name__ == "__main__":  # python -m jaxnav.sim.native: build (or find) the FFI library and say where
+    lib = ffi_library()
+    print(library_path() if lib is not None else f"FFI library unavailable: {ffi_error()}")
+    sys.exit(0 if lib is not None else 1)
