@@ -1,16 +1,20 @@
 """Biped throughput: jaxnav's biped (MJX or native physics) against bare MuJoCo C on the same MJCF.
 
-    python -m benchmarks.biped [--envs 1,64,1024,4096] [--mjx-envs 1,64] [--out benchmarks/results/biped-cpu-2core]
+    python -m benchmarks.biped [--envs 1,64,1024,4096] [--mjx-envs 1,64] [--native-backends ffi,callback]
+                               [--rounds 1] [--out benchmarks/results/biped-cpu-2core]
 
 Rows, each in its own subprocess (so peak RSS is that row's):
-* jaxnav-native / jaxnav-mjx: `jaxnav.make("biped", physics=...)` under `wrap_for_training`
+* jaxnav-native-ffi / jaxnav-native-callback / jaxnav-mjx: `jaxnav.make("biped", physics=...,
+  native_backend=...)` (native physics through the XLA FFI custom call or through
+  jax.pure_callback into mujoco.rollout; jaxnav/sim/native.py) under `wrap_for_training`
   (auto-reset, time limit), a fixed CPG action, `steps` vector steps in one jitted lax.scan;
   the first call (compile) timed apart, then the best of 2 timed calls.
 * bare-native: `mujoco.rollout.Rollout(nthread=all cores)` stepping the same models/robots/sarah.xml
   with the same 10 physics steps per control step and constant controls, no Python in the loop:
   the CPU peer (mjx_pitfalls.md).
 Env steps/s are control steps (10 physics steps of 5 ms each). Load average is recorded with
-every row: other sessions share these 2 cores, so compare ratios within one run.
+every row: other sessions share these 2 cores, so compare ratios within one run; `--rounds R`
+repeats the whole interleaved plan R times and each row's ratio is to the bare row of its round.
 A row that does not finish within --row-timeout s is recorded as such.
 """
 from __future__ import annotations
@@ -29,37 +33,30 @@ def _steps(n: int) -> int:
     return max(2, min(200, 20_000 // n))
 
 
-def row_jaxnav(physics: str, n: int) -> dict:
-    import resource
-
+def jaxnav_runner(physics: str, n: int, native_backend: str = "auto"):
+    """(name, run(): one timed call, env steps per call, compile-and-first-call seconds)."""
     import jax
     import jax.numpy as jnp
 
     import jaxnav
     from jaxnav.envs import wrap_for_training
-    env = jaxnav.make("biped", physics=physics)
+    env = jaxnav.make("biped", physics=physics, native_backend=native_backend)
+    name = "jaxnav-mjx" if physics == "mjx" else f"jaxnav-native-{env._native.backend}"
     benv = wrap_for_training(env, n)
     steps = _steps(n)
     action = jnp.tile(jnp.array([0.2, -0.8, 0.0]), (n, 1))
-    state = jax.jit(benv.reset)(jax.random.PRNGKey(0))
-    run = jax.jit(lambda s: jax.lax.scan(lambda s, _: (benv.step(s, action), None), s, None, length=steps)[0])
+    box = [jax.jit(benv.reset)(jax.random.PRNGKey(0))]
+    scan = jax.jit(lambda s: jax.lax.scan(lambda s, _: (benv.step(s, action), None), s, None, length=steps)[0])
+
+    def run():
+        box[0] = jax.block_until_ready(scan(box[0]))
     t0 = time.perf_counter()
-    state = jax.block_until_ready(run(state))
-    first = time.perf_counter() - t0
-    best = float("inf")
-    for _ in range(2):
-        t0 = time.perf_counter()
-        state = jax.block_until_ready(run(state))
-        best = min(best, time.perf_counter() - t0)
-    return {"backend": f"jaxnav-{physics}", "envs": n, "env_steps_per_s": round(n * steps / best),
-            "first_call_s": round(first, 1), "compile_and_first_run_s": round(first, 1),
-            "peak_rss_mb": round(resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024),
-            "load_average": round(os.getloadavg()[0], 2)}
+    run()
+    return name, run, n * steps, time.perf_counter() - t0
 
 
-def row_bare(n: int) -> dict:
-    import resource
-
+def bare_runner(n: int):
+    """mujoco.rollout on all cores, the same MJCF, 10 physics steps per control step, constant controls."""
     import mujoco
     import numpy as np
     from mujoco import rollout
@@ -78,24 +75,87 @@ def row_bare(n: int) -> dict:
     state = np.tile(s0, (n, 1))
     ctrl = np.zeros((n, steps * substeps, m.nu))
     datas = [mujoco.MjData(m) for _ in range(nthread)]
+    pool = rollout.Rollout(nthread=nthread)
     t0 = time.perf_counter()
-    with rollout.Rollout(nthread=nthread) as pool:
-        pool.rollout(m, datas, state, ctrl[:, :substeps], nstep=substeps)
-        first = time.perf_counter() - t0
-        best = float("inf")
-        for _ in range(2):
-            t0 = time.perf_counter()
-            pool.rollout(m, datas, state, ctrl, nstep=steps * substeps)
-            best = min(best, time.perf_counter() - t0)
-    return {"backend": "bare-native", "envs": n, "env_steps_per_s": round(n * steps / best),
-            "first_call_s": round(first, 2), "threads": nthread,
-            "peak_rss_mb": round(resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024),
+    pool.rollout(m, datas, state, ctrl[:, :substeps], nstep=substeps)
+    first = time.perf_counter() - t0
+
+    def run():
+        pool.rollout(m, datas, state, ctrl, nstep=steps * substeps)
+    return "bare-native", run, n * steps, first
+
+
+def _best(run, repeats: int) -> float:
+    best = float("inf")
+    for _ in range(repeats):
+        t0 = time.perf_counter()
+        run()
+        best = min(best, time.perf_counter() - t0)
+    return best
+
+
+def _rss_load() -> dict:
+    import resource
+    return {"peak_rss_mb": round(resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024),
             "load_average": round(os.getloadavg()[0], 2)}
 
 
+def row_jaxnav(physics: str, n: int, native_backend: str = "auto") -> dict:
+    name, run, per_call, first = jaxnav_runner(physics, n, native_backend)
+    best = _best(run, 2)
+    return {"backend": name, "envs": n, "env_steps_per_s": round(per_call / best),
+            "first_call_s": round(first, 1), "compile_and_first_run_s": round(first, 1), **_rss_load()}
+
+
+def row_bare(n: int) -> dict:
+    name, run, per_call, first = bare_runner(n)
+    best = _best(run, 2)
+    return {"backend": name, "envs": n, "env_steps_per_s": round(per_call / best), "first_call_s": round(first, 2),
+            "threads": os.cpu_count() or 1, **_rss_load()}
+
+
+def rows_interleaved(n: int, backends: list, repeats: int) -> list:
+    """All runners in one process, timed in turn `repeats` times (bare, then each jaxnav backend, ...):
+    a change in the machine's load hits every backend alike. Per backend: best and median call; the
+    ratio to bare is the median over repeats of (bare call time / this call time) in the same turn."""
+    import statistics
+    runners = [bare_runner(n)] + [jaxnav_runner("native", n, b) for b in backends]
+    times = {name: [] for name, *_ in runners}
+    cpu = {name: [] for name, *_ in runners}
+    for _ in range(repeats):
+        for name, run, _per, _first in runners:
+            t0, c0 = time.perf_counter(), time.process_time()
+            run()
+            times[name].append(time.perf_counter() - t0)
+            cpu[name].append(time.process_time() - c0)
+    bare = times["bare-native"]
+    rows = []
+    for name, _run, per_call, first in runners:
+        t = times[name]
+        rows.append({"backend": name, "envs": n, "env_steps_per_s": round(per_call / min(t)),
+                     "median_env_steps_per_s": round(per_call / statistics.median(t)),
+                     "vs_bare_paired_median": round(statistics.median(b / x for b, x in zip(bare, t)), 3),
+                     "vs_bare_paired_min": round(min(b / x for b, x in zip(bare, t)), 3),
+                     "vs_bare_paired_max": round(max(b / x for b, x in zip(bare, t)), 3),
+                     # CPU seconds (all threads) per env step: the work done, whatever the others' load
+                     "cpu_us_per_env_step": round(1e6 * statistics.median(cpu[name]) / per_call, 1),
+                     "repeats": repeats, "first_call_s": round(first, 2), "mode": "interleaved", **_rss_load()})
+    return rows
+
+
 def _child(spec: str) -> None:
-    backend, n = spec.split(":")
-    row = row_bare(int(n)) if backend == "bare" else row_jaxnav(backend, int(n))
+    backend, n = spec.split(":", 1)
+    if backend.startswith("mix"):  # mix-R:N:b1,b2 (interleaved, R repeats)
+        n, names = n.split(":")
+        for row in rows_interleaved(int(n), names.split(","), int(backend.split("-")[1])):
+            print("ROW " + json.dumps(row), flush=True)
+        return
+    if backend == "bare":
+        row = row_bare(int(n))
+    elif backend == "mjx":
+        row = row_jaxnav("mjx", int(n))
+    else:
+        row = row_jaxnav("native", int(n), native_backend=backend)
     print("ROW " + json.dumps(row), flush=True)
 
 
@@ -104,7 +164,7 @@ def measure(backend: str, n: int, timeout: float) -> dict:
         out = subprocess.run([sys.executable, "-m", "benchmarks.biped", "--child", f"{backend}:{n}"],
                              capture_output=True, text=True, timeout=timeout)
     except subprocess.TimeoutExpired:
-        name = "bare-native" if backend == "bare" else f"jaxnav-{backend}"
+        name = {"bare": "bare-native", "mjx": "jaxnav-mjx"}.get(backend, f"jaxnav-native-{backend}")
         return {"backend": name, "envs": n, "env_steps_per_s": None, "timed_out_after_s": timeout,
                 "load_average": round(os.getloadavg()[0], 2)}
     for line in out.stdout.splitlines():
@@ -113,18 +173,37 @@ def measure(backend: str, n: int, timeout: float) -> dict:
     raise RuntimeError(f"row {backend}:{n} failed:\n{out.stderr[-2000:]}")
 
 
+def measure_interleaved(n: int, backends: list, repeats: int, timeout: float) -> list:
+    try:
+        out = subprocess.run([sys.executable, "-m", "benchmarks.biped", "--child",
+                              f"mix-{repeats}:{n}:{','.join(backends)}"], capture_output=True, text=True,
+                             timeout=timeout)
+    except subprocess.TimeoutExpired:
+        return [{"backend": "interleaved", "envs": n, "env_steps_per_s": None, "timed_out_after_s": timeout,
+                 "load_average": round(os.getloadavg()[0], 2)}]
+    rows = [json.loads(line[4:]) for line in out.stdout.splitlines() if line.startswith("ROW ")]
+    if not rows:
+        raise RuntimeError(f"interleaved rows at {n} envs failed:\n{out.stderr[-2000:]}")
+    return rows
+
+
 def markdown(rows: list, meta: dict) -> str:
-    bare = {r["envs"]: r["env_steps_per_s"] for r in rows if r["backend"] == "bare-native"}
+    bare = {(r.get("round", 1), r["envs"]): r["env_steps_per_s"] for r in rows if r["backend"] == "bare-native"}
     lines = [f"# Biped throughput ({meta['machine']}, {meta['date']})", "",
              f"`{meta['command']}`. Env steps = control steps of 10 x 5 ms physics steps. "
              "Other sessions shared the cores: see the load column.", "",
-             "| backend | envs | env steps/s | vs bare native C | first call (compile) s | peak RSS MB | load |",
-             "|---|---|---|---|---|---|---|"]
+             "| round | backend | envs | env steps/s | vs bare native C (same round) | CPU us / env step "
+             "| first call (compile) s | peak RSS MB | load |",
+             "|---|---|---|---|---|---|---|---|---|"]
     for r in rows:
         sps = r["env_steps_per_s"]
-        ratio = f"{sps / bare[r['envs']]:.2f}x" if sps and bare.get(r["envs"]) else "-"
-        lines.append(f"| {r['backend']} | {r['envs']} | {sps if sps else 'timed out after %ss' % r.get('timed_out_after_s')} "
-                     f"| {ratio} | {r.get('first_call_s', '-')} | {r.get('peak_rss_mb', '-')} | {r['load_average']} |")
+        b = bare.get((r.get("round", 1), r["envs"]))
+        ratio = f"{sps / b:.2f}x" if sps and b else "-"
+        if "vs_bare_paired_median" in r:  # interleaved: the paired per-turn ratio, median (min-max)
+            ratio = (f"{r['vs_bare_paired_median']:.2f}x ({r['vs_bare_paired_min']:.2f}-{r['vs_bare_paired_max']:.2f}, "
+                     f"{r['repeats']} paired calls)")
+        lines.append(f"| {r.get('round', 1)} | {r['backend']} | {r['envs']} | {sps if sps else 'timed out after %ss' % r.get('timed_out_after_s')} "
+                     f"| {ratio} | {r.get('cpu_us_per_env_step', '-')} | {r.get('first_call_s', '-')} | {r.get('peak_rss_mb', '-')} | {r['load_average']} |")
     return "\n".join(lines) + "\n"
 
 
@@ -132,6 +211,12 @@ def main(argv=None):
     p = common.ArgumentParser(prog="python -m benchmarks.biped")
     p.add_argument("--envs", default="1,64,1024,4096", help="batch sizes for native and bare rows")
     p.add_argument("--mjx-envs", default="1,64", help="batch sizes for MJX rows ('' for none)")
+    p.add_argument("--native-backends", default="ffi,callback",
+                   help="native physics backends to measure (ffi, callback; '' for none)")
+    p.add_argument("--rounds", type=int, default=1, help="repeat the whole interleaved plan this many times")
+    p.add_argument("--interleaved", type=int, default=0, metavar="K",
+                   help="K > 0: per batch size one process times bare and the native backends in turn K times "
+                        "(paired ratios; no MJX rows); 0: each row in its own process")
     p.add_argument("--row-timeout", type=float, default=240.0)
     p.add_argument("--out", default=None, help="path prefix: writes PREFIX.json and PREFIX.md")
     p.add_argument("--child", default=None, help=argparse.SUPPRESS)
@@ -142,14 +227,27 @@ def main(argv=None):
     envs, mjx_envs = ([] if not t.strip(",") else common.int_list(f, ",".join(x for x in t.split(",") if x))
                       for f, t in (("--envs", args.envs), ("--mjx-envs", args.mjx_envs)))
     common.check_positive(args, "row_timeout")
+    common.check_positive(args, "rounds")
+    common.check_positive(args, "interleaved", allow_zero=True)
+    backends = [b for b in args.native_backends.split(",") if b]
+    for b in backends:
+        if b not in ("ffi", "callback"):
+            p.error(f"--native-backends: {b!r} is not valid: use ffi and/or callback")
     common.out_prefix(args.out)
     # interleaved per batch size, so a change in the machine's load hits the rows compared together alike
     plan = [(b, n) for n in sorted(set(envs) | set(mjx_envs))
-            for b in ("bare", "native", "mjx") if (n in mjx_envs if b == "mjx" else n in envs)]
+            for b in ("bare", *backends, "mjx") if (n in mjx_envs if b == "mjx" else n in envs)]
     rows = []
-    for backend, n in plan:
-        rows.append(measure(backend, n, args.row_timeout))
-        print(json.dumps(rows[-1]), flush=True)
+    if args.interleaved:
+        if not backends:
+            p.error("--interleaved needs at least one of --native-backends")
+        plan = [("mix", n) for n in sorted(set(envs))]
+    for rnd, (backend, n) in ((r, x) for r in range(1, args.rounds + 1) for x in plan):
+        got = measure_interleaved(n, backends, args.interleaved, args.row_timeout) if backend == "mix" \
+            else [measure(backend, n, args.row_timeout)]
+        for row in got:
+            rows.append({"round": rnd, **row})
+            print(json.dumps(rows[-1]), flush=True)
     import platform
     meta = {"machine": f"{platform.processor() or platform.machine()}, {os.cpu_count()} cores",
             "date": time.strftime("%Y-%m-%dT%H:%MZ", time.gmtime()),
