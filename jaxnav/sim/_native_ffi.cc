@@ -134,6 +134,30 @@ void StepOne(const mjModel* m, mjData* d, int nstate, int substeps, const float*
   for (int k = 0; k < m->nsensordata; ++k) sensor_out[k] = static_cast<float>(d->sensordata[k]);
 }
 
+// step n envs (rows of x and u) into y (states) and z (sensors) on the pool; "" on success
+std::string StepBatch(const Stepper& s, int64_t n, int substeps, const float* x, const float* u, float* y,
+                      float* z) {
+  const mjModel* m = s.model;
+  const int nstate = s.nstate, nu = m->nu, nsens = m->nsensordata;
+  Pool* pool = g_pool.get();
+  const int nthread = pool->size();
+  // dynamic chunks (as mujoco.rollout: about 10 per thread), so a thread slowed by other load takes fewer
+  const int64_t chunk = std::max<int64_t>(1, n / (nthread * 10));
+  std::atomic<int64_t> next{0};
+  pool->Run([&](int tid) {
+    mjData* d = s.datas[tid];
+    std::vector<mjtNum> buf(nstate);
+    for (;;) {
+      int64_t begin = next.fetch_add(chunk);
+      if (begin >= n) return;
+      int64_t end = std::min(n, begin + chunk);
+      for (int64_t i = begin; i < end; ++i)
+        StepOne(m, d, nstate, substeps, x + i * nstate, u + i * nu, y + i * nstate, z + i * nsens, buf);
+    }
+  });
+  return "";
+}
+
 ffi::Error StepImpl(ffi::Buffer<ffi::F32> state, ffi::Buffer<ffi::F32> ctrl,
                     ffi::ResultBuffer<ffi::F32> state_out, ffi::ResultBuffer<ffi::F32> sensor_out,
                     int64_t handle, int64_t substeps) {
@@ -149,27 +173,8 @@ ffi::Error StepImpl(ffi::Buffer<ffi::F32> state, ffi::Buffer<ffi::F32> ctrl,
     return ffi::Error::InvalidArgument("jaxnav native ffi: state/ctrl/output sizes do not match the model (nstate " +
                                        std::to_string(nstate) + ", nu " + std::to_string(nu) + ")");
   }
-  const float* x = state.typed_data();
-  const float* u = ctrl.typed_data();
-  float* y = state_out->typed_data();
-  float* z = sensor_out->typed_data();
-  const int sub = static_cast<int>(substeps);
-  Pool* pool = g_pool.get();
-  const int nthread = pool->size();
-  // dynamic chunks (as mujoco.rollout: about 10 per thread), so a thread slowed by other load takes fewer
-  const int64_t chunk = std::max<int64_t>(1, n / (nthread * 10));
-  std::atomic<int64_t> next{0};
-  pool->Run([&](int tid) {
-    mjData* d = s->datas[tid];
-    std::vector<mjtNum> buf(nstate);
-    for (;;) {
-      int64_t begin = next.fetch_add(chunk);
-      if (begin >= n) return;
-      int64_t end = std::min(n, begin + chunk);
-      for (int64_t i = begin; i < end; ++i)
-        StepOne(m, d, nstate, sub, x + i * nstate, u + i * nu, y + i * nstate, z + i * nsens, buf);
-    }
-  });
+  StepBatch(*s, n, static_cast<int>(substeps), state.typed_data(), ctrl.typed_data(), state_out->typed_data(),
+            sensor_out->typed_data());
   return ffi::Error::Success();
 }
 
@@ -216,6 +221,15 @@ int64_t jaxnav_native_create(uintptr_t model_address, int nthread, char* msg, in
 void jaxnav_native_free(int64_t handle) {
   std::lock_guard<std::mutex> lock(g_mu);
   g_steppers.erase(handle);
+}
+
+// The same batch step called directly (no XLA): for benchmarks that separate the physics from XLA.
+int jaxnav_native_step_raw(int64_t handle, int64_t n, int substeps, const float* x, const float* u, float* y,
+                           float* z) {
+  std::shared_ptr<Stepper> s = Find(handle);
+  if (!s) return -1;
+  StepBatch(*s, n, substeps, x, u, y, z);
+  return 0;
 }
 
 int jaxnav_native_threads() {
