@@ -133,6 +133,7 @@ class NavConfig:
     linear_punish_below: float = 0.2      # on the sigmoid output, not m/s
     substeps: int = 20                    # dynamic mode: physics steps per control step (5 ms)
     physics: str = "mjx"                  # dynamic mode: "mjx" (pure JAX) or "native" (MuJoCo C via mujoco.rollout)
+    native_backend: str = "auto"          # physics="native": "auto" (XLA FFI if it builds), "ffi" or "callback"
     # Training starts (a curriculum, not the study's task): this share of resets puts the robot at a
     # random free pose (`random_start_clearance` m around its footprint, every beam beyond near_range)
     # with a random heading, in the box spanned by the start pose and the target region
@@ -151,6 +152,7 @@ class NavConfig:
         choice("semantics", self.semantics, SEMANTICS)
         choice("crash_source", self.crash_source, CRASH_SOURCES)
         choice("physics", self.physics, PHYSICS)
+        choice("native_backend", self.native_backend, native.BACKENDS)
         choice("random_start_region", self.random_start_region, START_REGIONS)
         if isinstance(self.lidar, str):
             choice("lidar", self.lidar, lidar.PRESETS)
@@ -312,7 +314,7 @@ class NavEnv(JaxnavEnv):
         # this process's device: with jax.distributed, jax.devices()[0] (mjx's default) may be another host's
         self._mjx_model = mjx.put_model(self.mj_model, device=jax.local_devices()[0])
         self._target_mocap = int(self.mj_model.body("target").mocapid[0])
-        self._native = native.NativeStepper(self.mj_model, cfg.substeps) \
+        self._native = native.NativeStepper(self.mj_model, cfg.substeps, backend=cfg.native_backend) \
             if cfg.mode == "dynamic" and cfg.physics == "native" else None
         # the start pose is fixed, so the scan seen there is too: cast it once, not at every reset
         self._data0 = self._start_data()
