@@ -4,9 +4,11 @@
     python -m experiments.reward_shaping --algos dqn --rewards positive --steps 20000
 
 Each configuration trains its seeds side by side (one vmapped, jitted loop,
-`jaxnav.trainer.run_seeds`) with the SB3-defaults presets (`dqn` / `qrdqn` `sb3`: SB3 DQN and
-sb3-contrib QR-DQN defaults; exploration over the first 10 % / 0.5 % of the budget as theirs),
-`--num-envs` envs per seed. Then the greedy policy drives one episode from the start (the
+`jaxnav.trainer.run_seeds`), `--num-envs` envs per seed, with `--preset` `reward-shaping-fast`
+(default: the tuned preset, exploration over 20 % of the budget, lr annealed over all of it) or
+`sb3` (SB3 DQN and sb3-contrib QR-DQN defaults as the study; exploration over the first 10 % /
+0.5 % of the budget as theirs). The observation is the study's (x, y); `--observe-heading` adds
+cos / sin of the heading (not the study's). Then the greedy policy drives one episode from the start (the
 task is deterministic: one episode per seed says it all).
 
 Accuracy (the study does not define it; both are reported):
@@ -40,6 +42,8 @@ from jaxnav.trainer import logging
 ALGOS, REWARDS, SCENARIOS = ("dqn", "qrdqn"), ("negative", "positive"), ("no_obstacle", "obstacle")
 GOALS = {"no_obstacle": 0.95, "obstacle": 0.90}
 STUDY = {"no_obstacle": 0.873, "obstacle": 0.745}
+PRESETS = ("reward-shaping-fast", "sb3")
+DEFAULT_STEPS = {"reward-shaping-fast": 6000, "sb3": 15_000}
 
 
 def parse_args(argv=None):
@@ -49,12 +53,19 @@ def parse_args(argv=None):
     p.add_argument("--rewards", nargs="+", default=list(REWARDS))
     p.add_argument("--scenarios", nargs="+", default=list(SCENARIOS))
     p.add_argument("--seeds", type=int, nargs="+", default=[0, 1, 2])
-    p.add_argument("--steps", type=int, default=15_000, help="vector env steps per seed")
+    p.add_argument("--preset", default="reward-shaping-fast", choices=PRESETS,
+                   help="agent preset (sb3: the study's SB3 / sb3-contrib defaults)")
+    p.add_argument("--observe-heading", action="store_true",
+                   help="observe (x, y, cos yaw, sin yaw) instead of the study's position only")
+    p.add_argument("--steps", type=int, default=None,
+                   help="vector env steps per seed (default 6000 for reward-shaping-fast, 15000 for sb3)")
     p.add_argument("--num-envs", type=int, default=16)
     p.add_argument("--chunk-steps", type=int, default=500)
     p.add_argument("--out", default=os.path.join("runs", "reward-shaping"))
     p.add_argument("--no-progress", action="store_true")
     args = p.parse_args(argv)
+    if args.steps is None:
+        args.steps = DEFAULT_STEPS[args.preset]
     cli.check(args, positive=("steps", "num_envs", "chunk_steps"), out_dir="out")
 
     def bad(msg):
@@ -93,8 +104,10 @@ def greedy_episode(env, algo, acfg, agent_state):
     return float(final), float(d0), int(n), np.asarray(path)[:int(n)]
 
 
-def agent_config(algo, budget):
-    cfg = agents.make_config(algo, "sb3")
+def agent_config(algo, budget, preset="reward-shaping-fast"):
+    cfg = agents.make_config(algo, preset)
+    if preset == "reward-shaping-fast":   # explore over 20 %, anneal lr over the whole run
+        return dataclasses.replace(cfg, exploration_steps=max(1, int(budget * 0.2)), lr_decay_steps=max(1, budget))
     frac = 0.1 if algo == "dqn" else 0.005   # SB3 DQN / sb3-contrib QR-DQN exploration_fraction
     return dataclasses.replace(cfg, exploration_steps=max(1, int(budget * frac)))
 
@@ -119,13 +132,16 @@ def plot(curves, out):
 
 
 def table(results) -> str:
-    lines = ["| algo | reward | scenario | accuracy (mean 1 - d/d0) | within 0.3 m | final distance per seed (m) | goal |",
-             "|---|---|---|---:|---:|---|---|"]
+    lines = ["| algo | reward | scenario | accuracy (mean 1 - d/d0) | median [min, max] over seeds | within 0.3 m "
+             "| final distance per seed (m) | goal |",
+             "|---|---|---|---:|---|---:|---|---|"]
     for algo, by_r in results.items():
         for reward, by_s in by_r.items():
             for scen, r in by_s.items():
                 met = "reached" if r["goal_reached"] else "not reached"
-                lines.append(f"| {algo} | {reward} | {scen} | {r['accuracy']:.1%} | {r['within_0.3m']:.0%} | "
+                lo, hi = r["accuracy_range"]
+                lines.append(f"| {algo} | {reward} | {scen} | {r['accuracy']:.1%} | "
+                             f"{r['accuracy_median']:.1%} [{lo:.1%}, {hi:.1%}] | {r['within_0.3m']:.0%} | "
                              f"{', '.join(f'{d:.2f}' for d in r['final_distance'])} | {r['goal']:.0%}: {met} |")
     return "\n".join(lines) + "\n"
 
@@ -139,10 +155,11 @@ def main(argv=None):
         for reward in args.rewards:
             for scen in args.scenarios:
                 label = f"{algo}/{reward}/{scen}"
-                env = jaxnav.make("reward-shaping", reward=reward, obstacle=scen == "obstacle")
+                env = jaxnav.make("reward-shaping", reward=reward, obstacle=scen == "obstacle",
+                                  observe_heading=args.observe_heading)
                 budget = args.steps * args.num_envs
-                acfg = agent_config(algo, budget)
-                tcfg = trainer.TrainConfig(algo=algo, preset="sb3", num_envs=args.num_envs, total_steps=budget,
+                acfg = agent_config(algo, budget, args.preset)
+                tcfg = trainer.TrainConfig(algo=algo, preset=args.preset, num_envs=args.num_envs, total_steps=budget,
                                            chunk_steps=args.chunk_steps)
 
                 def on_chunk(ci, n, rows, wall, label=label):
@@ -166,10 +183,13 @@ def main(argv=None):
                         log.write(r)
                     log.close()
                 acc = accuracy(finals, d0s)
+                per_seed = [1.0 - f / d for f, d in zip(finals, d0s)]
                 results.setdefault(algo, {}).setdefault(reward, {})[scen] = {
                     "accuracy": acc["accuracy"], "within_0.3m": acc["within_radius"],
+                    "accuracy_per_seed": per_seed, "accuracy_median": float(np.median(per_seed)),
+                    "accuracy_range": [float(np.min(per_seed)), float(np.max(per_seed))],
                     "final_distance": finals, "initial_distance": d0s[0], "goal": GOALS[scen],
-                    "goal_reached": bool(acc["accuracy"] >= GOALS[scen]), "study_accuracy": STUDY[scen],
+                    "goal_reached": bool(acc["accuracy"] >= GOALS[scen] and acc["within_radius"] >= GOALS[scen]), "study_accuracy": STUDY[scen],
                     "env_steps_per_seed": res.rows[0][-1]["env_steps"], "compile_s": res.compile_s,
                     "train_s": res.chunks_s, "wall_s": time.perf_counter() - t1}
                 x = [r["env_steps"] for r in res.rows[0]]
@@ -184,7 +204,8 @@ def main(argv=None):
     with open(os.path.join(args.out, "results.md"), "w") as f:
         f.write(md)
     summary = {"results": results, "seeds": args.seeds, "num_envs": args.num_envs, "steps_per_seed": args.steps,
-               "wall_s": time.perf_counter() - t0}
+               "preset": args.preset, "observation": "x, y, cos yaw, sin yaw" if args.observe_heading else "x, y",
+               "wall_s": time.perf_counter() - t0, "load_average": os.getloadavg()}
     with open(os.path.join(args.out, "summary.json"), "w") as f:
         json.dump(summary, f, indent=1)
     print(md)

@@ -97,6 +97,27 @@ def test_robotis_preset_bootstraps_from_online_net_first_and_scales_mse():
     np.testing.assert_allclose(float(info["loss"]), 3.0 ** 2 / 5, rtol=1e-5)   # Keras mse over 5 outputs
 
 
+def test_value_rescale_n_step_discount_and_lr_decay_by_hand():
+    x = jnp.array([-5000.0, -60.0, -0.5, 0.0, 2.0, 3000.0])
+    np.testing.assert_allclose(np.asarray(dqn.h(jnp.array([3.0, -8.0]))), [1 + 3e-3, -2 - 8e-3], rtol=1e-6)
+    np.testing.assert_allclose(np.asarray(dqn.h_inv(dqn.h(x))), np.asarray(x), rtol=1e-4, atol=1e-4)
+    cfg = dqn.make_config("sb3", hidden=(), gamma=0.9, value_rescale=True, max_grad_norm=None)
+    st = _linear_state(cfg, [[1.0, 2.0], [3.0, 4.0]], [[0.0, 0.0], [5.0, 1.0]])
+    # the target net holds h(Q): max h(Q'(s')) = 5 -> y = h(0.5 + 0.9 h^-1(5))
+    want = dqn.h(0.5 + 0.9 * dqn.h_inv(jnp.float32(5.0)))
+    np.testing.assert_allclose(float(dqn.td_target(cfg, st, _batch())[0]), float(want), rtol=1e-6)
+    plain = dqn.make_config("sb3", hidden=(), gamma=0.9)
+    # n-step: the sample's own discount gamma^k replaces gamma
+    np.testing.assert_allclose(float(dqn.td_target(plain, st, _batch(), jnp.array([0.5]))[0]), 0.5 + 0.5 * 5)
+    lr = dqn.make_config("sb3", lr=1e-3, lr_end=1e-5, lr_decay_steps=1000)
+    np.testing.assert_allclose([float(dqn.lr_factor(lr, st._replace(steps=jnp.int32(n)))) for n in (0, 500, 5000)],
+                               [1.0, 0.505, 0.01], rtol=1e-5)
+    with pytest.raises(ValueError, match="lr_end"):
+        dqn.make_config("sb3", lr=1e-3, lr_end=1e-2, lr_decay_steps=10)
+    fast = qrdqn.make_config("reward-shaping-fast")
+    assert fast.n_quantiles == 25 and fast.value_rescale and fast.double and fast.lr_end == 1e-5
+
+
 def test_quantile_huber_loss_by_hand_and_against_sb3_contrib():
     # current quantiles [0, 2] at taus [0.25, 0.75], target [1, 3]:
     # i=0: u=1 -> .25*.5, u=3 -> .25*2.5; i=1: u=-1 -> .25*.5, u=1 -> .75*.5; sum over i, mean over j

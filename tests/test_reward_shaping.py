@@ -107,3 +107,13 @@ def test_robotis_cli_smoke(tmp_path):
         assert (out / f).exists(), f
     bad = _run(["experiments.robotis", "--stage", "5"], None)
     assert bad.returncode == 2 and "--stage 5" in bad.stderr
+
+
+def test_observe_heading_option():
+    env = jaxnav.make("reward-shaping", observe_heading=True)
+    assert env.observation_space.shape == (4,)
+    s = env.reset(jax.random.PRNGKey(0))
+    np.testing.assert_allclose(np.asarray(s.obs), [0.056, 0.062, 1.0, 0.0], atol=1e-6)
+    s1 = env.step(s, jnp.int32(6))   # turn in place by 0.6087 rad
+    yaw = 0.035 * 40 / 0.23 * 0.1
+    np.testing.assert_allclose(np.asarray(s1.obs[2:]), [math.cos(yaw), math.sin(yaw)], atol=1e-6)

@@ -25,6 +25,10 @@ Presets (`PRESETS`):
   copied every 10k steps, epsilon 1 -> 0.05 linearly over `exploration_steps` (SB3: the
   first 10 % of training; an experiment sets it from its budget), Huber loss, gradient
   norm clipped at 10.
+* ``reward-shaping-fast``: the reward-shaping task's tuned preset: 64-64, Adam lr 1e-3 decaying
+  linearly to 1e-5 over the run (`lr_decay_steps`, the experiment sets it), batch 256, one update
+  per vector step, Double DQN, Polyak tau 0.05, value rescaling h (Pohlen et al. 2018), gamma
+  0.95, epsilon 1 -> 0.01 over `exploration_steps` (20 % of the run).
 * ``parallel``: thousands of envs: per-env epsilon floors spread as in Ape-X
   (eps_i = 0.4 ** (1 + 7 i / (N - 1)), after a linear decay from 1), batch 1024, 2 updates
   per vector step, Polyak target (tau 0.05), Double DQN, LayerNorm, Adam 3e-4.
@@ -72,9 +76,12 @@ class DQNConfig(base.OffPolicyConfig):
     rms_rho: float = 0.9
     rms_eps: float = 1e-6
     max_grad_norm: Optional[float] = None
+    lr_end: Optional[float] = None       # linear lr decay lr -> lr_end over `lr_decay_steps` transitions
+    lr_decay_steps: int = 0              # 0: constant lr
     loss: str = "huber"                  # "huber" (SB3's smooth L1, delta 1) or "mse"
     loss_scale: float = 1.0
     double: bool = False
+    value_rescale: bool = False          # learn h(Q), h(x) = sign(x)(sqrt(|x| + 1) - 1) + 1e-3 x (Pohlen et al. 2018)
     # target network
     target_update: str = "steps"         # "episode": copy when an episode ends; "steps": every N transitions
     target_update_every: int = 10_000    # transitions between copies ("steps")
@@ -105,6 +112,9 @@ class DQNConfig(base.OffPolicyConfig):
             raise ValueError(f"need 0 <= eps_end <= eps_start <= 1, got {self.eps_end}, {self.eps_start}")
         if not 0 < self.eps_decay <= 1:
             raise ValueError(f"eps_decay must be in (0, 1], got {self.eps_decay}")
+        if self.lr_end is not None and not (0 <= self.lr_end <= self.lr and self.lr_decay_steps >= 1):
+            raise ValueError(f"lr_end must be in [0, lr={self.lr}] with lr_decay_steps >= 1, "
+                             f"got {self.lr_end}, {self.lr_decay_steps}")
         if self.exploration_steps < 1 or self.target_update_every < 1:
             raise ValueError("exploration_steps and target_update_every must be >= 1")
         if not 0 < self.tau <= 1:
@@ -125,9 +135,17 @@ PARALLEL = dict(hidden=(256, 256), layer_norm=True, optimizer="adam", lr=3e-4, m
                 double=True, gamma=0.99, batch_size=1024, learning_starts=8192, buffer_size=1_000_000,
                 update_every=1, updates_per_step=2, target_update="polyak", tau=0.05, eps_schedule="linear",
                 eps_start=1.0, eps_end=0.01, exploration_steps=200_000, eps_spread=True)
+# reward-shaping (issue 11 tuning, README "Discrete actions"): many updates early, lr annealed so the
+# last snapshot's greedy policy is settled (constant lr 1e-3 left 2-cycles such as action 1 <-> 7),
+# Pohlen's h(Q) for the -d^2 reward's Q in the thousands, gamma 0.95 (wider action gaps), eps to 0.01
+REWARD_SHAPING_FAST = dict(hidden=(64, 64), optimizer="adam", lr=1e-3, lr_end=1e-5, lr_decay_steps=96_000,
+                           max_grad_norm=10.0, loss="huber", double=True, value_rescale=True, gamma=0.95,
+                           batch_size=256, learning_starts=1000, random_steps=0, buffer_size=200_000, update_every=1,
+                           updates_per_step=1, target_update="polyak", tau=0.05, eps_schedule="linear",
+                           eps_start=1.0, eps_end=0.01, exploration_steps=19_200)
 PRESETS = {name: DQNConfig(**values) for name, values in
            (("robotis", ROBOTIS), ("robotis-fast", ROBOTIS_FAST), ("sb3", SB3),
-                                      ("parallel", PARALLEL))}
+                                      ("parallel", PARALLEL), ("reward-shaping-fast", REWARD_SHAPING_FAST))}
 
 
 def make_config(preset: str, **overrides) -> DQNConfig:
@@ -190,6 +208,14 @@ def q_values(cfg, params, obs, n_actions: int, dropout_key=None):
     """Q(s, .) [..., n_actions]: the mean over quantiles for QR-DQN."""
     out = network(cfg, obs.shape[-1], n_actions).apply(params, obs, dropout_key)
     return out if out.ndim == obs.ndim else jnp.mean(out, -1)
+
+
+def lr_factor(cfg, st) -> jax.Array:
+    """The learning rate now over `cfg.lr` (linear decay to `lr_end` over `lr_decay_steps` transitions)."""
+    if cfg.lr_end is None:
+        return jnp.ones(())
+    frac = jnp.minimum(st.steps.astype(jnp.float32) / cfg.lr_decay_steps, 1.0)
+    return 1.0 + frac * (cfg.lr_end / cfg.lr - 1.0)
 
 
 def optimiser(cfg):
@@ -296,12 +322,30 @@ def next_action(cfg, st: AgentState, next_obs, target_params):
     return jnp.argmax(q_values(cfg, params, next_obs, _n_actions(st)), -1)
 
 
-def td_target(cfg, st: AgentState, batch: Transition):
-    """y = r + gamma (1 - terminated) Q_bootstrap(s', a'), in reward_scale units."""
+H_EPS = 1e-3
+
+
+def h(x):
+    """Pohlen et al. (2018)'s value rescaling h(x) = sign(x)(sqrt(|x| + 1) - 1) + eps x (monotonic)."""
+    return jnp.sign(x) * (jnp.sqrt(jnp.abs(x) + 1.0) - 1.0) + H_EPS * x
+
+
+def h_inv(x):
+    """The inverse of `h`."""
+    a = jnp.sqrt(1.0 + 4.0 * H_EPS * (jnp.abs(x) + 1.0 + H_EPS))
+    return jnp.sign(x) * (jnp.square((a - 1.0) / (2.0 * H_EPS)) - 1.0)
+
+
+def td_target(cfg, st: AgentState, batch: Transition, discount=None):
+    """y = r + gamma (1 - terminated) Q_bootstrap(s', a'), in reward_scale units; `discount`
+    [B] (n-step returns: gamma^k per sample) replaces gamma."""
     tp = bootstrap_params(cfg, st)
     a_next = next_action(cfg, st, batch.next_obs, tp)
     q_next = jnp.take_along_axis(q_values(cfg, tp, batch.next_obs, _n_actions(st)), a_next[:, None], 1)[:, 0]
-    y = batch.reward * cfg.reward_scale + cfg.gamma * (1.0 - batch.terminated) * q_next
+    gamma = cfg.gamma if discount is None else discount
+    if cfg.value_rescale:   # the net holds h(Q): y = h(r + gamma h^-1(Q'))
+        return jax.lax.stop_gradient(h(batch.reward * cfg.reward_scale + gamma * (1.0 - batch.terminated) * h_inv(q_next)))
+    y = batch.reward * cfg.reward_scale + gamma * (1.0 - batch.terminated) * q_next
     return jax.lax.stop_gradient(y)
 
 
@@ -314,9 +358,9 @@ def td_loss(cfg, td):
 
 
 def update(cfg: DQNConfig, st: AgentState, batch: Transition, key, weights=None, demo_mask=None,
-           per_sample: bool = False):
+           per_sample: bool = False, discount=None):
     st = sync_target(cfg, st)
-    y = td_target(cfg, st, batch)
+    y = td_target(cfg, st, batch, discount)
     n_act = _n_actions(st)
     drop_key = key if cfg.dropout > 0 else None
 
@@ -328,9 +372,11 @@ def update(cfg: DQNConfig, st: AgentState, batch: Transition, key, weights=None,
 
     (loss, (q, q_sa)), grads = jax.value_and_grad(loss_fn, has_aux=True)(st.q)
     upd, opt = optimiser(cfg).update(grads, st.opt, st.q)
+    upd = jax.tree.map(lambda u: u * lr_factor(cfg, st), upd)   # Adam / RMSprop updates are linear in lr
     st = st._replace(q=optim.apply_updates(st.q, upd), opt=opt, updates=st.updates + 1)
-    info = {"loss": loss, "q_mean": jnp.mean(q_sa) / cfg.reward_scale,
-            "q_max": jnp.mean(jnp.max(q, -1)) / cfg.reward_scale}
+    un = h_inv if cfg.value_rescale else (lambda x: x)
+    info = {"loss": loss, "q_mean": jnp.mean(un(q_sa)) / cfg.reward_scale,
+            "q_max": jnp.mean(un(jnp.max(q, -1))) / cfg.reward_scale}
     if per_sample:
         info.update(td_error=jax.lax.stop_gradient(q_sa - y), q_sa=jax.lax.stop_gradient(q_sa),
                     q_pi=jax.lax.stop_gradient(jnp.max(q, -1)))

@@ -16,7 +16,7 @@ learning_starts 100, batch 32, gamma 0.99, train every 4 steps, one gradient ste
 copied every 10k steps, epsilon 1.0 -> 0.01 over the first 0.5 % of training (an experiment
 sets `exploration_steps`), 200 quantiles, 64-64 MLP, gradient norm clip 10), ``robotis``
 (the ROBOTIS DQN settings with a quantile head), ``robotis-fast`` (DQN's, with a quantile head)
-and ``parallel`` (as DQN's).
+``parallel`` (as DQN's) and ``reward-shaping-fast`` (DQN's, 25 quantiles).
 """
 from __future__ import annotations
 
@@ -55,7 +55,8 @@ SB3_CONTRIB = dict(dqn.SB3, lr=5e-5, adam_eps=0.01 / 32, exploration_steps=5_000
 PRESETS = {"sb3": QRDQNConfig(**SB3_CONTRIB),
            "robotis": QRDQNConfig(**{**dqn.ROBOTIS, "loss_scale": 1.0}),
            "robotis-fast": QRDQNConfig(**{**dqn.ROBOTIS_FAST, "loss_scale": 1.0}),
-           "parallel": QRDQNConfig(**{**dqn.PARALLEL, "n_quantiles": 50})}
+           "parallel": QRDQNConfig(**{**dqn.PARALLEL, "n_quantiles": 50}),
+           "reward-shaping-fast": QRDQNConfig(**{**dqn.REWARD_SHAPING_FAST, "n_quantiles": 25})}
 
 
 def make_config(preset: str, **overrides) -> QRDQNConfig:
@@ -135,20 +136,25 @@ def _quantiles(cfg, params, obs, n_actions, dropout_key=None):
     return dqn.network(cfg, obs.shape[-1], n_actions).apply(params, obs, dropout_key)   # [B, A, N]
 
 
-def target_quantiles(cfg, st: AgentState, batch: Transition):
+def target_quantiles(cfg, st: AgentState, batch: Transition, discount=None):
     tp = bootstrap_params(cfg, st)
     n_act = st.n_actions.shape[-1]
     a_next = next_action(cfg, st, batch.next_obs, tp)
     theta = _quantiles(cfg, tp, batch.next_obs, n_act)
     theta = jnp.take_along_axis(theta, a_next[:, None, None], 1)[:, 0]          # [B, N]
-    y = batch.reward[:, None] * cfg.reward_scale + cfg.gamma * (1.0 - batch.terminated[:, None]) * theta
+    gamma = cfg.gamma if discount is None else discount[:, None]
+    if cfg.value_rescale:   # quantiles commute with the monotonic h: the net holds h(quantiles)
+        theta = dqn.h_inv(theta)
+    y = batch.reward[:, None] * cfg.reward_scale + gamma * (1.0 - batch.terminated[:, None]) * theta
+    if cfg.value_rescale:
+        y = dqn.h(y)
     return jax.lax.stop_gradient(y)
 
 
 def update(cfg: QRDQNConfig, st: AgentState, batch: Transition, key, weights=None, demo_mask=None,
-           per_sample: bool = False):
+           per_sample: bool = False, discount=None):
     st = sync_target(cfg, st)
-    target = target_quantiles(cfg, st, batch)
+    target = target_quantiles(cfg, st, batch, discount)
     n_act = st.n_actions.shape[-1]
     drop_key = key if cfg.dropout > 0 else None
     action = batch.action.astype(jnp.int32)
@@ -161,6 +167,7 @@ def update(cfg: QRDQNConfig, st: AgentState, batch: Transition, key, weights=Non
 
     (loss, (theta, cur)), grads = jax.value_and_grad(loss_fn, has_aux=True)(st.q)
     upd, opt = dqn.optimiser(cfg).update(grads, st.opt, st.q)
+    upd = jax.tree.map(lambda u: u * dqn.lr_factor(cfg, st), upd)
     st = st._replace(q=optim.apply_updates(st.q, upd), opt=opt, updates=st.updates + 1)
     q = jnp.mean(theta, -1)
     q_sa = jnp.mean(cur, -1)

@@ -70,6 +70,7 @@ class RewardShapingConfig:
     end_penalty: float = -100.0
     goal_reward: float = 100.0             # "positive" only
     progress_scale: float = 10.0           # "positive": reward per metre of progress
+    observe_heading: bool = False          # True: obs (x, y, cos yaw, sin yaw) (not the study's)
 
     def __post_init__(self):
         if self.reward not in REWARDS:
@@ -102,7 +103,8 @@ class RewardShapingEnv(JaxnavEnv):
     def __init__(self, config: RewardShapingConfig | None = None):
         self.config = config if config is not None else RewardShapingConfig()
 
-    observation_space = property(lambda self: spaces.Box(-self.config.bound, self.config.bound, (2,)))
+    observation_space = property(lambda self: spaces.Box(-self.config.bound, self.config.bound,
+                                                         (4 if self.config.observe_heading else 2,)))
     action_space = property(lambda self: spaces.Discrete(9))
     dt = property(lambda self: self.config.physics_dt * self.config.physics_steps)
     episode_length = property(lambda self: int(self.config.episode_length))
@@ -129,7 +131,13 @@ class RewardShapingEnv(JaxnavEnv):
         info = {"pose": pose, "distance": distance, "initial_distance": distance,
                 "steps": jnp.zeros((), jnp.int32), keys.RNG: rng, keys.TERMINATED: zero, keys.TRUNCATED: zero}
         metrics = {"arrive": zero, "out": zero, "collision": zero, "distance": distance}
-        return State(None, pos, zero, zero, metrics, info)
+        return State(None, self._obs(pos, pose), zero, zero, metrics, info)
+
+    def _obs(self, pos, pose):
+        obs = jnp.clip(pos, -self.config.bound, self.config.bound)
+        if self.config.observe_heading:
+            obs = jnp.concatenate([obs, jnp.stack([jnp.cos(pose[2]), jnp.sin(pose[2])])])
+        return obs
 
     def step(self, state: State, action) -> State:
         cfg, info = self.config, state.info
@@ -158,7 +166,7 @@ class RewardShapingEnv(JaxnavEnv):
                         **{keys.TERMINATED: terminated, keys.TRUNCATED: jnp.zeros(())})
         metrics = {"arrive": arrived.astype(jnp.float32), "out": out.astype(jnp.float32),
                    "collision": blocked.astype(jnp.float32), "distance": distance}
-        return state.replace(obs=jnp.clip(pos, -cfg.bound, cfg.bound), reward=sum(terms.values()).astype(jnp.float32),
+        return state.replace(obs=self._obs(pos, pose), reward=sum(terms.values()).astype(jnp.float32),
                              done=terminated, metrics=metrics, info=new_info)
 
     def position(self, state):
