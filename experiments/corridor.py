@@ -195,8 +195,9 @@ def main(argv=None):
         meta = trainer.read_meta(os.path.join(args.resume, trainer.CHECKPOINT))
         tcfg = trainer.TrainConfig(**meta["train_config"])
         env_name = meta.get("env") or args.env
-        env_over = _env_file(args.resume).get("overrides", {}) or env_over
-        train_over = _env_file(args.resume).get("train_overrides", {})
+        env_file = _env_file(args.resume)
+        env_over = env_file.get("overrides", {}) or env_over
+        train_over = env_file.get("train_overrides", {})
         acfg = None
         out = args.out or args.resume
     else:

@@ -183,7 +183,7 @@ def main(argv=None):
                         log.write(r)
                     log.close()
                 acc = accuracy(finals, d0s)
-                per_seed = [1.0 - f / d for f, d in zip(finals, d0s)]
+                per_seed = acc["per_episode"]  # one greedy episode per seed
                 results.setdefault(algo, {}).setdefault(reward, {})[scen] = {
                     "accuracy": acc["accuracy"], "within_0.3m": acc["within_radius"],
                     "accuracy_per_seed": per_seed, "accuracy_median": float(np.median(per_seed)),

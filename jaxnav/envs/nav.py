@@ -530,8 +530,7 @@ class NavEnv(JaxnavEnv):
         def check(pose):
             x, y, yaw = pose[0], pose[1], pose[2]
             hit = footprint.overlaps(x, y, yaw, self.robot.footprint_center, half, self._rects, self._circles)
-            data = self._data0.replace(qpos=self._data0.qpos.at[:3].set(pose))
-            raw = self._raw_scan(data, x, y, yaw)
+            raw = self._raw_scan(self._data0, x, y, yaw)  # kinematic: the planar cast reads only the pose
             return ~hit & (jnp.min(raw) > cfg.near_range), raw
 
         ok, raw = (np.asarray(a) for a in check(jnp.asarray(cand)))

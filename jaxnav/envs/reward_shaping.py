@@ -187,10 +187,12 @@ class RewardShapingEnv(JaxnavEnv):
 
 def accuracy(final_distance, initial_distance, radius: float = 0.3) -> dict:
     """The two accuracies the README defines: mean of 1 - final / initial distance, and the
-    share of episodes ending within `radius` of the target."""
+    share of episodes ending within `radius` of the target; `per_episode`: each 1 - final / initial."""
     import numpy as np
     f, i = np.asarray(final_distance, float), np.asarray(initial_distance, float)
-    return {"accuracy": float(np.mean(1.0 - f / i)), "within_radius": float(np.mean(f < radius))}
+    per_episode = 1.0 - f / i
+    return {"accuracy": float(np.mean(per_episode)), "within_radius": float(np.mean(f < radius)),
+            "per_episode": [float(x) for x in per_episode]}
 
 
 __all__ = ["RewardShapingConfig", "RewardShapingEnv", "reward_terms", "wheel_speeds", "accuracy"]

@@ -195,11 +195,13 @@ class NativeStepper:
         return (out[:, -1].reshape(batch + (self.nstate,)).astype(np.float32),
                 sensors[:, -1].reshape(batch + (self.model.nsensordata,)).astype(np.float32))
 
+    def _out_shapes(self, state):
+        """(next state, sensor readings) of a batch of states, as both backends return them."""
+        return (jax.ShapeDtypeStruct(state.shape, jnp.float32),
+                jax.ShapeDtypeStruct(state.shape[:-1] + (self.model.nsensordata,), jnp.float32))
+
     def _ffi(self, state, ctrl):
-        batch = state.shape[:-1]
-        shapes = (jax.ShapeDtypeStruct(state.shape, jnp.float32),
-                  jax.ShapeDtypeStruct(batch + (self.model.nsensordata,), jnp.float32))
-        call = jax.ffi.ffi_call(FFI_TARGET, shapes, vmap_method="broadcast_all")
+        call = jax.ffi.ffi_call(FFI_TARGET, self._out_shapes(state), vmap_method="broadcast_all")
         return call(jnp.asarray(state, jnp.float32), jnp.asarray(ctrl, jnp.float32),
                     handle=np.int64(self._handle), substeps=np.int64(self.substeps))
 
@@ -207,10 +209,7 @@ class NativeStepper:
         """`step`, and the sensor readings of the last physics step (as `d.sensordata` after mj_step)."""
         if self.backend == "ffi":
             return self._ffi(state, ctrl)
-        batch = state.shape[:-1]
-        shapes = (jax.ShapeDtypeStruct(state.shape, jnp.float32),
-                  jax.ShapeDtypeStruct(batch + (self.model.nsensordata,), jnp.float32))
-        return jax.pure_callback(self._host_step_sensors, shapes, state, jnp.asarray(ctrl, jnp.float32),
+        return jax.pure_callback(self._host_step_sensors, self._out_shapes(state), state, jnp.asarray(ctrl, jnp.float32),
                                  vmap_method="broadcast_all")
 
     def step(self, state: jax.Array, ctrl: jax.Array) -> jax.Array:

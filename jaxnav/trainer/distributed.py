@@ -145,15 +145,15 @@ def make_mesh(devices: Any = None) -> Mesh:
 
 # ---------------------------------------------------------------- shardings of the loop
 
+def _batched(x, size: int) -> bool:
+    """Whether a leaf has leading axis `size` (an env or learner batch), i.e. goes on the data axis."""
+    return hasattr(x, "shape") and len(x.shape) >= 1 and x.shape[0] == size
+
+
 def _constrain(tree, size: int, mesh: Mesh):
     """Put every leaf with leading axis `size` on the data axis (inside jit)."""
     spec = NamedSharding(mesh, P(AXIS))
-
-    def one(x):
-        if hasattr(x, "shape") and len(x.shape) >= 1 and x.shape[0] == size:
-            return jax.lax.with_sharding_constraint(x, spec)
-        return x
-    return jax.tree.map(one, tree)
+    return jax.tree.map(lambda x: jax.lax.with_sharding_constraint(x, spec) if _batched(x, size) else x, tree)
 
 
 class _ShardedEnv:
@@ -171,15 +171,13 @@ class _ShardedEnv:
     def reset(self, rng):
         return _constrain(self._benv.reset(rng), self._n, self._mesh)
 
-    def _spec(self, x):
-        return P(AXIS) if hasattr(x, "shape") and len(x.shape) >= 1 and x.shape[0] == self._n else P()
-
     def step(self, state, action):
         from jax import shard_map
-        specs = jax.tree.map(self._spec, state)
+        specs = jax.tree.map(lambda x: P(AXIS) if _batched(x, self._n) else P(), state)
+        # the in_specs place the inputs on the data axis (no separate constraint needed)
         fn = shard_map(self._benv.step, mesh=self._mesh, in_specs=(specs, P(AXIS)), out_specs=specs,
                        check_vma=False)
-        return fn(_constrain(state, self._n, self._mesh), _constrain(action, self._n, self._mesh))
+        return fn(state, action)
 
     def __getattr__(self, name):
         return getattr(self._benv, name)
