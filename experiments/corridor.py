@@ -53,6 +53,10 @@ PRESETS: dict = {}
 # start). None by default: with 0.5 the corridor solved seeds 0-2 but not 3-4 (3 of 5, against 4 of 5
 # without; README "Solving the corridor and the maze")
 RANDOM_STARTS: dict = {}
+# envs whose default run feeds the angle to the target to the agent's networks as (cos, sin)
+# (`angle_inputs`, the env's `angle_observations`); the env's observation stays the study's. Off with
+# `--set angle_inputs=` (empty) or any explicit --set angle_inputs.
+ANGLE_INPUTS: dict = {}
 # --full: the study's run (hrse_corridor.md): plain DDPG, its nets and schedule,
 # one robot, 80k steps (160 trials x 500 steps).
 FULL = dict(algo="ddpg", preset="hrse", num_envs=1, steps=80_000, episode_length=None, eval_every=0,
@@ -227,6 +231,9 @@ def main(argv=None):
         raise ValueError("--eval-missions and --eval-steps must be >= 1")
 
     env = jaxnav.make(env_name, **env_over)  # the study's task: what every evaluation runs
+    if acfg is not None and ANGLE_INPUTS.get(env_name) and not args.full and "angle_inputs" not in over \
+            and hasattr(acfg, "angle_inputs"):
+        acfg = dataclasses.replace(acfg, angle_inputs=tuple(env.angle_observations))
     train_env = jaxnav.make(env_name, **env_over, **train_over) if train_over else env
     if env_over or train_over:
         os.makedirs(out, exist_ok=True)

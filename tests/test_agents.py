@@ -473,3 +473,52 @@ def test_preact_penalty_pulls_a_saturated_actor_back(name):
     stuck, freed = pre_after(0.0), pre_after(1e-2)
     assert stuck > 9.0, stuck
     assert freed < 0.8 * stuck, (freed, stuck)
+
+
+def test_angle_inputs_feed_cos_sin_and_keep_the_rest():
+    cfg = _small(ddpg, normalize_obs=False, angle_inputs=(1,))
+    st = ddpg.init(cfg, jax.random.PRNGKey(0), OBS4, ACT2, 8)
+    obs = jnp.array([[0.5, np.pi - 1e-4, 2.0, 3.0], [0.5, -np.pi + 1e-4, 2.0, 3.0]])
+    x = ddpg._obs(cfg, st, obs)
+    np.testing.assert_allclose(np.asarray(x[0]), [0.5, 2.0, 3.0, -1.0, 1e-4], atol=1e-6)
+    # the two sides of the wrap are one input, so one action
+    np.testing.assert_allclose(np.asarray(ddpg.policy(cfg, st, obs)[0]), np.asarray(ddpg.policy(cfg, st, obs)[1]),
+                               atol=1e-3)
+
+
+@pytest.mark.parametrize("name", ["ddpg", "td3"])
+def test_angle_inputs_outside_the_observation_fail_before_compile(name):
+    m = MODULES[name]
+    with pytest.raises(ValueError, match=r"angle_inputs \[7\] are outside the observation's 4 entries"):
+        m.init(_small(m, angle_inputs=(7,)), jax.random.PRNGKey(0), OBS4, ACT2, 8)
+    with pytest.raises(ValueError, match="distinct indices"):
+        _small(m, angle_inputs=(1, 1))
+
+
+def test_angle_inputs_learn_a_heading_task_across_the_wrap():
+    """Reward -(a0 - sin(theta))^2 with theta uniform in [-pi, pi): the best action is continuous in the
+    heading but the raw input jumps at +-pi. With angle_inputs the actor matches sin(theta) near the wrap."""
+    cfg = _small(ddpg, batch_size=128, actor_lr=1e-3, critic_lr=1e-3, layer_norm=False, normalize_obs=False,
+                 reward_scale=1.0, max_grad_norm=None, angle_inputs=(0,))
+
+    def best(obs):
+        return jnp.stack([jnp.sin(obs[:, 0]), jnp.cos(obs[:, 0])], 1)
+
+    st = ddpg.init(cfg, jax.random.PRNGKey(0), OBS4, ACT2, 8)
+
+    @jax.jit
+    def train(st, key):
+        def body(st, k):
+            k1, k2, k3 = jax.random.split(k, 3)
+            obs = jax.random.uniform(k1, (128, 4), minval=-np.pi, maxval=np.pi)
+            act = jax.random.uniform(k2, (128, 2), minval=-1, maxval=1)
+            r = -jnp.sum((act - best(obs)) ** 2, axis=1)
+            return ddpg.update(cfg, st, Transition(obs, act, r, obs, jnp.ones(128), jnp.zeros(128)), k3)
+        return jax.lax.scan(body, st, jax.random.split(key, 1500))
+
+    st, _ = train(st, jax.random.PRNGKey(1))
+    theta = jnp.concatenate([jnp.linspace(np.pi - 0.3, np.pi - 1e-3, 16), jnp.linspace(-np.pi + 1e-3, -np.pi + 0.3, 16)])
+    obs = jnp.concatenate([theta[:, None], jnp.zeros((32, 3))], 1)
+    err = float(jnp.max(jnp.abs(ddpg.policy(cfg, st, obs) - best(obs))))
+    assert err < 0.2, err
+

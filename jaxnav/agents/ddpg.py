@@ -58,6 +58,12 @@ class DDPGConfig(base.OffPolicyConfig, explore.NoiseConfig):
     max_grad_norm: Optional[float] = None
     tau: float = 0.005
     normalize_obs: bool = False
+    # Observation entries that are angles in radians (e.g. the corridor's angle to the target): the
+    # networks see (cos, sin) of each in place of the value. The study wraps that angle to [-pi, pi],
+    # so a target behind the robot sits at both ends of the input range; a target at +x seen from the
+    # study's start (facing -x) is at +pi or -pi by the sign of its y. The env's observation, replay
+    # and demonstrations stay as they are: only the networks' input changes. (): off.
+    angle_inputs: Tuple[int, ...] = ()
     # learning from demonstrations (used only when update() gets a demo_mask)
     bc_weight: float = 0.0  # actor loss += bc_weight * mean over demos of |pi(s) - a|^2
     bc_q_filter: bool = True  # only where Q(s, a_demo) > Q(s, pi(s)) (Nair et al. 2018)
@@ -79,6 +85,8 @@ class DDPGConfig(base.OffPolicyConfig, explore.NoiseConfig):
             raise ValueError(f"preact_penalty must be >= 0, got {self.preact_penalty}")
         if self.bc_weight < 0:
             raise ValueError(f"bc_weight must be >= 0, got {self.bc_weight}")
+        if len(set(self.angle_inputs)) != len(self.angle_inputs) or any(i < 0 for i in self.angle_inputs):
+            raise ValueError(f"angle_inputs must be distinct indices >= 0, got {self.angle_inputs}")
         return self
 
 
@@ -115,7 +123,14 @@ class AgentState(NamedTuple):
     updates: jax.Array  # int32: gradient updates done
 
 
+def input_size(cfg, obs_size: int) -> int:
+    """The networks' input width: each of `angle_inputs` becomes two entries (cos, sin)."""
+    return obs_size + len(cfg.angle_inputs)
+
+
 def networks(cfg, obs_size: int, action_size: int):
+    """(actor, critic) for observations of `obs_size` entries (the env's, before `_obs`)."""
+    obs_size = input_size(cfg, obs_size)
     actor = nets.MLP(obs_size, tuple(cfg.actor_hidden), action_size, cfg.activation, "tanh",
                      cfg.layer_norm)
     critic = nets.Critic(obs_size, action_size, tuple(cfg.critic_hidden), cfg.critic_branch,
@@ -148,8 +163,15 @@ def optimisers(cfg):
     return optim.Adam(cfg.actor_lr, **kw), optim.Adam(cfg.critic_lr, **kw)
 
 
+def check_angle_inputs(cfg, obs_size: int, name: str = NAME) -> None:
+    bad = [i for i in cfg.angle_inputs if i >= obs_size]
+    if bad:
+        raise ValueError(f"{name}: angle_inputs {bad} are outside the observation's {obs_size} entries")
+
+
 def init(cfg: DDPGConfig, key, obs_space, action_space, num_envs: int) -> AgentState:
     check_spaces(obs_space, action_space)
+    check_angle_inputs(cfg, obs_space.size)
     obs_size, action_size = obs_space.size, action_space.size
     actor, critic = networks(cfg, obs_size, action_size)
     ka, kc, ke = jax.random.split(key, 3)
@@ -160,7 +182,13 @@ def init(cfg: DDPGConfig, key, obs_space, action_space, num_envs: int) -> AgentS
 
 
 def _obs(cfg, st, obs):
-    return nets.normalize(st.norm, obs) if cfg.normalize_obs else obs
+    """The networks' input: normalised (normalize_obs), angles (angle_inputs) as (cos, sin)."""
+    x = nets.normalize(st.norm, obs) if cfg.normalize_obs else obs
+    if not cfg.angle_inputs:
+        return x
+    angles = obs[..., list(cfg.angle_inputs)]
+    keep = [i for i in range(obs.shape[-1]) if i not in cfg.angle_inputs]
+    return jnp.concatenate([x[..., keep], jnp.cos(angles), jnp.sin(angles)], -1)
 
 
 def policy(cfg, st: AgentState, obs):

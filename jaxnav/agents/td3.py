@@ -124,6 +124,7 @@ def project(cfg: TD3Config, probs: jax.Array, reward: jax.Array, discount: jax.A
 
 def init(cfg: TD3Config, key, obs_space, action_space, num_envs: int) -> AgentState:
     check_spaces(obs_space, action_space)
+    ddpg.check_angle_inputs(cfg, obs_space.size, NAME)
     obs_size, action_size = obs_space.size, action_space.size
     actor, critic = networks(cfg, obs_size, action_size)
     ka, kc, ke = jax.random.split(key, 3)

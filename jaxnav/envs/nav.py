@@ -329,6 +329,11 @@ class NavEnv(JaxnavEnv):
         return spaces.Box(-math.inf, math.inf, (self.lidar_config.num_beams + 4,))
 
     @property
+    def angle_observations(self) -> tuple[int, ...]:
+        """Observation entries that are angles in radians, wrapped to [-pi, pi) (the angle to the target)."""
+        return (self.lidar_config.num_beams + 1,)
+
+    @property
     def action_space(self) -> spaces.Box:
         # (angular, linear) in [-1, 1]; the linear command is one-sided (see the module docstring)
         return spaces.Box(-1.0, 1.0, (2,), one_sided=(1,))
