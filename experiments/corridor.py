@@ -57,6 +57,10 @@ RANDOM_STARTS: dict = {}
 # (`angle_inputs`, the env's `angle_observations`); the env's observation stays the study's. Off with
 # `--set angle_inputs=` (empty) or any explicit --set angle_inputs.
 ANGLE_INPUTS: dict = {}
+# TrainConfig.restart_after per env (absent: 0, never)
+RESTART_AFTER: dict = {}
+# training-time semantics per env (NavConfig.semantics of the training env; absent: episodic)
+TRAIN_SEMANTICS: dict = {}
 # --full: the study's run (hrse_corridor.md): plain DDPG, its nets and schedule,
 # one robot, 80k steps (160 trials x 500 steps).
 FULL = dict(algo="ddpg", preset="hrse", num_envs=1, steps=80_000, episode_length=None, eval_every=0,
@@ -116,6 +120,15 @@ def parse_args(argv=None):
                    help="training curriculum: this share of training episodes starts at a random free pose "
                         "(NavConfig.random_start_fraction); evaluation always uses the study's start "
                         "(default: %s)" % (", ".join(f"{k} {v}" for k, v in RANDOM_STARTS.items()) or "0"))
+    p.add_argument("--restart-after", type=int, default=None, metavar="N",
+                   help="restart the agent (fresh networks, replay kept) after N in-training evaluations in a "
+                        "row without a goal (TrainConfig.restart_after; default: the env's, 0: never)")
+    p.add_argument("--train-semantics", choices=("episodic", "trial", "trial-bootstrap"), default=None,
+                   help="what ends a training episode: 'episodic' (crash and arrival) or 'trial' (the study's "
+                        "original: a crash resets the robot to the start, an arrival draws a new target, only "
+                        "the time limit ends it; 'trial-bootstrap': the same, and the learner's targets run on "
+                        "through those resets); evaluation always runs episodic missions (default: %s)"
+                        % (", ".join(f"{k} {v}" for k, v in TRAIN_SEMANTICS.items()) or "episodic"))
     p.add_argument("--devices", type=int, default=None, metavar="N",
                    help="data-parallel over N devices (on CPU: N forced host devices; README 'Scaling')")
     p.add_argument("--compare", action="store_true",
@@ -168,9 +181,11 @@ def main(argv=None):
     from jaxnav import cli
     if args.resume and args.agent_set:
         raise cli.UsageError("--set with --resume: a resumed run keeps its checkpoint's agent config")
+    if args.resume and args.train_semantics is not None:
+        raise cli.UsageError("--train-semantics with --resume: a resumed run keeps its training env")
     if args.resume and args.random_starts is not None:
         raise cli.UsageError("--random-starts with --resume: a resumed run keeps its training env")
-    cli.check(args, positive=CLI_POSITIVE, nonnegative=("checkpoint_every", "anneal_updates"), out_dir="out",
+    cli.check(args, positive=CLI_POSITIVE, nonnegative=("checkpoint_every", "anneal_updates", "restart_after"), out_dir="out",
               resume="resume", files=("demos",))
     env_over = cli.env_overrides(args.env, world=args.world, robot=args.robot)  # checked like jaxnav.make
     import jax
@@ -209,7 +224,9 @@ def main(argv=None):
                                    episode_length=episode_length, chunk_steps=chunk, seed=args.seed,
                                    checkpoint_every=args.checkpoint_every, eval_every=eval_every,
                                    eval_missions=args.eval_missions, eval_steps=args.eval_steps,
-                                   until_solved=until_solved)
+                                   until_solved=until_solved,
+                                   restart_after=args.restart_after if args.restart_after is not None else (
+                                       0 if args.full else RESTART_AFTER.get(args.env, 0)))
         over = cli.agent_overrides(algo, preset, args.agent_set)  # typed and checked, before any compile
         if args.bc_weight is not None:
             over["bc_weight"] = args.bc_weight
@@ -221,6 +238,9 @@ def main(argv=None):
         if not 0.0 <= fraction <= 1.0:
             raise cli.UsageError(f"--random-starts {fraction}: a share of episodes, in [0, 1]")
         train_over = {"random_start_fraction": fraction} if fraction > 0 else {}
+        semantics = args.train_semantics or ("episodic" if args.full else TRAIN_SEMANTICS.get(env_name, "episodic"))
+        if semantics != "episodic":
+            train_over.update(semantics="trial", trial_bootstrap=semantics == "trial-bootstrap")
         tag = f"-demos-{args.demo_replay}" if args.demos else ""
         out = args.out or os.path.join("runs", f"{env_name}-{algo}-{preset}{tag}-s{args.seed}")
     demo_cfg = _demo_config(args) if args.demos else None  # ValueError before any compile

@@ -136,6 +136,15 @@ def test_trial_semantics_reset_robot_and_continue():
     s2 = env.step(set_pose(s, float(tgt[0]) + 0.5, float(tgt[1]), 0.0), STOP)
     assert float(s2.metrics["arrive"]) == 1.0 and float(s2.done) == 0.0
     assert not np.allclose(s2.info["target"], tgt)
+    assert float(s2.info["terminated"]) == 1.0
+    # trial_bootstrap: the same resets, no termination marks (the learner bootstraps through them)
+    env_b = jaxnav.make("corridor", semantics="trial", trial_bootstrap=True)
+    s = env_b.reset(jax.random.PRNGKey(0))
+    b1 = env_b.step(set_pose(s, -1.45, -0.6, math.pi), STOP)
+    assert float(b1.metrics["crash"]) == 1.0 and float(b1.info["terminated"]) == 0.0 and float(b1.done) == 0.0
+    np.testing.assert_allclose(b1.pipeline_state.qpos, [0, 0, math.pi], atol=1e-6)
+    np.testing.assert_allclose(b1.obs, s1.obs, atol=1e-6)
+    assert float(b1.reward) == float(s1.reward)
 
 
 def test_target_sampling_ranges():

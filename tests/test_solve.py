@@ -1,5 +1,6 @@
 """In-training evaluation, --until-solved and n-step returns (issue 9)."""
 import csv
+import dataclasses
 
 import jax
 import numpy as np
@@ -222,3 +223,37 @@ def test_eval_env_is_what_the_in_training_evaluation_runs():
             return spaces.Box(-np.inf, np.inf, (5,))
     with pytest.raises(ValueError, match="eval_env's observation_space"):
         train.train(PointEnv(), tcfg, acfg, wrap_fn=wrap, progress=False, eval_env=Wider())
+
+
+def test_restart_after_restarts_a_stalled_agent_keeps_replay_and_resumes_exactly(tmp_path):
+    """restart_after=2 on a task whose evaluation never reaches a goal: the agent restarts after every
+    second evaluation (fresh networks, replay and normaliser kept), and an interrupted run resumes
+    into the same numbers."""
+    acfg = agents.make_config("td3", "parallel", **dict(NET, learning_starts=500))
+    tcfg = _tcfg(total_steps=64 * 50 * 5, eval_every=1, until_solved=False, restart_after=2)
+    far = PointEnv(goal_radius=5.0)
+    full = train.train(PointEnv(), tcfg, acfg, wrap_fn=wrap, progress=False, eval_env=far)
+    assert [r["restarts"] for r in full.history] == [0, 1, 1, 2, 2]
+    sizes = [r["buffer_size"] for r in full.history]
+    assert sizes == sorted(sizes) and sizes[-1] == 64 * 50 * 5  # the replay is never emptied
+    plain = train.train(PointEnv(), dataclasses.replace(tcfg, restart_after=0), acfg, wrap_fn=wrap,
+                        progress=False, eval_env=far)
+    assert "restarts" not in plain.history[-1]
+    a, b = jax.tree.leaves(full.carry.agent.actor), jax.tree.leaves(plain.carry.agent.actor)
+    assert any(not np.array_equal(x, y) for x, y in zip(a, b))
+    from jaxnav.trainer.run import restarted_agent
+    fresh = restarted_agent(full.loop, full.carry.agent, 0, 3)
+    assert jax.tree.structure(fresh) == jax.tree.structure(full.carry.agent)
+    np.testing.assert_array_equal(fresh.norm.mean, full.carry.agent.norm.mean)  # the normaliser is kept
+    assert not np.array_equal(jax.tree.leaves(fresh.actor)[0], jax.tree.leaves(full.carry.agent.actor)[0])
+
+    out = str(tmp_path / "run")
+    train.train(PointEnv(), tcfg, acfg, out_dir=out, wrap_fn=wrap, progress=False, eval_env=far,
+                stop_after_chunks=3, tensorboard=False)
+    resumed = train.train(PointEnv(), None, out_dir=out, resume=out, wrap_fn=wrap, progress=False, eval_env=far,
+                          tensorboard=False)
+    assert [r["restarts"] for r in resumed.history] == [2, 2]
+    for x, y in zip(jax.tree.leaves(resumed.carry.agent), jax.tree.leaves(full.carry.agent)):
+        np.testing.assert_array_equal(x, y)
+    with pytest.raises(ValueError, match="restart_after needs in-training evaluation"):
+        train.TrainConfig(restart_after=3).validate()

@@ -38,7 +38,9 @@ Semantics (`semantics=`):
 * ``"trial"`` (the original code): a crash costs -200 and puts the robot back at the
   start, an arrival gives +100 and draws a new target, and only the time limit ends the
   trial. `info['terminated']` still marks those events (the state jumps), so
-  learners do not bootstrap across them.
+  learners do not bootstrap across them; with `trial_bootstrap=True` it does not, and a
+  learner's target runs on through the reset (the trial's own return: a crash costs -200
+  plus the value of starting again, so it is never an escape from the per-step penalties).
 """
 from __future__ import annotations
 
@@ -142,6 +144,9 @@ class NavConfig:
     random_start_fraction: float = 0.0
     random_start_clearance: float = 0.15
     random_start_region: str = "task"
+    # semantics "trial" only: False marks a crash or an arrival as `terminated` (no bootstrap across
+    # the reset); True leaves them unmarked, so the learner values the trial as one return
+    trial_bootstrap: bool = False
 
     def __post_init__(self):
         def choice(name, value, options):
@@ -176,6 +181,8 @@ class NavConfig:
             raise ValueError(f"random_start_fraction must be in [0, 1], got {self.random_start_fraction}")
         if self.random_start_clearance < 0:
             raise ValueError(f"random_start_clearance must be >= 0, got {self.random_start_clearance}")
+        if self.trial_bootstrap and self.semantics != "trial":
+            raise ValueError(f"trial_bootstrap=True needs semantics='trial' (got {self.semantics!r})")
         if self.random_start_fraction > 0 and (self.mode != "kinematic" or self.semantics != "episodic"):
             raise ValueError(f"random_start_fraction > 0 needs mode='kinematic' and semantics='episodic' "
                              f"(got mode={self.mode!r}, semantics={self.semantics!r})")
@@ -424,6 +431,8 @@ class NavEnv(JaxnavEnv):
             distance, angle = target_geometry(x, y, yaw, target)
             obs = observation(ranges, distance, angle, velocity[0], velocity[1], self.lidar_config.range_max)
             done = jnp.zeros(())
+            if cfg.trial_bootstrap:
+                terminated = jnp.zeros(())
         else:
             done = terminated
         new_info = dict(info, target=target, prev_distance=distance, velocity=velocity, step_count=info["step_count"] + 1,

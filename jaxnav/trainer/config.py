@@ -25,6 +25,11 @@ class TrainConfig:
     eval_steps: Optional[int] = None
     eval_seed: Optional[int] = None  # key of the fixed missions (None: 10_000 + seed)
     until_solved: bool = False  # stop at the first evaluation where every mission reaches the goal
+    # Restart a stalled learner: after this many consecutive in-training evaluations that reached no
+    # goal at all, the agent starts again from fresh networks, optimiser and exploration state (a key
+    # folded from the seed and the restart count); the replay buffer, the observation normaliser and
+    # the step budget carry on. 0: never. (Resets that keep the replay: Nikishin et al. 2022.)
+    restart_after: int = 0
 
     def validate(self):
         if self.algo not in agents.list_agents():
@@ -45,6 +50,10 @@ class TrainConfig:
             raise ValueError(f"eval_missions must be >= 1, got {self.eval_missions}")
         if self.eval_steps is not None and self.eval_steps < 1:
             raise ValueError(f"eval_steps must be >= 1, got {self.eval_steps}")
+        if self.restart_after < 0:
+            raise ValueError(f"restart_after must be >= 0 (0: never), got {self.restart_after}")
+        if self.restart_after and self.eval_every == 0:
+            raise ValueError("restart_after needs in-training evaluation: set eval_every > 0")
         if self.until_solved and self.eval_every == 0:
             raise ValueError("until_solved needs in-training evaluation: set eval_every > 0")
         return self

@@ -141,8 +141,12 @@ def train(env, tcfg: Optional[TrainConfig], acfg=None, out_dir: Optional[str] = 
     steps_per_chunk, num_chunks = sched.steps_per_chunk, sched.num_chunks
 
     start_chunk, prev_wall = 0, 0.0
+    # tcfg.restart_after: evaluations in a row without a goal, and restarts so far (checkpointed)
+    stall = {"evals_without_goal": 0, "restarts": 0}
     if resume is not None:
-        start_chunk = checkpoint.read_meta(os.path.join(resume, checkpoint.CHECKPOINT))["chunk"]
+        resume_meta = checkpoint.read_meta(os.path.join(resume, checkpoint.CHECKPOINT))
+        start_chunk = resume_meta["chunk"]
+        stall.update(resume_meta.get("restart_state", {}))
     bar = logging.Progress(num_chunks * steps_per_chunk, loop.outcomes, enabled=progress)
     bar.note(logging.schedule_note(tcfg.total_steps, sched, n) if start_chunk == 0 else None)
 
@@ -191,6 +195,7 @@ def train(env, tcfg: Optional[TrainConfig], acfg=None, out_dir: Optional[str] = 
                                        carry.agent)
             eval_s += time.perf_counter() - t_e
         fields = fields + [f"eval_{n}" for n in loop.outcomes.names] + ["eval_missions", "eval_s", "eval_elapsed_s"]
+        fields = fields + (["restarts"] if tcfg.restart_after else [])
     goal = loop.outcomes.goal
     time_to_solve, last_eval = None, {}
 
@@ -212,7 +217,8 @@ def train(env, tcfg: Optional[TrainConfig], acfg=None, out_dir: Optional[str] = 
                 if jax.process_index() != 0:
                     return
             sizes = checkpoint.save(ckpt_path, c, {**meta_base, "chunk": chunk_done, "wall_s": wall,
-                                                   "env_steps": chunk_done * steps_per_chunk},
+                                                   "env_steps": chunk_done * steps_per_chunk,
+                                                   "restart_state": dict(stall)},
                                     replay=checkpoint_replay is not False)
             if not saved:  # the first one: say where and how big (a few runs can fill a disk)
                 bar.note(checkpoint.describe(ckpt_path, sizes))
@@ -252,11 +258,21 @@ def train(env, tcfg: Optional[TrainConfig], acfg=None, out_dir: Optional[str] = 
                                  eval_elapsed_s=round(time.perf_counter() - t_call, 1))
                 row.update(last_eval)
                 solved = goal is not None and last_eval[f"eval_{goal}"] == tcfg.eval_missions
+                if tcfg.restart_after and goal is not None and not solved:
+                    stall["evals_without_goal"] = 0 if last_eval[f"eval_{goal}"] else stall["evals_without_goal"] + 1
+                    if stall["evals_without_goal"] >= tcfg.restart_after:
+                        stall["restarts"] += 1
+                        stall["evals_without_goal"] = 0
+                        carry = carry._replace(agent=restarted_agent(loop, carry.agent, tcfg.seed, stall["restarts"]))
+                        bar.note(f"no goal in {tcfg.restart_after} evaluations in a row: agent restarted "
+                                 f"(restart {stall['restarts']}) at env step {row['env_steps']:,}; replay kept")
                 if solved and time_to_solve is None:
                     time_to_solve = {"env_steps": row["env_steps"], "chunk": ci,
                                      "wall_s": round(time.perf_counter() - t_call, 1),
                                      # CPU seconds of this process (all threads): a load-independent cost
                                      "cpu_s": round(time.process_time() - cpu_call, 1)}
+            if tcfg.restart_after:
+                row["restarts"] = stall["restarts"]
             history.append(row)
             logger.write(row)
             ep_window = (ep_window + [row])[-10:]
@@ -277,6 +293,18 @@ def train(env, tcfg: Optional[TrainConfig], acfg=None, out_dir: Optional[str] = 
         bar.close()
     return TrainResult(carry, history, tcfg, acfg, compile_s, train_s, int(carry.vsteps) * n, out_dir, loop,
                        fields, time_to_solve, time.perf_counter() - t_call, eval_s)
+
+
+def restarted_agent(loop: Loop, agent, seed: int, restart: int):
+    """A fresh agent (networks, optimiser, exploration) for `TrainConfig.restart_after`, from a key folded
+    from the seed and the restart count; the observation normaliser (`norm`, where the agent has one)
+    is kept, so the replay's observations keep their scale."""
+    key = jax.random.fold_in(jax.random.PRNGKey(seed), 1_000_003 + restart)
+    fresh = loop.algo.init(loop.acfg, key, loop.obs_space, loop.action_space, loop.num_envs)
+    if hasattr(agent, "norm") and hasattr(fresh, "_replace"):
+        fresh = fresh._replace(norm=agent.norm)
+    # the same structure, shapes and dtypes as before, so the compiled chunk runs it as it is
+    return jax.tree.map(lambda new, old: jnp.asarray(new, old.dtype).reshape(old.shape), fresh, agent)
 
 
 @dataclass
