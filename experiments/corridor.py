@@ -46,25 +46,35 @@ import time
 DEFAULTS = dict(algo="td3", preset="parallel_nstep", num_envs=512, steps=2_000_000, episode_length=1000,
                 eval_every=1, until_solved=True)
 STEPS = {"maze": 4_000_000}  # per-env default budgets where they differ
-# per-env default presets where they differ (none now: parallel_c51 solved corridor seeds 0-2, faster, but
-# stalled on 3-4, and took 300 s on maze seed 0 against 113 s; README "Solving the corridor and the maze")
-PRESETS: dict = {}
+# per-env default presets where they differ: the corridor trains TD3 with C51 critics (parallel_c51),
+# its angle input as (cos, sin) (ANGLE_INPUTS) and restarts after 8 evaluations without a goal
+# (RESTART_AFTER): measured on seeds 0-4 (README "Solving the corridor and the maze"). The maze keeps
+# parallel_nstep (113-184 s on seeds 0-4; parallel_c51 took 300 s on its seed 0).
+PRESETS: dict = {"corridor": "parallel_c51"}
 # training-start curriculum per env (NavConfig.random_start_fraction; absent and --full: 0, the study's
 # start). None by default: with 0.5 the corridor solved seeds 0-2 but not 3-4 (3 of 5, against 4 of 5
 # without; README "Solving the corridor and the maze")
 RANDOM_STARTS: dict = {}
-# envs whose default run feeds the angle to the target to the agent's networks as (cos, sin)
+# envs whose default learner feeds the angle to the target to the networks as (cos, sin)
 # (`angle_inputs`, the env's `angle_observations`); the env's observation stays the study's. Off with
-# `--set angle_inputs=` (empty) or any explicit --set angle_inputs.
-ANGLE_INPUTS: dict = {}
+# `--set angle_inputs=` (empty); an explicit --preset, another --algo or --full leaves it off.
+ANGLE_INPUTS: dict = {"corridor": True}
 # TrainConfig.restart_after per env (absent: 0, never)
-RESTART_AFTER: dict = {}
+RESTART_AFTER: dict = {"corridor": 8}
 # training-time semantics per env (NavConfig.semantics of the training env; absent: episodic)
 TRAIN_SEMANTICS: dict = {}
 # --full: the study's run (hrse_corridor.md): plain DDPG, its nets and schedule,
 # one robot, 80k steps (160 trials x 500 steps).
 FULL = dict(algo="ddpg", preset="hrse", num_envs=1, steps=80_000, episode_length=None, eval_every=0,
             until_solved=False)
+
+
+def env_learner_overrides(env_name: str, env, overrides: dict) -> dict:
+    """Agent config fields the env's default learner sets (ANGLE_INPUTS), unless given with --set."""
+    out = {}
+    if ANGLE_INPUTS.get(env_name) and "angle_inputs" not in overrides:
+        out["angle_inputs"] = tuple(env.angle_observations)
+    return out
 
 
 def parse_args(argv=None):
@@ -195,6 +205,8 @@ def main(argv=None):
 
     base = FULL if args.full else DEFAULTS
     algo = args.algo or base["algo"]
+    # the env's own learner (PRESETS, ANGLE_INPUTS, RESTART_AFTER) unless --preset, another --algo or --full
+    default_learner = args.preset is None and algo == DEFAULTS["algo"] and not args.full
     # a TD3-only default preset (e.g. parallel_c51) falls back to parallel_nstep for another algorithm
     preset = args.preset or (base["preset"] if args.full else PRESETS.get(args.env, base["preset"])
                              if algo == base["algo"] else "parallel_nstep")
@@ -226,7 +238,7 @@ def main(argv=None):
                                    eval_missions=args.eval_missions, eval_steps=args.eval_steps,
                                    until_solved=until_solved,
                                    restart_after=args.restart_after if args.restart_after is not None else (
-                                       0 if args.full else RESTART_AFTER.get(args.env, 0)))
+                                       RESTART_AFTER.get(args.env, 0) if default_learner else 0))
         over = cli.agent_overrides(algo, preset, args.agent_set)  # typed and checked, before any compile
         if args.bc_weight is not None:
             over["bc_weight"] = args.bc_weight
@@ -251,9 +263,8 @@ def main(argv=None):
         raise ValueError("--eval-missions and --eval-steps must be >= 1")
 
     env = jaxnav.make(env_name, **env_over)  # the study's task: what every evaluation runs
-    if acfg is not None and ANGLE_INPUTS.get(env_name) and not args.full and "angle_inputs" not in over \
-            and hasattr(acfg, "angle_inputs"):
-        acfg = dataclasses.replace(acfg, angle_inputs=tuple(env.angle_observations))
+    if acfg is not None and default_learner:
+        acfg = dataclasses.replace(acfg, **env_learner_overrides(env_name, env, over))
     train_env = jaxnav.make(env_name, **env_over, **train_over) if train_over else env
     if env_over or train_over:
         os.makedirs(out, exist_ok=True)

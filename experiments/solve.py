@@ -4,7 +4,7 @@
     python -m experiments.solve --env maze --seeds 0 1 2 3 4
     python -m experiments.solve --no-demos --seeds 0 1
 
-Runs experiments.corridor's default recipe (`experiments.corridor.DEFAULTS` and `RANDOM_STARTS`: TD3, 512 robots, 1000-step
+Runs experiments.corridor's default recipe (`experiments.corridor.DEFAULTS` with the env's PRESETS, ANGLE_INPUTS, RESTART_AFTER and RANDOM_STARTS: TD3, 512 robots, 1000-step
 training episodes, in-training evaluation on the 20 fixed missions of each seed every
 --eval-every chunks) for every seed side by side as one vmapped, jitted chunk function
 (`jaxnav.trainer.run_seeds`: one compile per method), until every seed has solved (20/20
@@ -23,6 +23,7 @@ data, mean and band over seeds, like the study's figures 6 and 7), solve_eval.pn
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import csv
 import json
 import os
@@ -296,12 +297,13 @@ def main(argv=None):
         raise ValueError("--no-demos and --only-demos exclude each other")
     if len(set(args.seeds)) != len(args.seeds) or not args.seeds:
         raise ValueError(f"need one or more distinct seeds, got {args.seeds}")
-    d = corridor.DEFAULTS
+    d = dict(corridor.DEFAULTS, preset=corridor.PRESETS.get(args.env, corridor.DEFAULTS["preset"]))
     steps = args.steps or corridor.STEPS.get(args.env, d["steps"])
     chunk = max(1, 50_000 // args.num_envs)
     tcfg = trainer.TrainConfig(algo=d["algo"], preset=d["preset"], num_envs=args.num_envs, total_steps=steps,
                                episode_length=d["episode_length"], chunk_steps=chunk, eval_every=args.eval_every,
-                               eval_missions=20, eval_steps=1000, until_solved=True)
+                               eval_missions=20, eval_steps=1000, until_solved=True,
+                               restart_after=corridor.RESTART_AFTER.get(args.env, 0))
     acfg = agents.make_config(d["algo"], d["preset"])
     trainer.check_configs(tcfg, acfg)
     dcfg = demo_replay.make_config("mixed", demo_fraction=args.demo_fraction)
@@ -312,6 +314,7 @@ def main(argv=None):
             if not os.path.exists(pth):
                 raise ValueError(f"demonstration file {pth} not found (pass --demos FILE, or --no-demos)")
     env = jaxnav.make(args.env)  # the study's task: every evaluation
+    acfg = dataclasses.replace(acfg, **corridor.env_learner_overrides(args.env, env, {}))  # the default learner's
     fraction = corridor.RANDOM_STARTS.get(args.env, 0.0)  # the default recipe's training-start curriculum
     train_env = jaxnav.make(args.env, random_start_fraction=fraction) if fraction > 0 else env
     methods = []

@@ -151,7 +151,14 @@ def test_td3_mean_of_target_critics_and_per_sample_discount():
     assert (c51.num_atoms, c51.v_min, c51.v_max) == (101, -100.0, 100.0)
     assert dataclasses.replace(c51, num_atoms=0, v_min=-100.0, v_max=100.0) == td3.make_config("parallel_nstep")
     from experiments import corridor
-    assert corridor.DEFAULTS["preset"] == "parallel_nstep" and corridor.DEFAULTS["eval_every"] == 1
+    assert corridor.DEFAULTS["eval_every"] == 1 and corridor.PRESETS == {"corridor": "parallel_c51"}
+    assert corridor.ANGLE_INPUTS == {"corridor": True} and corridor.RESTART_AFTER == {"corridor": 8}
+    import jaxnav
+    env = jaxnav.make("corridor")
+    assert corridor.env_learner_overrides("corridor", env, {}) == {"angle_inputs": (25,)}
+    assert env.observation_space.shape == (28,) and env.angle_observations == (25,)  # 24 beams, distance, angle
+    assert corridor.env_learner_overrides("corridor", env, {"angle_inputs": ()}) == {}
+    assert corridor.env_learner_overrides("maze", jaxnav.make("maze"), {}) == {}
 
 
 def _fake_runs():
@@ -255,5 +262,8 @@ def test_restart_after_restarts_a_stalled_agent_keeps_replay_and_resumes_exactly
     assert [r["restarts"] for r in resumed.history] == [2, 2]
     for x, y in zip(jax.tree.leaves(resumed.carry.agent), jax.tree.leaves(full.carry.agent)):
         np.testing.assert_array_equal(x, y)
+    # run_seeds restarts each seed on its own count, as train does
+    many = train.run_seeds(PointEnv(), tcfg, acfg, [0, 1], wrap_fn=wrap, eval_env=far)
+    assert [[r["restarts"] for r in rows] for rows in many.rows] == [[0, 1, 1, 2, 2]] * 2
     with pytest.raises(ValueError, match="restart_after needs in-training evaluation"):
         train.TrainConfig(restart_after=3).validate()

@@ -365,6 +365,9 @@ def run_seeds(env, tcfg: TrainConfig, acfg, seeds: Sequence[int], demos=None,
                                                                          "eval_elapsed_s"]
     goal = loop.outcomes.goal
     solved_at = [None for _ in seeds]
+    stalls = [{"evals_without_goal": 0, "restarts": 0} for _ in seeds]  # tcfg.restart_after, as in `train`
+    if tcfg.restart_after:
+        fields = fields + ["restarts"]
     rows = [[] for _ in seeds]
     t_chunks = 0.0
     for ci in range(num_chunks):
@@ -393,6 +396,18 @@ def run_seeds(env, tcfg: TrainConfig, acfg, seeds: Sequence[int], demos=None,
                 rows[i][-1].update(ev, eval_missions=tcfg.eval_missions, eval_s=dt_e, eval_elapsed_s=elapsed)
                 if goal is not None and solved_at[i] is None and ev[f"eval_{goal}"] == tcfg.eval_missions:
                     solved_at[i] = {"env_steps": rows[i][-1]["env_steps"], "chunk": ci, "wall_s": elapsed}
+                st = stalls[i]
+                if tcfg.restart_after and goal is not None and solved_at[i] is None:
+                    st["evals_without_goal"] = 0 if ev[f"eval_{goal}"] else st["evals_without_goal"] + 1
+                    if st["evals_without_goal"] >= tcfg.restart_after:
+                        st["restarts"] += 1
+                        st["evals_without_goal"] = 0
+                        fresh = restarted_agent(loop, jax.tree.map(lambda x: x[i], carry.agent), seeds[i],
+                                                st["restarts"])
+                        carry = carry._replace(agent=jax.tree.map(lambda x, f: x.at[i].set(f), carry.agent, fresh))
+        if tcfg.restart_after:
+            for i in range(len(seeds)):
+                rows[i][-1]["restarts"] = stalls[i]["restarts"]
         if on_chunk is not None:
             on_chunk(ci, num_chunks, [r[-1] for r in rows], t_chunks)
         if tcfg.until_solved and all(x is not None for x in solved_at):
