@@ -46,17 +46,35 @@ import time
 DEFAULTS = dict(algo="td3", preset="parallel_nstep", num_envs=512, steps=2_000_000, episode_length=1000,
                 eval_every=1, until_solved=True)
 STEPS = {"maze": 4_000_000}  # per-env default budgets where they differ
-# per-env default presets where they differ (none now: parallel_c51 solved corridor seeds 0-2, faster, but
-# stalled on 3-4, and took 300 s on maze seed 0 against 113 s; README "Solving the corridor and the maze")
-PRESETS: dict = {}
+# per-env default presets where they differ: the corridor trains TD3 with C51 critics (parallel_c51),
+# its angle input as (cos, sin) (ANGLE_INPUTS) and restarts after 8 evaluations without a goal
+# (RESTART_AFTER): measured on seeds 0-4 (README "Solving the corridor and the maze"). The maze keeps
+# parallel_nstep (113-184 s on seeds 0-4; parallel_c51 took 300 s on its seed 0).
+PRESETS: dict = {"corridor": "parallel_c51"}
 # training-start curriculum per env (NavConfig.random_start_fraction; absent and --full: 0, the study's
 # start). None by default: with 0.5 the corridor solved seeds 0-2 but not 3-4 (3 of 5, against 4 of 5
 # without; README "Solving the corridor and the maze")
 RANDOM_STARTS: dict = {}
+# envs whose default learner feeds the angle to the target to the networks as (cos, sin)
+# (`angle_inputs`, the env's `angle_observations`); the env's observation stays the study's. Off with
+# `--set angle_inputs=` (empty); an explicit --preset, another --algo or --full leaves it off.
+ANGLE_INPUTS: dict = {"corridor": True}
+# TrainConfig.restart_after per env (absent: 0, never)
+RESTART_AFTER: dict = {"corridor": 8}
+# training-time semantics per env (NavConfig.semantics of the training env; absent: episodic)
+TRAIN_SEMANTICS: dict = {}
 # --full: the study's run (hrse_corridor.md): plain DDPG, its nets and schedule,
 # one robot, 80k steps (160 trials x 500 steps).
 FULL = dict(algo="ddpg", preset="hrse", num_envs=1, steps=80_000, episode_length=None, eval_every=0,
             until_solved=False)
+
+
+def env_learner_overrides(env_name: str, env, overrides: dict) -> dict:
+    """Agent config fields the env's default learner sets (ANGLE_INPUTS), unless given with --set."""
+    out = {}
+    if ANGLE_INPUTS.get(env_name) and "angle_inputs" not in overrides:
+        out["angle_inputs"] = tuple(env.angle_observations)
+    return out
 
 
 def parse_args(argv=None):
@@ -112,6 +130,15 @@ def parse_args(argv=None):
                    help="training curriculum: this share of training episodes starts at a random free pose "
                         "(NavConfig.random_start_fraction); evaluation always uses the study's start "
                         "(default: %s)" % (", ".join(f"{k} {v}" for k, v in RANDOM_STARTS.items()) or "0"))
+    p.add_argument("--restart-after", type=int, default=None, metavar="N",
+                   help="restart the agent (fresh networks, replay kept) after N in-training evaluations in a "
+                        "row without a goal (TrainConfig.restart_after; default: the env's, 0: never)")
+    p.add_argument("--train-semantics", choices=("episodic", "trial", "trial-bootstrap"), default=None,
+                   help="what ends a training episode: 'episodic' (crash and arrival) or 'trial' (the study's "
+                        "original: a crash resets the robot to the start, an arrival draws a new target, only "
+                        "the time limit ends it; 'trial-bootstrap': the same, and the learner's targets run on "
+                        "through those resets); evaluation always runs episodic missions (default: %s)"
+                        % (", ".join(f"{k} {v}" for k, v in TRAIN_SEMANTICS.items()) or "episodic"))
     p.add_argument("--devices", type=int, default=None, metavar="N",
                    help="data-parallel over N devices (on CPU: N forced host devices; README 'Scaling')")
     p.add_argument("--compare", action="store_true",
@@ -164,9 +191,11 @@ def main(argv=None):
     from jaxnav import cli
     if args.resume and args.agent_set:
         raise cli.UsageError("--set with --resume: a resumed run keeps its checkpoint's agent config")
+    if args.resume and args.train_semantics is not None:
+        raise cli.UsageError("--train-semantics with --resume: a resumed run keeps its training env")
     if args.resume and args.random_starts is not None:
         raise cli.UsageError("--random-starts with --resume: a resumed run keeps its training env")
-    cli.check(args, positive=CLI_POSITIVE, nonnegative=("checkpoint_every", "anneal_updates"), out_dir="out",
+    cli.check(args, positive=CLI_POSITIVE, nonnegative=("checkpoint_every", "anneal_updates", "restart_after"), out_dir="out",
               resume="resume", files=("demos",))
     env_over = cli.env_overrides(args.env, world=args.world, robot=args.robot)  # checked like jaxnav.make
     import jax
@@ -176,6 +205,8 @@ def main(argv=None):
 
     base = FULL if args.full else DEFAULTS
     algo = args.algo or base["algo"]
+    # the env's own learner (PRESETS, ANGLE_INPUTS, RESTART_AFTER) unless --preset, another --algo or --full
+    default_learner = args.preset is None and algo == DEFAULTS["algo"] and not args.full
     # a TD3-only default preset (e.g. parallel_c51) falls back to parallel_nstep for another algorithm
     preset = args.preset or (base["preset"] if args.full else PRESETS.get(args.env, base["preset"])
                              if algo == base["algo"] else "parallel_nstep")
@@ -205,7 +236,9 @@ def main(argv=None):
                                    episode_length=episode_length, chunk_steps=chunk, seed=args.seed,
                                    checkpoint_every=args.checkpoint_every, eval_every=eval_every,
                                    eval_missions=args.eval_missions, eval_steps=args.eval_steps,
-                                   until_solved=until_solved)
+                                   until_solved=until_solved,
+                                   restart_after=args.restart_after if args.restart_after is not None else (
+                                       RESTART_AFTER.get(args.env, 0) if default_learner else 0))
         over = cli.agent_overrides(algo, preset, args.agent_set)  # typed and checked, before any compile
         if args.bc_weight is not None:
             over["bc_weight"] = args.bc_weight
@@ -217,6 +250,9 @@ def main(argv=None):
         if not 0.0 <= fraction <= 1.0:
             raise cli.UsageError(f"--random-starts {fraction}: a share of episodes, in [0, 1]")
         train_over = {"random_start_fraction": fraction} if fraction > 0 else {}
+        semantics = args.train_semantics or ("episodic" if args.full else TRAIN_SEMANTICS.get(env_name, "episodic"))
+        if semantics != "episodic":
+            train_over.update(semantics="trial", trial_bootstrap=semantics == "trial-bootstrap")
         tag = f"-demos-{args.demo_replay}" if args.demos else ""
         out = args.out or os.path.join("runs", f"{env_name}-{algo}-{preset}{tag}-s{args.seed}")
     demo_cfg = _demo_config(args) if args.demos else None  # ValueError before any compile
@@ -227,6 +263,8 @@ def main(argv=None):
         raise ValueError("--eval-missions and --eval-steps must be >= 1")
 
     env = jaxnav.make(env_name, **env_over)  # the study's task: what every evaluation runs
+    if acfg is not None and default_learner:
+        acfg = dataclasses.replace(acfg, **env_learner_overrides(env_name, env, over))
     train_env = jaxnav.make(env_name, **env_over, **train_over) if train_over else env
     if env_over or train_over:
         os.makedirs(out, exist_ok=True)
