@@ -320,6 +320,7 @@ def main(argv=None):
         "eval": {k: v for k, v in ev.items() if not k.startswith("_")},
         "eval_steps": args.eval_steps, "world_drawn": world,
         "training_env_overrides": train_over,  # e.g. the random-start curriculum (evaluation: the study's task)
+        "restarts": hist[-1].get("restarts", 0) if hist else 0,  # TrainConfig.restart_after: learner restarts in the run
         "load_average": [round(x, 2) for x in os.getloadavg()],  # timings on a shared machine
         "demos": {"paths": args.demos, "transitions": demos.count,
                   "demo_replay": trainer.read_meta(os.path.join(out, trainer.CHECKPOINT)).get("demo_config")}

@@ -245,6 +245,7 @@ def test_experiment_cli_end_to_end_on_the_real_corridor(tmp_path):
     # the training env's random starts (recorded for --resume)
     assert (evals[-1]["success"], evals[-1]["collision"]) == (ev["success"], ev["collision"])
     assert summary["training_env_overrides"] == {"random_start_fraction": 0.5}
+    assert summary["restarts"] == 0 and summary["train_config"]["restart_after"] == 0  # not the default learner
     assert json.loads((out / "env.json").read_text())["train_overrides"] == {"random_start_fraction": 0.5}
     with open(out / "metrics.csv") as f:
         assert "eval_success" in f.readline()
