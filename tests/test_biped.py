@@ -140,6 +140,8 @@ def test_config_errors():
         jaxnav.make("biped", control_dt=0.012)
     with pytest.raises(ValueError, match="push_randomization"):
         jaxnav.make("biped", push_randomization=2.0)
+    with pytest.raises(ValueError, match="native_exact"):
+        jaxnav.make("biped", native_exact=1)
 
 
 @pytest.fixture(scope="module")
@@ -181,22 +183,24 @@ def test_env_spaces_and_outcomes(native_env, native_rollout):
 
 
 def test_native_physics_equals_a_plain_mj_step_loop(native_env, native_rollout):
-    """The callback's physics is CPU MuJoCo: replaying the same controls with mj_step (from the
-    float32 state the JAX side stored) gives the same states."""
+    """Native physics is one float64 CPU MuJoCo run: replaying the same controls with mj_step from
+    the env's exact start state (cold solver start per control step) gives the same states, bit for
+    bit after rounding to the float32 the JAX side reads."""
     env, s0, (qpos, qvel, ctrl, sens, *_rest) = native_rollout
     m = env.mj_model
     d = mujoco.MjData(m)
     e = 1
+    start = np.ascontiguousarray(np.asarray(s0.pipeline_state.userdata[e]), np.uint32).view(np.float64)
+    mujoco.mj_setState(m, d, start, mujoco.mjtState.mjSTATE_FULLPHYSICS)
+    np.testing.assert_array_equal(d.qpos.astype(np.float32), np.asarray(s0.pipeline_state.qpos[e]))
     for k in range(20):
-        prev_q = np.asarray(s0.pipeline_state.qpos[e]) if k == 0 else qpos[k - 1, e]
-        prev_v = np.asarray(s0.pipeline_state.qvel[e]) if k == 0 else qvel[k - 1, e]
-        d.qpos[:], d.qvel[:] = prev_q, prev_v
         d.ctrl[:] = ctrl[k, e]
         d.qacc_warmstart[:] = 0  # the stepper starts every control step's solve cold
         for _ in range(env.config.substeps):
             mujoco.mj_step(m, d)
-        np.testing.assert_allclose(d.qpos, qpos[k, e], atol=1e-5)
-        np.testing.assert_allclose(d.sensordata, sens[k, e], atol=2e-3, rtol=1e-4)
+        np.testing.assert_array_equal(d.qpos.astype(np.float32), qpos[k, e])
+        np.testing.assert_array_equal(d.qvel.astype(np.float32), qvel[k, e])
+        np.testing.assert_array_equal(d.sensordata.astype(np.float32), sens[k, e])
 
 
 def test_mjx_sensors_equal_mj_forward_on_rollout_states(native_rollout):

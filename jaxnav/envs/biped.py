@@ -39,7 +39,10 @@ Physics (`physics=`): "mjx" (pure JAX, default) or "native" (MuJoCo C, `jaxnav.s
 faster on a CPU; `native_backend=` "auto" = an XLA FFI custom call where it builds, else
 `jax.pure_callback` into mujoco.rollout; "ffi" or "callback" to choose). Both step the same MJCF
 with `substeps` = control_dt / 5 ms physics steps per control step and read the sensors
-after the last one (MuJoCo's `sensordata` after `mj_step`).
+after the last one (MuJoCo's `sensordata` after `mj_step`). Native physics carries the exact
+float64 state between control steps (in `pipeline_state.userdata`; the float32 fields are its
+view), so an episode is one float64 MuJoCo run; `native_exact=False` restarts every control step
+from the float32 fields instead (the behaviour before 2026-12-17).
 
 Outcomes (`BALANCE`): fell (metric `fall`), otherwise survived (the goal).
 `state.pipeline_state` is the MJX data; `state.info` holds the CPG state (`cpg_params`,
@@ -75,6 +78,7 @@ class BipedConfig:
     model: str = "sarah"                  # models/robots/<model>.xml or a path to an MJCF file
     physics: str = "mjx"                  # "mjx" or "native" (MuJoCo C via mujoco.rollout)
     native_backend: str = "auto"          # physics="native": "auto" (FFI if it builds), "ffi" or "callback"
+    native_exact: bool = True             # physics="native": carry the float64 state between control steps
     control_dt: float = 0.05              # s per step (10 physics steps of 5 ms)
     episode_length: int = 3000            # the study's test cap (applied by the training wrapper)
     # alive band of the central body (the study's)
@@ -95,6 +99,8 @@ class BipedConfig:
     def __post_init__(self):
         if self.physics not in PHYSICS:
             raise ValueError(f"physics={self.physics!r} is not valid: use one of {list(PHYSICS)}")
+        if not isinstance(self.native_exact, bool):
+            raise ValueError(f"native_exact={self.native_exact!r} is not valid: use True or False")
         if self.native_backend not in native.BACKENDS:
             raise ValueError(f"native_backend={self.native_backend!r} is not valid: use one of {list(native.BACKENDS)}")
         if self.reward not in REWARDS:
@@ -189,7 +195,7 @@ class BipedEnv(JaxnavEnv):
         self.leg_nominal = float(nominal[0]) if nominal else 0.0
         self._push_act = m.actuator("push_x").id
         self._mjx_model = mjx.put_model(m)
-        self._native = native.NativeStepper(m, cfg.substeps, backend=cfg.native_backend) \
+        self._native = native.NativeStepper(m, cfg.substeps, backend=cfg.native_backend, exact=cfg.native_exact) \
             if cfg.physics == "native" else None
         self._data0 = self._start_data()
         self._start_xy = np.asarray(self._data0.qpos[:2])
@@ -280,14 +286,13 @@ class BipedEnv(JaxnavEnv):
     def physics_step(self, data, ctrl):
         """`substeps` physics steps under `ctrl` (6 joint targets + the push force)."""
         data = data.replace(ctrl=ctrl.astype(data.ctrl.dtype))
-        if self._native is not None:
-            vec, sensors = self._native.step_sensors(self._native.pack(data), data.ctrl)
-            return self._native.unpack(data, vec).replace(sensordata=sensors)
+        if self._native is not None:  # userdata: the exact float64 state (jaxnav.sim.native)
+            return self._native.advance(data, data.ctrl, sensors=True)
         return jax.lax.fori_loop(0, self.config.substeps, lambda _, d: mjx.step(self._mjx_model, d), data)
 
     def reset_fields(self):
         if self._native is not None:  # the C engine's own data never reaches the JAX side
-            return ("qpos", "qvel", "act", "time", "ctrl", "sensordata")
+            return ("qpos", "qvel", "act", "time", "ctrl", "sensordata", "userdata")
         return None
 
     def position(self, state):
@@ -306,4 +311,5 @@ class BipedEnv(JaxnavEnv):
         d.time = 0.0
         mujoco.mj_forward(m, d)
         data = mjx.put_data(m, d)
-        return jax.tree.map(lambda a: a.astype(jnp.float32) if a.dtype == jnp.float64 else a, data)
+        data = jax.tree.map(lambda a: a.astype(jnp.float32) if a.dtype == jnp.float64 else a, data)
+        return data if self._native is None else self._native.attach(data, d)

@@ -448,7 +448,7 @@ class NavEnv(JaxnavEnv):
         if self.config.mode == "kinematic":
             return ("qpos", "qvel", "time", "mocap_pos")
         if self._native is not None:  # the C engine's own data never reaches the JAX side
-            return ("qpos", "qvel", "act", "time", "ctrl", "mocap_pos")
+            return ("qpos", "qvel", "act", "time", "ctrl", "mocap_pos", "userdata")
         return None
 
     def position(self, state):
@@ -503,7 +503,7 @@ class NavEnv(JaxnavEnv):
         ctrl = jnp.stack([velocity[0] - half * velocity[1], velocity[0] + half * velocity[1]]) / r
         data = data.replace(ctrl=ctrl)
         if self._native is not None:
-            return self._native.unpack(data, self._native.step(self._native.pack(data), ctrl))
+            return self._native.advance(data, ctrl)  # userdata: the exact float64 state (jaxnav.sim.native)
         return jax.lax.fori_loop(0, self.config.substeps, lambda _, d: mjx.step(self._mjx_model, d), data)
 
     def _free_poses(self, count: int = 2048, seed: int = 0):
@@ -551,7 +551,8 @@ class NavEnv(JaxnavEnv):
             d.qpos[3:7] = [math.cos(yaw / 2), 0, 0, math.sin(yaw / 2)]
         mujoco.mj_forward(self.mj_model, d)
         data = mjx.put_data(self.mj_model, d, device=jax.local_devices()[0])
-        return jax.tree.map(lambda a: a.astype(jnp.float32) if a.dtype == jnp.float64 else a, data)
+        data = jax.tree.map(lambda a: a.astype(jnp.float32) if a.dtype == jnp.float64 else a, data)
+        return data if self._native is None else self._native.attach(data, d)
 
     def world_outline(self, ax) -> bool:
         """Draw the obstacles top-down on a matplotlib axis."""

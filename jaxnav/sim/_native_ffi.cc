@@ -1,13 +1,22 @@
 // jaxnav native physics as an XLA FFI custom call (jaxnav/sim/native.py, backend "ffi").
 //
-// One call steps a batch of MuJoCo states (mjSTATE_FULLPHYSICS rows, float32) by `substeps`
-// mj_step calls under constant controls, on a persistent pool of threads (the calling XLA
-// thread and nthread - 1 workers started once per process), each thread owning one mjData per
-// registered model; the mjModel is copied into C once (jaxnav_native_create) and named by an
-// integer handle attribute. The per-env sequence is mujoco.rollout's (the callback backend):
-// mj_setState(FULLPHYSICS), qacc_warmstart = 0, warning counters cleared, then per physics
-// step: stop if a warning was raised (the state stays as it is, as rollout does), ctrl set,
-// mj_step. Outputs: the last state and d->sensordata after the last mj_step, in float32.
+// One call steps a batch of MuJoCo states by `substeps` mj_step calls under constant controls, on
+// a persistent pool of threads (the calling XLA thread and nthread - 1 workers started once per
+// process), each thread owning one mjData per registered model; the mjModel is copied into C once
+// (jaxnav_native_create) and named by an integer handle attribute.
+//
+// The state of an env comes in two forms: its float32 view (mjSTATE_FULLPHYSICS, what the JAX side
+// reads and may change) and the exact float64 state the engine left (the same FULLPHYSICS values,
+// as uint32 pairs holding the float64 bits). An env starts from the exact state when its float32
+// view is that state rounded to float32 (nothing changed it on the JAX side), else from the float32
+// view (a reset, or a state set by hand): so a chain of control steps is one float64 MuJoCo run,
+// as a bare mujoco.rollout is, and not one rounded to float32 at every control step (the rounding
+// cost the solver ~8 % more instructions on the biped at rest: the peer's converged solves need 0
+// iterations, a rounded state 1).
+// The per-env sequence is otherwise mujoco.rollout's (the callback backend): mj_setState
+// (FULLPHYSICS), qacc_warmstart = 0, warning counters cleared, then per physics step: stop if a
+// warning was raised (the state stays as it is, as rollout does), ctrl set, mj_step. Outputs: the
+// last state (float32 view and exact bits) and d->sensordata after the last mj_step, in float32.
 //
 // Built on first use by jaxnav/sim/native.py with the system g++ against the XLA FFI headers
 // (jax.ffi.include_dir()) and the libmujoco of the mujoco wheel; cached per source hash.
@@ -17,6 +26,7 @@
 #include <cstdio>
 #include <condition_variable>
 #include <cstdint>
+#include <cstring>
 #include <functional>
 #include <map>
 #include <memory>
@@ -117,8 +127,13 @@ std::shared_ptr<Stepper> Find(int64_t handle) {
 }
 
 void StepOne(const mjModel* m, mjData* d, int nstate, int substeps, const float* state_in,
-             const float* ctrl_in, float* state_out, float* sensor_out, std::vector<mjtNum>& buf) {
-  for (int k = 0; k < nstate; ++k) buf[k] = state_in[k];
+             const uint32_t* exact_in, const float* ctrl_in, float* state_out, uint32_t* exact_out,
+             float* sensor_out, std::vector<mjtNum>& buf) {
+  std::memcpy(buf.data(), exact_in, sizeof(mjtNum) * nstate);
+  bool same = true;  // is the float32 view this exact state, rounded? (NaN never is)
+  for (int k = 0; k < nstate && same; ++k) same = static_cast<float>(buf[k]) == state_in[k];
+  if (!same)
+    for (int k = 0; k < nstate; ++k) buf[k] = state_in[k];
   mj_setState(m, d, buf.data(), mjSTATE_FULLPHYSICS);
   mju_zero(d->qacc_warmstart, m->nv);
   for (int i = 0; i < mjNWARNING; ++i) d->warning[i].number = 0;
@@ -130,13 +145,14 @@ void StepOne(const mjModel* m, mjData* d, int nstate, int substeps, const float*
     mj_step(m, d);
   }
   mj_getState(m, d, buf.data(), mjSTATE_FULLPHYSICS);
+  std::memcpy(exact_out, buf.data(), sizeof(mjtNum) * nstate);
   for (int k = 0; k < nstate; ++k) state_out[k] = static_cast<float>(buf[k]);
   for (int k = 0; k < m->nsensordata; ++k) sensor_out[k] = static_cast<float>(d->sensordata[k]);
 }
 
 // step n envs (rows of x and u) into y (states) and z (sensors) on the pool; "" on success
-std::string StepBatch(const Stepper& s, int64_t n, int substeps, const float* x, const float* u, float* y,
-                      float* z) {
+std::string StepBatch(const Stepper& s, int64_t n, int substeps, const float* x, const uint32_t* e,
+                      const float* u, float* y, uint32_t* f, float* z) {
   const mjModel* m = s.model;
   const int nstate = s.nstate, nu = m->nu, nsens = m->nsensordata;
   Pool* pool = g_pool.get();
@@ -152,14 +168,16 @@ std::string StepBatch(const Stepper& s, int64_t n, int substeps, const float* x,
       if (begin >= n) return;
       int64_t end = std::min(n, begin + chunk);
       for (int64_t i = begin; i < end; ++i)
-        StepOne(m, d, nstate, substeps, x + i * nstate, u + i * nu, y + i * nstate, z + i * nsens, buf);
+        StepOne(m, d, nstate, substeps, x + i * nstate, e + 2 * i * nstate, u + i * nu, y + i * nstate,
+                f + 2 * i * nstate, z + i * nsens, buf);
     }
   });
   return "";
 }
 
-ffi::Error StepImpl(ffi::Buffer<ffi::F32> state, ffi::Buffer<ffi::F32> ctrl,
-                    ffi::ResultBuffer<ffi::F32> state_out, ffi::ResultBuffer<ffi::F32> sensor_out,
+ffi::Error StepImpl(ffi::Buffer<ffi::F32> state, ffi::Buffer<ffi::U32> exact, ffi::Buffer<ffi::F32> ctrl,
+                    ffi::ResultBuffer<ffi::F32> state_out, ffi::ResultBuffer<ffi::U32> exact_out,
+                    ffi::ResultBuffer<ffi::F32> sensor_out,
                     int64_t handle, int64_t substeps) {
   std::shared_ptr<Stepper> s = Find(handle);
   if (!s) return ffi::Error::InvalidArgument("jaxnav native ffi: unknown model handle " + std::to_string(handle));
@@ -167,14 +185,16 @@ ffi::Error StepImpl(ffi::Buffer<ffi::F32> state, ffi::Buffer<ffi::F32> ctrl,
   const int nstate = s->nstate, nu = m->nu, nsens = m->nsensordata;
   const int64_t n = static_cast<int64_t>(state.element_count()) / nstate;
   if (static_cast<int64_t>(state.element_count()) != n * nstate ||
+      static_cast<int64_t>(exact.element_count()) != 2 * n * nstate ||
       static_cast<int64_t>(ctrl.element_count()) != n * nu ||
       static_cast<int64_t>(state_out->element_count()) != n * nstate ||
+      static_cast<int64_t>(exact_out->element_count()) != 2 * n * nstate ||
       static_cast<int64_t>(sensor_out->element_count()) != n * nsens) {
     return ffi::Error::InvalidArgument("jaxnav native ffi: state/ctrl/output sizes do not match the model (nstate " +
                                        std::to_string(nstate) + ", nu " + std::to_string(nu) + ")");
   }
-  StepBatch(*s, n, static_cast<int>(substeps), state.typed_data(), ctrl.typed_data(), state_out->typed_data(),
-            sensor_out->typed_data());
+  StepBatch(*s, n, static_cast<int>(substeps), state.typed_data(), exact.typed_data(), ctrl.typed_data(),
+            state_out->typed_data(), exact_out->typed_data(), sensor_out->typed_data());
   return ffi::Error::Success();
 }
 
@@ -183,8 +203,10 @@ ffi::Error StepImpl(ffi::Buffer<ffi::F32> state, ffi::Buffer<ffi::F32> ctrl,
 XLA_FFI_DEFINE_HANDLER_SYMBOL(JaxnavNativeStep, StepImpl,
                               ffi::Ffi::Bind()
                                   .Arg<ffi::Buffer<ffi::F32>>()
+                                  .Arg<ffi::Buffer<ffi::U32>>()
                                   .Arg<ffi::Buffer<ffi::F32>>()
                                   .Ret<ffi::Buffer<ffi::F32>>()
+                                  .Ret<ffi::Buffer<ffi::U32>>()
                                   .Ret<ffi::Buffer<ffi::F32>>()
                                   .Attr<int64_t>("handle")
                                   .Attr<int64_t>("substeps"));
@@ -224,11 +246,11 @@ void jaxnav_native_free(int64_t handle) {
 }
 
 // The same batch step called directly (no XLA): for benchmarks that separate the physics from XLA.
-int jaxnav_native_step_raw(int64_t handle, int64_t n, int substeps, const float* x, const float* u, float* y,
-                           float* z) {
+int jaxnav_native_step_raw(int64_t handle, int64_t n, int substeps, const float* x, const uint32_t* e,
+                           const float* u, float* y, uint32_t* f, float* z) {
   std::shared_ptr<Stepper> s = Find(handle);
   if (!s) return -1;
-  StepBatch(*s, n, substeps, x, u, y, z);
+  StepBatch(*s, n, substeps, x, e, u, y, f, z);
   return 0;
 }
 

@@ -6,8 +6,17 @@ physics states to `mujoco.rollout` through `jax.pure_callback`, so the jitted,
 vmapped env keeps its pure `step(state, action)` while the physics runs natively on a
 thread pool. The lidar, reward and resets stay in JAX.
 
-The state crosses the callback as mjSTATE_FULLPHYSICS (time, qpos, qvel, act, ...),
-stored in float32 on the JAX side between control steps.
+The state crosses as mjSTATE_FULLPHYSICS (time, qpos, qvel, act, ...) in two forms: the
+float32 view the JAX side reads (the Data fields time, qpos, qvel, act) and the exact float64
+state the engine left (`data.userdata`, the float64 bits as uint32 pairs: JAX runs without x64).
+A step starts from the exact state where the float32 view is that state rounded (nothing on the JAX
+side changed it), else from the float32 view (a reset, a state set by hand). So a chain of control
+steps is one float64 MuJoCo run, as a bare `mujoco.rollout` over the whole horizon is, not one
+rounded to float32 at every control step (`exact=False` gives that old behaviour): on the biped at
+rest the rounding cost the solver 8 % more instructions (1 iteration per mj_step instead of the
+converged 0.6, callgrind), which was the gap to the bare peer in benchmarks/biped.py. The solver's
+warm start is not carried: every control step starts it cold, as mujoco.rollout does per call
+(carrying it measured 0.5 % fewer instructions, and mujoco.rollout cannot return it).
 
 Two backends (`NativeStepper(..., backend=)`):
 * "ffi": an XLA FFI custom call (`jax.ffi.ffi_call`) into `_native_ffi.cc`, which steps the batch
@@ -129,14 +138,17 @@ class NativeStepper:
     library cannot be built or loaded) or "callback". The model is read when the stepper is made
     (the FFI backend copies it into C): change `mj_model` before, not after. With "ffi" the thread
     pool is the process's, started by the first stepper with `nthread` threads (all cores by default).
+    exact: `advance` carries the float64 state between calls (default); False restarts every call
+    from the float32 view (the behaviour before 2026-12-17).
     """
 
     def __init__(self, mj_model: mujoco.MjModel, substeps: int, nthread: int | None = None,
-                 backend: str = "auto"):
+                 backend: str = "auto", exact: bool = True):
         if backend not in BACKENDS:
             raise ValueError(f"native backend must be one of {BACKENDS}, got {backend!r}")
         self.model = mj_model
         self.substeps = int(substeps)
+        self.exact = bool(exact)
         self.nthread = int(nthread or os.cpu_count() or 1)
         self.nstate = mujoco.mj_stateSize(mj_model, FULLPHYSICS)
         self.nu = mj_model.nu
@@ -174,49 +186,70 @@ class NativeStepper:
         return data.replace(time=vec[0], qpos=vec[1:1 + nq], qvel=vec[1 + nq:1 + nq + nv],
                             act=vec[1 + nq + nv:self.nstate])
 
-    def _host_step(self, state, ctrl):
-        state = np.asarray(state)
-        batch = state.shape[:-1]
-        flat = np.ascontiguousarray(state.reshape(-1, self.nstate), np.float64)
-        control = np.repeat(np.asarray(ctrl, np.float64).reshape(-1, 1, self.nu), self.substeps, axis=1)
-        out, _ = self._pool.rollout(self.model, self._datas, flat, control, nstep=self.substeps)
-        return out[:, -1].reshape(batch + (self.nstate,)).astype(np.float32)
+    def exact_state(self, mj_data: mujoco.MjData) -> np.ndarray:
+        """The exact (float64) FULLPHYSICS state of a CPU MjData, as the uint32 bit pairs `advance` carries."""
+        vec = np.zeros(self.nstate)
+        mujoco.mj_getState(self.model, mj_data, vec, FULLPHYSICS)
+        return vec.view(np.uint32).copy()
 
-    def _host_step_sensors(self, state, ctrl):
-        state = np.asarray(state)
+    def attach(self, data, mj_data: mujoco.MjData):
+        """MJX data (the float32 view of `mj_data`) with the exact state of `mj_data` in `userdata`."""
+        return data.replace(userdata=jnp.asarray(self.exact_state(mj_data)))
+
+    def advance(self, data, ctrl: jax.Array, sensors: bool = False):
+        """`substeps` physics steps of MJX data (made by `attach`) under `ctrl`: the float32 view
+        (time, qpos, qvel, act) and the exact state (userdata) move on; `sensors`: sensordata too."""
+        exact = data.userdata if self.exact else jnp.zeros(data.userdata.shape, jnp.uint32)
+        vec, exact, sens = self.step_exact(self.pack(data), exact, ctrl)
+        data = self.unpack(data, vec).replace(userdata=exact)
+        return data.replace(sensordata=sens) if sensors else data
+
+    def _host_step(self, state, exact, ctrl):
+        state = np.asarray(state, np.float32)
         batch = state.shape[:-1]
-        flat = np.ascontiguousarray(state.reshape(-1, self.nstate), np.float64)
+        flat = state.reshape(-1, self.nstate)
+        full = np.ascontiguousarray(np.asarray(exact, np.uint32).reshape(-1, 2 * self.nstate)).view(np.float64)
+        same = np.all(full.astype(np.float32) == flat, axis=-1, keepdims=True)  # as _native_ffi.cc's StepOne
+        start = np.ascontiguousarray(np.where(same, full, flat.astype(np.float64)))
         control = np.repeat(np.asarray(ctrl, np.float64).reshape(-1, 1, self.nu), self.substeps, axis=1)
         # the solver's warm start is not part of the state: start each call cold, so a result never
         # depends on which thread's MjData (and which env's last solve) ran it
         warm = np.zeros((flat.shape[0], self.model.nv))
-        out, sensors = self._pool.rollout(self.model, self._datas, flat, control, nstep=self.substeps,
+        out, sensors = self._pool.rollout(self.model, self._datas, start, control, nstep=self.substeps,
                                           initial_warmstart=warm)
-        return (out[:, -1].reshape(batch + (self.nstate,)).astype(np.float32),
+        last = np.ascontiguousarray(out[:, -1])
+        return (last.astype(np.float32).reshape(batch + (self.nstate,)),
+                last.view(np.uint32).reshape(batch + (2 * self.nstate,)),
                 sensors[:, -1].reshape(batch + (self.model.nsensordata,)).astype(np.float32))
 
     def _out_shapes(self, state):
-        """(next state, sensor readings) of a batch of states, as both backends return them."""
+        """(next state's float32 view, its exact bits, sensor readings), as both backends return them."""
         return (jax.ShapeDtypeStruct(state.shape, jnp.float32),
+                jax.ShapeDtypeStruct(state.shape[:-1] + (2 * self.nstate,), jnp.uint32),
                 jax.ShapeDtypeStruct(state.shape[:-1] + (self.model.nsensordata,), jnp.float32))
 
-    def _ffi(self, state, ctrl):
-        call = jax.ffi.ffi_call(FFI_TARGET, self._out_shapes(state), vmap_method="broadcast_all")
-        return call(jnp.asarray(state, jnp.float32), jnp.asarray(ctrl, jnp.float32),
-                    handle=np.int64(self._handle), substeps=np.int64(self.substeps))
+    def step_exact(self, state: jax.Array, exact: jax.Array, ctrl: jax.Array):
+        """(float32 view [.., nstate], exact uint32 bits [.., 2 nstate], sensors [.., nsensordata]) after
+        `substeps` mj_step from `exact` where `state` is its float32 rounding, else from `state`."""
+        if jnp.shape(exact) != jnp.shape(state)[:-1] + (2 * self.nstate,):
+            raise ValueError(f"exact state must have shape {jnp.shape(state)[:-1] + (2 * self.nstate,)} "
+                             f"(float64 FULLPHYSICS as uint32 pairs), got {jnp.shape(exact)}")
+        state, exact, ctrl = (jnp.asarray(state, jnp.float32), jnp.asarray(exact, jnp.uint32),
+                              jnp.asarray(ctrl, jnp.float32))
+        if self.backend == "ffi":
+            call = jax.ffi.ffi_call(FFI_TARGET, self._out_shapes(state), vmap_method="broadcast_all")
+            return call(state, exact, ctrl, handle=np.int64(self._handle), substeps=np.int64(self.substeps))
+        return jax.pure_callback(self._host_step, self._out_shapes(state), state, exact, ctrl,
+                                 vmap_method="broadcast_all")
 
     def step_sensors(self, state: jax.Array, ctrl: jax.Array) -> tuple[jax.Array, jax.Array]:
         """`step`, and the sensor readings of the last physics step (as `d.sensordata` after mj_step)."""
-        if self.backend == "ffi":
-            return self._ffi(state, ctrl)
-        return jax.pure_callback(self._host_step_sensors, self._out_shapes(state), state, jnp.asarray(ctrl, jnp.float32),
-                                 vmap_method="broadcast_all")
+        vec, _, sens = self.step_exact(state, jnp.zeros(jnp.shape(state)[:-1] + (2 * self.nstate,), jnp.uint32), ctrl)
+        return vec, sens
 
     def step(self, state: jax.Array, ctrl: jax.Array) -> jax.Array:
-        if self.backend == "ffi":
-            return self._ffi(state, ctrl)[0]
-        return jax.pure_callback(self._host_step, jax.ShapeDtypeStruct(state.shape, jnp.float32), state,
-                                 jnp.asarray(ctrl, jnp.float32), vmap_method="broadcast_all")
+        """`substeps` mj_step from the float32 state (no exact state: see `advance`)."""
+        return self.step_sensors(state, ctrl)[0]
 
 
 _warned: set = set()
