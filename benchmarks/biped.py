@@ -34,14 +34,17 @@ def _steps(n: int) -> int:
 
 
 def jaxnav_runner(physics: str, n: int, native_backend: str = "auto"):
-    """(name, run(): one timed call, env steps per call, compile-and-first-call seconds)."""
+    """(name, run(): one timed call, env steps per call, compile-and-first-call seconds).
+    native_backend "ffi-f32" / "callback-f32": that backend with native_exact=False (every control
+    step restarts from the float32 state: jaxnav before 2026-12-17)."""
     import jax
     import jax.numpy as jnp
 
     import jaxnav
     from jaxnav.envs import wrap_for_training
-    env = jaxnav.make("biped", physics=physics, native_backend=native_backend)
-    name = "jaxnav-mjx" if physics == "mjx" else f"jaxnav-native-{env._native.backend}"
+    backend, _, f32 = native_backend.partition("-")
+    env = jaxnav.make("biped", physics=physics, native_backend=backend, native_exact=not f32)
+    name = "jaxnav-mjx" if physics == "mjx" else f"jaxnav-native-{env._native.backend}" + ("-f32" if f32 else "")
     benv = wrap_for_training(env, n)
     steps = _steps(n)
     action = jnp.tile(jnp.array([0.2, -0.8, 0.0]), (n, 1))
@@ -212,7 +215,8 @@ def main(argv=None):
     p.add_argument("--envs", default="1,64,1024,4096", help="batch sizes for native and bare rows")
     p.add_argument("--mjx-envs", default="1,64", help="batch sizes for MJX rows ('' for none)")
     p.add_argument("--native-backends", default="ffi,callback",
-                   help="native physics backends to measure (ffi, callback; '' for none)")
+                   help="native physics backends to measure (ffi, callback, and ffi-f32 / callback-f32: "
+                        "without the exact float64 state; '' for none)")
     p.add_argument("--rounds", type=int, default=1, help="repeat the whole interleaved plan this many times")
     p.add_argument("--interleaved", type=int, default=0, metavar="K",
                    help="K > 0: per batch size one process times bare and the native backends in turn K times "
@@ -231,8 +235,8 @@ def main(argv=None):
     common.check_positive(args, "interleaved", allow_zero=True)
     backends = [b for b in args.native_backends.split(",") if b]
     for b in backends:
-        if b not in ("ffi", "callback"):
-            p.error(f"--native-backends: {b!r} is not valid: use ffi and/or callback")
+        if b not in ("ffi", "callback", "ffi-f32", "callback-f32"):
+            p.error(f"--native-backends: {b!r} is not valid: use ffi, callback, ffi-f32, callback-f32")
     common.out_prefix(args.out)
     # interleaved per batch size, so a change in the machine's load hits the rows compared together alike
     plan = [(b, n) for n in sorted(set(envs) | set(mjx_envs))
