@@ -118,15 +118,17 @@ def row_bare(n: int) -> dict:
 
 
 def rows_interleaved(n: int, backends: list, repeats: int) -> list:
-    """All runners in one process, timed in turn `repeats` times (bare, then each jaxnav backend, ...):
+    """All runners in one process, timed in turn `repeats` times (bare, then each jaxnav backend, ...;
+    the order rotated by one each turn):
     a change in the machine's load hits every backend alike. Per backend: best and median call; the
     ratio to bare is the median over repeats of (bare call time / this call time) in the same turn."""
     import statistics
     runners = [bare_runner(n)] + [jaxnav_runner("native", n, b) for b in backends]
     times = {name: [] for name, *_ in runners}
     cpu = {name: [] for name, *_ in runners}
-    for _ in range(repeats):
-        for name, run, _per, _first in runners:
+    for turn in range(repeats):
+        # each turn starts one runner later, so no backend always runs right after another one
+        for name, run, _per, _first in runners[turn % len(runners):] + runners[:turn % len(runners)]:
             t0, c0 = time.perf_counter(), time.process_time()
             run()
             times[name].append(time.perf_counter() - t0)
