@@ -41,8 +41,11 @@ def main():
 
     env = jaxnav.make("corridor", **{"lidar.num_beams": 8})
     acfg = agents.make_config("td3", "parallel", **SMALL)
+    # evaluated after every chunk on missions too short to reach a target, with restart_after=2: the
+    # agent restarts after chunk 2, so a restart of a sharded (and a multi-process) carry is covered
     tcfg = TrainConfig(algo="td3", preset="parallel", num_envs=NUM_ENVS, chunk_steps=CHUNK_STEPS,
-                       total_steps=NUM_ENVS * CHUNK_STEPS * CHUNKS, seed=5)
+                       total_steps=NUM_ENVS * CHUNK_STEPS * CHUNKS, seed=5, eval_every=1, eval_missions=2,
+                       eval_steps=3, restart_after=2)
     for out, devices in ([(a.reference, None)] if a.reference else []) + [(a.out, a.devices or None)]:
         res = train(env, tcfg, acfg, progress=False, tensorboard=False, devices=devices)
         agent = distributed.gather(res.carry.agent)
@@ -50,6 +53,7 @@ def main():
         obs = res.carry.env_state.obs
         np.savez(out, **leaves, critic_loss=np.array([h["critic_loss"] for h in res.history]),
                  updates=np.array(int(res.carry.updates)), devices=np.array(len(jax.devices())),
+                 restarts=np.array([h["restarts"] for h in res.history]),
                  processes=np.array(jax.process_count()),
                  obs_spec=np.array(str(getattr(obs.sharding, "spec", ""))),
                  local_envs=np.array(sum(s.data.shape[0] for s in obs.addressable_shards)))

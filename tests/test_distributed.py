@@ -70,6 +70,7 @@ def test_two_devices_match_one(runs):
     two, z2 = runs["two"]
     assert int(z2["devices"]) == 2 and "data" in str(z2["obs_spec"])
     assert int(z2["updates"]) == int(zr["updates"]) > 0
+    assert list(zr["restarts"]) == list(z2["restarts"]) == [0, 1, 1]  # TrainConfig.restart_after on a sharded carry
     _close(ref, two)
     np.testing.assert_allclose(z2["critic_loss"], zr["critic_loss"], rtol=1e-4)
 
@@ -81,6 +82,7 @@ def test_two_processes_hold_identical_parameters_and_match_one(runs):
     assert int(z0["local_envs"]) == int(z1["local_envs"]) == 8   # each process steps half of the 16 envs
     for a, b in zip(p0, p1):
         np.testing.assert_array_equal(a, b)
+    assert list(z0["restarts"]) == list(z1["restarts"]) == [0, 1, 1]
     _close(runs["ref"][0], p0)
     np.testing.assert_allclose(z0["critic_loss"], runs["ref"][1]["critic_loss"], rtol=1e-4)
 
