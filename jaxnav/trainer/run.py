@@ -258,14 +258,11 @@ def train(env, tcfg: Optional[TrainConfig], acfg=None, out_dir: Optional[str] = 
                                  eval_elapsed_s=round(time.perf_counter() - t_call, 1))
                 row.update(last_eval)
                 solved = goal is not None and last_eval[f"eval_{goal}"] == tcfg.eval_missions
-                if tcfg.restart_after and goal is not None and not solved:
-                    stall["evals_without_goal"] = 0 if last_eval[f"eval_{goal}"] else stall["evals_without_goal"] + 1
-                    if stall["evals_without_goal"] >= tcfg.restart_after:
-                        stall["restarts"] += 1
-                        stall["evals_without_goal"] = 0
-                        carry = carry._replace(agent=restarted_agent(loop, carry.agent, tcfg.seed, stall["restarts"]))
-                        bar.note(f"no goal in {tcfg.restart_after} evaluations in a row: agent restarted "
-                                 f"(restart {stall['restarts']}) at env step {row['env_steps']:,}; replay kept")
+                if tcfg.restart_after and goal is not None and not solved and \
+                        _restart_due(stall, last_eval[f"eval_{goal}"], tcfg.restart_after):
+                    carry = carry._replace(agent=restarted_agent(loop, carry.agent, tcfg.seed, stall["restarts"]))
+                    bar.note(f"no goal in {tcfg.restart_after} evaluations in a row: agent restarted "
+                             f"(restart {stall['restarts']}) at env step {row['env_steps']:,}; replay kept")
                 if solved and time_to_solve is None:
                     time_to_solve = {"env_steps": row["env_steps"], "chunk": ci,
                                      "wall_s": round(time.perf_counter() - t_call, 1),
@@ -293,6 +290,17 @@ def train(env, tcfg: Optional[TrainConfig], acfg=None, out_dir: Optional[str] = 
         bar.close()
     return TrainResult(carry, history, tcfg, acfg, compile_s, train_s, int(carry.vsteps) * n, out_dir, loop,
                        fields, time_to_solve, time.perf_counter() - t_call, eval_s)
+
+
+def _restart_due(stall: dict, goals_reached: int, restart_after: int) -> bool:
+    """Count one unsolved evaluation into `stall` ({"evals_without_goal", "restarts"}, updated in place):
+    True (and one more restart counted) when it makes `restart_after` in a row without a goal."""
+    stall["evals_without_goal"] = 0 if goals_reached else stall["evals_without_goal"] + 1
+    if stall["evals_without_goal"] < restart_after:
+        return False
+    stall["restarts"] += 1
+    stall["evals_without_goal"] = 0
+    return True
 
 
 def restarted_agent(loop: Loop, agent, seed: int, restart: int):
@@ -396,15 +404,11 @@ def run_seeds(env, tcfg: TrainConfig, acfg, seeds: Sequence[int], demos=None,
                 rows[i][-1].update(ev, eval_missions=tcfg.eval_missions, eval_s=dt_e, eval_elapsed_s=elapsed)
                 if goal is not None and solved_at[i] is None and ev[f"eval_{goal}"] == tcfg.eval_missions:
                     solved_at[i] = {"env_steps": rows[i][-1]["env_steps"], "chunk": ci, "wall_s": elapsed}
-                st = stalls[i]
-                if tcfg.restart_after and goal is not None and solved_at[i] is None:
-                    st["evals_without_goal"] = 0 if ev[f"eval_{goal}"] else st["evals_without_goal"] + 1
-                    if st["evals_without_goal"] >= tcfg.restart_after:
-                        st["restarts"] += 1
-                        st["evals_without_goal"] = 0
-                        fresh = restarted_agent(loop, jax.tree.map(lambda x: x[i], carry.agent), seeds[i],
-                                                st["restarts"])
-                        carry = carry._replace(agent=jax.tree.map(lambda x, f: x.at[i].set(f), carry.agent, fresh))
+                if tcfg.restart_after and goal is not None and solved_at[i] is None and \
+                        _restart_due(stalls[i], ev[f"eval_{goal}"], tcfg.restart_after):
+                    fresh = restarted_agent(loop, jax.tree.map(lambda x: x[i], carry.agent), seeds[i],
+                                            stalls[i]["restarts"])
+                    carry = carry._replace(agent=jax.tree.map(lambda x, f: x.at[i].set(f), carry.agent, fresh))
         if tcfg.restart_after:
             for i in range(len(seeds)):
                 rows[i][-1]["restarts"] = stalls[i]["restarts"]
