@@ -37,7 +37,7 @@ def test_until_solved_stops_at_the_first_perfect_evaluation(solved_run):
     assert last["eval_success"] == last["eval_missions"] == 20 and last["eval_collision"] == 0
     assert tts["env_steps"] == last["env_steps"] == res.env_steps
     assert all(r["eval_success"] < 20 for r in res.history[:-1])  # the first perfect one
-    assert 0 < tts["wall_s"] <= res.wall_s
+    assert 0 < tts["wall_s"] <= res.wall_s + 5e-4         # rounded to ms; the run ends after the solve
     with open(f"{out}/metrics.csv") as f:
         rows = list(csv.DictReader(f))
     assert {"eval_success", "eval_collision", "eval_timeout", "eval_missions"} <= set(rows[0])

@@ -264,10 +264,11 @@ def train(env, tcfg: Optional[TrainConfig], acfg=None, out_dir: Optional[str] = 
                     bar.note(f"no goal in {tcfg.restart_after} evaluations in a row: agent restarted "
                              f"(restart {stall['restarts']}) at env step {row['env_steps']:,}; replay kept")
                 if solved and time_to_solve is None:
+                    # 3 decimals, as metrics.csv: coarser rounding could put it past the run's own wall_s
                     time_to_solve = {"env_steps": row["env_steps"], "chunk": ci,
-                                     "wall_s": round(time.perf_counter() - t_call, 1),
+                                     "wall_s": round(time.perf_counter() - t_call, 3),
                                      # CPU seconds of this process (all threads): a load-independent cost
-                                     "cpu_s": round(time.process_time() - cpu_call, 1)}
+                                     "cpu_s": round(time.process_time() - cpu_call, 3)}
             if tcfg.restart_after:
                 row["restarts"] = stall["restarts"]
             history.append(row)
