@@ -69,11 +69,37 @@ FULL = dict(algo="ddpg", preset="hrse", num_envs=1, steps=80_000, episode_length
             until_solved=False)
 
 
-def env_learner_overrides(env_name: str, env, overrides: dict) -> dict:
-    """Agent config fields the env's default learner sets (ANGLE_INPUTS), unless given with --set."""
+@dataclasses.dataclass(frozen=True)
+class DefaultLearner:
+    """What `python -m experiments.corridor --env NAME` trains without learner flags (also
+    experiments.solve's recipe): read from DEFAULTS, STEPS, PRESETS, RESTART_AFTER, RANDOM_STARTS and
+    TRAIN_SEMANTICS; the agent fields it sets come from `env_learner_overrides`."""
+    algo: str
+    preset: str
+    steps: int
+    restart_after: int
+    random_start_fraction: float
+    train_semantics: str
+
+
+def default_learner(env_name: str) -> DefaultLearner:
+    return DefaultLearner(algo=DEFAULTS["algo"], preset=PRESETS.get(env_name, DEFAULTS["preset"]),
+                          steps=STEPS.get(env_name, DEFAULTS["steps"]),
+                          restart_after=RESTART_AFTER.get(env_name, 0),
+                          random_start_fraction=RANDOM_STARTS.get(env_name, 0.0),
+                          train_semantics=TRAIN_SEMANTICS.get(env_name, "episodic"))
+
+
+def env_learner_overrides(env_name: str, env, overrides: dict, demo_mode: str | None = None,
+                          n_step: int = 1) -> dict:
+    """Agent config fields the env's default learner sets (ANGLE_INPUTS), unless given with --set;
+    with a demonstration replay that samples 1-step transitions only (`demo_mode` 'prioritized',
+    --demo-replay hrse: the study's buffer) the preset's `n_step` returns step down to 1 rather than refuse the run."""
     out = {}
     if ANGLE_INPUTS.get(env_name) and "angle_inputs" not in overrides:
         out["angle_inputs"] = tuple(env.angle_observations)
+    if demo_mode not in (None, "mixed") and n_step > 1 and "n_step" not in overrides:
+        out["n_step"] = 1
     return out
 
 
@@ -205,14 +231,14 @@ def main(argv=None):
 
     base = FULL if args.full else DEFAULTS
     algo = args.algo or base["algo"]
+    recipe = default_learner(args.env)
     # the env's own learner (PRESETS, ANGLE_INPUTS, RESTART_AFTER) unless --preset, another --algo or --full
-    default_learner = args.preset is None and algo == DEFAULTS["algo"] and not args.full
+    use_recipe = args.preset is None and algo == recipe.algo and not args.full
     # a TD3-only default preset (e.g. parallel_c51) falls back to parallel_nstep for another algorithm
-    preset = args.preset or (base["preset"] if args.full else PRESETS.get(args.env, base["preset"])
-                             if algo == base["algo"] else "parallel_nstep")
+    preset = args.preset or (base["preset"] if args.full else recipe.preset
+                             if algo == recipe.algo else "parallel_nstep")
     num_envs = args.num_envs if args.num_envs is not None else base["num_envs"]
-    steps = args.steps if args.steps is not None else (base["steps"] if args.full
-                                                        else STEPS.get(args.env, base["steps"]))
+    steps = args.steps if args.steps is not None else (base["steps"] if args.full else recipe.steps)
     episode_length = args.episode_length if args.episode_length is not None else base["episode_length"]
     eval_every = args.eval_every if args.eval_every is not None else base["eval_every"]
     until_solved = args.until_solved if args.until_solved is not None else base["until_solved"]
@@ -238,7 +264,7 @@ def main(argv=None):
                                    eval_missions=args.eval_missions, eval_steps=args.eval_steps,
                                    until_solved=until_solved,
                                    restart_after=args.restart_after if args.restart_after is not None else (
-                                       RESTART_AFTER.get(args.env, 0) if default_learner else 0))
+                                       recipe.restart_after if use_recipe else 0))
         over = cli.agent_overrides(algo, preset, args.agent_set)  # typed and checked, before any compile
         if args.bc_weight is not None:
             over["bc_weight"] = args.bc_weight
@@ -246,11 +272,11 @@ def main(argv=None):
         trainer.check_configs(tcfg, acfg)
         env_name = args.env
         fraction = args.random_starts if args.random_starts is not None else (
-            0.0 if args.full else RANDOM_STARTS.get(env_name, 0.0))
+            0.0 if args.full else recipe.random_start_fraction)
         if not 0.0 <= fraction <= 1.0:
             raise cli.UsageError(f"--random-starts {fraction}: a share of episodes, in [0, 1]")
         train_over = {"random_start_fraction": fraction} if fraction > 0 else {}
-        semantics = args.train_semantics or ("episodic" if args.full else TRAIN_SEMANTICS.get(env_name, "episodic"))
+        semantics = args.train_semantics or ("episodic" if args.full else recipe.train_semantics)
         if semantics != "episodic":
             train_over.update(semantics="trial", trial_bootstrap=semantics == "trial-bootstrap")
         tag = f"-demos-{args.demo_replay}" if args.demos else ""
@@ -263,8 +289,13 @@ def main(argv=None):
         raise ValueError("--eval-missions and --eval-steps must be >= 1")
 
     env = jaxnav.make(env_name, **env_over)  # the study's task: what every evaluation runs
-    if acfg is not None and default_learner:
-        acfg = dataclasses.replace(acfg, **env_learner_overrides(env_name, env, over))
+    if acfg is not None and use_recipe:
+        recipe_over = env_learner_overrides(env_name, env, over, demo_cfg.mode if demo_cfg else None,
+                                            getattr(acfg, "n_step", 1))
+        if "n_step" in recipe_over:
+            print(f"--demo-replay {args.demo_replay} samples 1-step transitions: the default learner's n_step "
+                  f"{acfg.n_step} set to 1 (--set n_step=... to choose)", file=sys.stderr)
+        acfg = dataclasses.replace(acfg, **recipe_over)
     train_env = jaxnav.make(env_name, **env_over, **train_over) if train_over else env
     if env_over or train_over:
         os.makedirs(out, exist_ok=True)

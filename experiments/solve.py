@@ -4,7 +4,7 @@
     python -m experiments.solve --env maze --seeds 0 1 2 3 4
     python -m experiments.solve --no-demos --seeds 0 1
 
-Runs experiments.corridor's default recipe (`experiments.corridor.DEFAULTS` with the env's PRESETS, ANGLE_INPUTS, RESTART_AFTER and RANDOM_STARTS: TD3, 512 robots, 1000-step
+Runs experiments.corridor's default recipe (`experiments.corridor.default_learner(env)`, with the agent fields of `env_learner_overrides`: TD3, 512 robots, 1000-step
 training episodes, in-training evaluation on the 20 fixed missions of each seed every
 --eval-every chunks) for every seed side by side as one vmapped, jitted chunk function
 (`jaxnav.trainer.run_seeds`: one compile per method), until every seed has solved (20/20
@@ -297,14 +297,14 @@ def main(argv=None):
         raise ValueError("--no-demos and --only-demos exclude each other")
     if len(set(args.seeds)) != len(args.seeds) or not args.seeds:
         raise ValueError(f"need one or more distinct seeds, got {args.seeds}")
-    d = dict(corridor.DEFAULTS, preset=corridor.PRESETS.get(args.env, corridor.DEFAULTS["preset"]))
-    steps = args.steps or corridor.STEPS.get(args.env, d["steps"])
+    recipe = corridor.default_learner(args.env)
+    steps = args.steps or recipe.steps
     chunk = max(1, 50_000 // args.num_envs)
-    tcfg = trainer.TrainConfig(algo=d["algo"], preset=d["preset"], num_envs=args.num_envs, total_steps=steps,
-                               episode_length=d["episode_length"], chunk_steps=chunk, eval_every=args.eval_every,
-                               eval_missions=20, eval_steps=1000, until_solved=True,
-                               restart_after=corridor.RESTART_AFTER.get(args.env, 0))
-    acfg = agents.make_config(d["algo"], d["preset"])
+    tcfg = trainer.TrainConfig(algo=recipe.algo, preset=recipe.preset, num_envs=args.num_envs, total_steps=steps,
+                               episode_length=corridor.DEFAULTS["episode_length"], chunk_steps=chunk,
+                               eval_every=args.eval_every, eval_missions=20, eval_steps=1000, until_solved=True,
+                               restart_after=recipe.restart_after)
+    acfg = agents.make_config(recipe.algo, recipe.preset)
     trainer.check_configs(tcfg, acfg)
     dcfg = demo_replay.make_config("mixed", demo_fraction=args.demo_fraction)
     paths = args.demos or [compare.default_demo_path()]
@@ -315,8 +315,10 @@ def main(argv=None):
                 raise ValueError(f"demonstration file {pth} not found (pass --demos FILE, or --no-demos)")
     env = jaxnav.make(args.env)  # the study's task: every evaluation
     acfg = dataclasses.replace(acfg, **corridor.env_learner_overrides(args.env, env, {}))  # the default learner's
-    fraction = corridor.RANDOM_STARTS.get(args.env, 0.0)  # the default recipe's training-start curriculum
-    train_env = jaxnav.make(args.env, random_start_fraction=fraction) if fraction > 0 else env
+    train_over = {"random_start_fraction": recipe.random_start_fraction} if recipe.random_start_fraction > 0 else {}
+    if recipe.train_semantics != "episodic":  # the default recipe's training env, as experiments.corridor's
+        train_over.update(semantics="trial", trial_bootstrap=recipe.train_semantics == "trial-bootstrap")
+    train_env = jaxnav.make(args.env, **train_over) if train_over else env
     methods = []
     if not args.only_demos:
         methods.append(("TD3", None))
@@ -353,7 +355,7 @@ def main(argv=None):
     summary = {"env": args.env, "seeds": args.seeds, "num_envs": args.num_envs, "budget_env_steps": steps,
                "eval_every_chunks": args.eval_every,
                "demo_replay": {"mode": "mixed", "demo_fraction": args.demo_fraction},
-               "train_config": dict(tcfg.__dict__), "preset": d["preset"], "load_average": os.getloadavg()}
+               "train_config": dict(tcfg.__dict__), "preset": recipe.preset, "load_average": os.getloadavg()}
     for name, rec in runs.items():
         st = [t["env_steps"] if t else None for t in rec["time_to_solve"]]
         summary[name] = {"time_to_solve_env_steps": st, "solved": sum(x is not None for x in st),
@@ -361,7 +363,7 @@ def main(argv=None):
                          "time_to_solve_wall_s_batch": [t["wall_s"] if t else None for t in rec["time_to_solve"]],
                          "compile_s": rec["compile_s"], "demos": rec["demos"],
                          "final_eval_success": [r[-1].get("eval_success") for r in rec["rows"]]}
-    title = f"{args.env}: TD3 ({d['preset']}, {args.num_envs} robots) seeds {args.seeds}"
+    title = f"{args.env}: TD3 ({recipe.preset}, {args.num_envs} robots) seeds {args.seeds}"
     rt = write_outputs(out, summary, runs, args.smooth, title)
     print(rt)
     print(f"wrote {out}/solve.json, solve_eval.png, solve_curves.png, solve_curves.csv")

@@ -159,6 +159,15 @@ def test_td3_mean_of_target_critics_and_per_sample_discount():
     assert env.observation_space.shape == (28,) and env.angle_observations == (25,)  # 24 beams, distance, angle
     assert corridor.env_learner_overrides("corridor", env, {"angle_inputs": ()}) == {}
     assert corridor.env_learner_overrides("maze", jaxnav.make("maze"), {}) == {}
+    # the study's prioritized demo buffer samples 1-step transitions: n-step returns step down, unless set
+    assert corridor.env_learner_overrides("corridor", env, {}, "prioritized", 3) == {"angle_inputs": (25,), "n_step": 1}
+    assert corridor.env_learner_overrides("maze", env, {}, "mixed", 3) == {}
+    assert corridor.env_learner_overrides("maze", env, {"n_step": 3}, "prioritized", 3) == {}
+    # one recipe for experiments.corridor and experiments.solve
+    rc, rm = corridor.default_learner("corridor"), corridor.default_learner("maze")
+    assert (rc.algo, rc.preset, rc.steps, rc.restart_after, rc.train_semantics) == \
+        ("td3", "parallel_c51", 2_000_000, 8, "episodic")
+    assert (rm.preset, rm.steps, rm.restart_after, rm.random_start_fraction) == ("parallel_nstep", 4_000_000, 0, 0.0)
 
 
 def _fake_runs():
