@@ -161,6 +161,33 @@ def test_prioritized_sampler_never_draws_empty_slots_and_scales():
     assert set(np.asarray(smp.index).tolist()) == set(range(10))
 
 
+def test_prioritized_sampler_never_draws_empty_slots_when_the_prefix_sums_round_up():
+    # Inside a large jitted program XLA summed the CDF's flat tail (the empty slots) so that it crept
+    # up by an ulp: a draw landed on an empty slot (P = 0, weight inf, NaN loss at 683k steps of a
+    # corridor run with --demo-replay hrse). A prefix sum that grows by 1e-3 per element past the data
+    # stands in for that rounding: every draw must still be a slot with weight > 0.
+    from jaxnav.replay import prioritized
+
+    def rounding_cumsum(x, axis=None):
+        axis = -1 if axis is None else axis
+        c = jnp.cumsum(x, axis=axis)
+        creep = 1e-3 * jnp.arange(c.shape[axis], dtype=c.dtype)
+        return c + (creep if c.ndim == 1 else creep[None, :])
+
+    weights = np.zeros(10_007, np.float32)
+    weights[:250] = np.linspace(0.6, 14.0, 250)  # 250 valid slots: 2.5 of the 101 blocks of 100
+    draw = jax.jit(lambda k: prioritized._sample_index(k, jnp.asarray(weights), 4096, rounding_cumsum))
+    idx = np.concatenate([np.asarray(draw(k)) for k in jax.random.split(jax.random.PRNGKey(0), 8)])
+    assert idx.min() >= 0 and idx.max() < 250, idx.max()
+    assert np.all(weights[idx] > 0)
+    # and with exact prefix sums the draws still follow the weights
+    idx = np.asarray(jax.jit(lambda k: prioritized._sample_index(k, jnp.asarray(weights), 200_000))(
+        jax.random.PRNGKey(1)))
+    freq = np.bincount(idx, minlength=250)[:250] / len(idx)
+    want = weights[:250] / weights.sum()
+    assert np.abs(freq - want).max() < 5 * np.sqrt(want.max() / len(idx))
+
+
 def test_importance_weights_on_a_hand_computed_case():
     # p = [1, 4, 9, 16], alpha 0.5: p^alpha = [1, 2, 3, 4], P = [.1, .2, .3, .4], N = 4,
     # (N P)^-1 = [2.5, 1.25, 0.8333, 0.625]; divided by the buffer max 2.5: [1, .5, .3333, .25]
