@@ -146,6 +146,20 @@ def test_robotis_fast_is_the_robotis_recipe_without_online_bootstrap_and_with_li
                                1.0 + 0.5 * (0.05 - 1.0), rtol=1e-6)
 
 
+def test_robotis_sb3like_is_robotis_fast_optimised_as_sb3_and_the_stage4_default():
+    fast, like = dqn.make_config("robotis-fast"), dqn.make_config("robotis-sb3like")
+    changed = {k: getattr(like, k) for k in dataclasses.asdict(fast) if getattr(like, k) != getattr(fast, k)}
+    assert changed == {"dropout": 0.0, "optimizer": "adam", "loss": "huber", "loss_scale": 1.0,
+                       "target_update": "steps", "target_update_every": 500, "max_grad_norm": 10.0}
+    assert (like.lr, like.adam_eps, like.batch_size, like.hidden, like.online_bootstrap_steps, like.eps_end) == \
+        (2.5e-4, 1e-8, 64, (64, 64), 0, 0.05)
+    assert qrdqn.make_config("robotis-sb3like").optimizer == "adam"
+    from experiments import robotis
+    assert [robotis.parse_args(["--stage", str(s)]).preset for s in (1, 2, 3, 4)] == \
+        ["robotis-fast", "robotis-fast", "robotis-fast", "robotis-sb3like"]
+    assert robotis.parse_args(["--stage", "4", "--preset", "robotis-fast"]).preset == "robotis-fast"
+
+
 @pytest.mark.parametrize("kappa", [1.0, 0.5])
 def test_sorted_quantile_huber_loss_equals_the_dense_one_values_and_gradients(kappa):
     # by hand first (as above), then random quantiles with ties and |u| = kappa boundaries, N != N'

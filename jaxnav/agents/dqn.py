@@ -20,6 +20,10 @@ Presets (`PRESETS`):
   linearly from 1 to 0.05 over `exploration_steps` transitions (an experiment sets 10 % of
   its run) instead of x0.99 per episode (still 0.79 after 5000 steps of stage 1). Everything
   else (RMSprop, Keras mse, dropout 0.2, target copy per episode, batch 64) is ROBOTIS'.
+* ``robotis-sb3like``: ``robotis-fast`` optimised as SB3 does (the ablation's "SB3-like" row):
+  Adam lr 2.5e-4, Huber loss, no dropout, target copied every 500 transitions, gradient norm
+  clipped at 10; ROBOTIS' 64-64 net, batch 64, one update per step, gamma 0.99 and linear epsilon
+  kept. `experiments.robotis`' default on stage 4 (robotis-fast's min over seeds: 85 %).
 * ``sb3``: stable-baselines3's DQN defaults (the reward-shaping study): 64-64 relu, Adam lr
   1e-4, buffer 1e6, learning_starts 100, batch 32, gamma 0.99, train every 4 steps, target
   copied every 10k steps, epsilon 1 -> 0.05 linearly over `exploration_steps` (SB3: the
@@ -127,6 +131,10 @@ ROBOTIS = dict(hidden=(64, 64), dropout=0.2, optimizer="rmsprop", lr=2.5e-4, rms
                buffer_size=1_000_000, update_every=1, updates_per_step=1, target_update="episode",
                online_bootstrap_steps=2000, eps_schedule="episode", eps_start=1.0, eps_decay=0.99, eps_end=0.05)
 ROBOTIS_FAST = dict(ROBOTIS, online_bootstrap_steps=0, eps_schedule="linear", exploration_steps=6000)
+# robotis-sb3like (issue 11 ablation, README "Discrete actions"): the ROBOTIS net, batch and update rate with
+# SB3's optimisation: Adam, Huber, no dropout, target copied every 500 transitions, grad-norm 10
+ROBOTIS_SB3LIKE = dict(ROBOTIS_FAST, dropout=0.0, optimizer="adam", adam_eps=1e-8, loss="huber", loss_scale=1.0,
+                       target_update="steps", target_update_every=500, max_grad_norm=10.0)
 SB3 = dict(hidden=(64, 64), optimizer="adam", lr=1e-4, adam_eps=1e-8, max_grad_norm=10.0, loss="huber",
            gamma=0.99, batch_size=32, learning_starts=100, random_steps=100, buffer_size=1_000_000,
            update_every=4, updates_per_step=1, target_update="steps", target_update_every=10_000,
@@ -144,7 +152,7 @@ REWARD_SHAPING_FAST = dict(hidden=(64, 64), optimizer="adam", lr=1e-3, lr_end=1e
                            updates_per_step=1, target_update="polyak", tau=0.05, eps_schedule="linear",
                            eps_start=1.0, eps_end=0.01, exploration_steps=19_200)
 PRESETS = {name: DQNConfig(**values) for name, values in
-           (("robotis", ROBOTIS), ("robotis-fast", ROBOTIS_FAST), ("sb3", SB3),
+           (("robotis", ROBOTIS), ("robotis-fast", ROBOTIS_FAST), ("robotis-sb3like", ROBOTIS_SB3LIKE), ("sb3", SB3),
                                       ("parallel", PARALLEL), ("reward-shaping-fast", REWARD_SHAPING_FAST))}
 
 

@@ -15,7 +15,7 @@ Presets: ``sb3`` (sb3-contrib's QR-DQN defaults: lr 5e-5, Adam eps 0.01 / batch,
 learning_starts 100, batch 32, gamma 0.99, train every 4 steps, one gradient step, target
 copied every 10k steps, epsilon 1.0 -> 0.01 over the first 0.5 % of training (an experiment
 sets `exploration_steps`), 200 quantiles, 64-64 MLP, gradient norm clip 10), ``robotis``
-(the ROBOTIS DQN settings with a quantile head), ``robotis-fast`` (DQN's, with a quantile head)
+(the ROBOTIS DQN settings with a quantile head), ``robotis-fast`` and ``robotis-sb3like`` (DQN's, with a quantile head),
 ``parallel`` (as DQN's) and ``reward-shaping-fast`` (DQN's, 25 quantiles).
 """
 from __future__ import annotations
@@ -55,6 +55,7 @@ SB3_CONTRIB = dict(dqn.SB3, lr=5e-5, adam_eps=0.01 / 32, exploration_steps=5_000
 PRESETS = {"sb3": QRDQNConfig(**SB3_CONTRIB),
            "robotis": QRDQNConfig(**{**dqn.ROBOTIS, "loss_scale": 1.0}),
            "robotis-fast": QRDQNConfig(**{**dqn.ROBOTIS_FAST, "loss_scale": 1.0}),
+           "robotis-sb3like": QRDQNConfig(**dqn.ROBOTIS_SB3LIKE),
            "parallel": QRDQNConfig(**{**dqn.PARALLEL, "n_quantiles": 50}),
            "reward-shaping-fast": QRDQNConfig(**{**dqn.REWARD_SHAPING_FAST, "n_quantiles": 25})}
 
