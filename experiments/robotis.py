@@ -1,15 +1,15 @@
 """Train DQN (or QR-DQN) on a ROBOTIS TurtleBot3 stage over several seeds at once, evaluate, plot.
 
     python -m experiments.robotis --stage 1            # DQN, `robotis-fast` preset, 3 seeds vmapped
-    python -m experiments.robotis --stage 4            # DQN, `robotis-sb3like` (stage 4's default)
+    python -m experiments.robotis --stage 4 --preset robotis-sb3like   # optimised as SB3
     python -m experiments.robotis --stage 1 --preset robotis   # the ROBOTIS recipe itself
     python -m experiments.robotis --stage 2 --steps 100000 --algo qrdqn
 
-Default preset, per stage (`DEFAULT_PRESET`): `robotis-fast` on stages 1-3 (the ROBOTIS recipe
-without its online-net bootstrap and with epsilon decaying linearly over the first 10 % of the
-run), `robotis-sb3like` on stage 4 (robotis-fast optimised as SB3: Adam, Huber, no dropout,
-target every 500 steps; see `jaxnav.agents.dqn`). Presets with a linear epsilon explore over the
-first 10 % of `--steps`; presets with `lr_end` anneal the lr over the whole run. The
+Default preset `robotis-fast` on every stage: the ROBOTIS recipe without its online-net bootstrap
+and with epsilon decaying linearly over the first 10 % of the run (see `jaxnav.agents.dqn`; on
+stage 4 it beat `robotis-sb3like` through this CLI, 47/48/45 vs 47/40/48 of 50 missions). Presets
+with a linear epsilon explore over the first 10 % of `--steps`; presets with `lr_end` anneal the
+lr over the whole run. The
 replay buffer holds the whole run (min(the preset's size, steps x envs), or `--buffer-size`),
 so a checkpoint stays small (60k transitions of stage 2: 14 MB) and nothing is overwritten.
 
@@ -49,9 +49,6 @@ from jaxnav.trainer import checkpoint, logging
 from jaxnav.trainer.evaluate import make_evaluator
 
 GOALS = {1: 0.95, 2: 0.95, 3: 0.90, 4: 0.90}
-# stage 4 (README "Discrete actions"): robotis-fast reached 17/20/17 missions at 60k steps, the SB3-like
-# optimisation 20/18/19 (ablation harness); stages 1-2: robotis-fast 100 % on every seed
-DEFAULT_PRESET = {1: "robotis-fast", 2: "robotis-fast", 3: "robotis-fast", 4: "robotis-sb3like"}
 
 
 def parse_args(argv=None):
@@ -59,9 +56,8 @@ def parse_args(argv=None):
                            formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--stage", type=int, default=1)
     p.add_argument("--algo", default="dqn", help="dqn | qrdqn")
-    p.add_argument("--preset", default=None,
-                   help="robotis-fast | robotis-sb3like | robotis | sb3 | parallel (default: per stage, "
-                        "robotis-fast on stages 1-3, robotis-sb3like on stage 4)")
+    p.add_argument("--preset", default="robotis-fast",
+                   help="robotis-fast (default, every stage) | robotis-sb3like | robotis | sb3 | parallel")
     p.add_argument("--steps", type=int, default=60_000, help="env transitions per seed")
     p.add_argument("--seeds", type=int, nargs="+", default=[0, 1, 2])
     p.add_argument("--num-envs", type=int, default=1)
@@ -83,8 +79,6 @@ def parse_args(argv=None):
         bad(f"--stage {args.stage}: use one of {sorted(GOALS)}")
     if args.algo not in ("dqn", "qrdqn"):
         bad(f"--algo {args.algo!r}: use dqn or qrdqn")
-    if args.preset is None:
-        args.preset = DEFAULT_PRESET[args.stage]
     if args.preset not in agents.get(args.algo).PRESETS:
         bad(f"--preset {args.preset!r}: use one of {sorted(agents.get(args.algo).PRESETS)}")
     if len(set(args.seeds)) != len(args.seeds):

@@ -146,7 +146,7 @@ def test_robotis_fast_is_the_robotis_recipe_without_online_bootstrap_and_with_li
                                1.0 + 0.5 * (0.05 - 1.0), rtol=1e-6)
 
 
-def test_robotis_sb3like_is_robotis_fast_optimised_as_sb3_and_the_stage4_default():
+def test_robotis_sb3like_is_robotis_fast_optimised_as_sb3():
     fast, like = dqn.make_config("robotis-fast"), dqn.make_config("robotis-sb3like")
     changed = {k: getattr(like, k) for k in dataclasses.asdict(fast) if getattr(like, k) != getattr(fast, k)}
     assert changed == {"dropout": 0.0, "optimizer": "adam", "loss": "huber", "loss_scale": 1.0,
@@ -155,9 +155,9 @@ def test_robotis_sb3like_is_robotis_fast_optimised_as_sb3_and_the_stage4_default
         (2.5e-4, 1e-8, 64, (64, 64), 0, 0.05)
     assert qrdqn.make_config("robotis-sb3like").optimizer == "adam"
     from experiments import robotis
-    assert [robotis.parse_args(["--stage", str(s)]).preset for s in (1, 2, 3, 4)] == \
-        ["robotis-fast", "robotis-fast", "robotis-fast", "robotis-sb3like"]
-    assert robotis.parse_args(["--stage", "4", "--preset", "robotis-fast"]).preset == "robotis-fast"
+    # robotis-fast stays the default on every stage (stage 4 via the CLI: 47/48/45 vs 47/40/48 of 50)
+    assert {robotis.parse_args(["--stage", str(s)]).preset for s in (1, 2, 3, 4)} == {"robotis-fast"}
+    assert robotis.parse_args(["--stage", "4", "--preset", "robotis-sb3like"]).preset == "robotis-sb3like"
 
 
 @pytest.mark.parametrize("kappa", [1.0, 0.5])

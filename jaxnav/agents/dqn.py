@@ -23,7 +23,8 @@ Presets (`PRESETS`):
 * ``robotis-sb3like``: ``robotis-fast`` optimised as SB3 does (the ablation's "SB3-like" row):
   Adam lr 2.5e-4, Huber loss, no dropout, target copied every 500 transitions, gradient norm
   clipped at 10; ROBOTIS' 64-64 net, batch 64, one update per step, gamma 0.99 and linear epsilon
-  kept. `experiments.robotis`' default on stage 4 (robotis-fast's min over seeds: 85 %).
+  kept. Through `experiments.robotis --stage 4` (60k steps, seeds 0-2) it reached 47/40/48 of 50
+  missions against robotis-fast's 47/48/45, so robotis-fast stays the default.
 * ``sb3``: stable-baselines3's DQN defaults (the reward-shaping study): 64-64 relu, Adam lr
   1e-4, buffer 1e6, learning_starts 100, batch 32, gamma 0.99, train every 4 steps, target
   copied every 10k steps, epsilon 1 -> 0.05 linearly over `exploration_steps` (SB3: the
@@ -132,7 +133,8 @@ ROBOTIS = dict(hidden=(64, 64), dropout=0.2, optimizer="rmsprop", lr=2.5e-4, rms
                online_bootstrap_steps=2000, eps_schedule="episode", eps_start=1.0, eps_decay=0.99, eps_end=0.05)
 ROBOTIS_FAST = dict(ROBOTIS, online_bootstrap_steps=0, eps_schedule="linear", exploration_steps=6000)
 # robotis-sb3like (issue 11 ablation, README "Discrete actions"): the ROBOTIS net, batch and update rate with
-# SB3's optimisation: Adam, Huber, no dropout, target copied every 500 transitions, grad-norm 10
+# SB3's optimisation: Adam, Huber, no dropout, target copied every 500 transitions, grad-norm 10 (harness
+# stage 4, 60k: 20/18/19 of 20 missions; the CLI's 50 missions: 47/40/48, robotis-fast 47/48/45)
 ROBOTIS_SB3LIKE = dict(ROBOTIS_FAST, dropout=0.0, optimizer="adam", adam_eps=1e-8, loss="huber", loss_scale=1.0,
                        target_update="steps", target_update_every=500, max_grad_norm=10.0)
 SB3 = dict(hidden=(64, 64), optimizer="adam", lr=1e-4, adam_eps=1e-8, max_grad_norm=10.0, loss="huber",
