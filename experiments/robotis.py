@@ -1,12 +1,15 @@
 """Train DQN (or QR-DQN) on a ROBOTIS TurtleBot3 stage over several seeds at once, evaluate, plot.
 
     python -m experiments.robotis --stage 1            # DQN, `robotis-fast` preset, 3 seeds vmapped
+    python -m experiments.robotis --stage 4 --preset robotis-sb3like   # optimised as SB3
     python -m experiments.robotis --stage 1 --preset robotis   # the ROBOTIS recipe itself
     python -m experiments.robotis --stage 2 --steps 100000 --algo qrdqn
 
-Default preset `robotis-fast`: the ROBOTIS recipe without its online-net bootstrap and with
-epsilon decaying linearly over the first 10 % of the run (see `jaxnav.agents.dqn`). Presets
-with a linear epsilon (`robotis-fast`, `sb3`) explore over the first 10 % of `--steps`. The
+Default preset `robotis-fast` on every stage: the ROBOTIS recipe without its online-net bootstrap
+and with epsilon decaying linearly over the first 10 % of the run (see `jaxnav.agents.dqn`; on
+stage 4 it beat `robotis-sb3like` through this CLI, 47/48/45 vs 47/40/48 of 50 missions). Presets
+with a linear epsilon explore over the first 10 % of `--steps`; presets with `lr_end` anneal the
+lr over the whole run. The
 replay buffer holds the whole run (min(the preset's size, steps x envs), or `--buffer-size`),
 so a checkpoint stays small (60k transitions of stage 2: 14 MB) and nothing is overwritten.
 
@@ -53,7 +56,8 @@ def parse_args(argv=None):
                            formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--stage", type=int, default=1)
     p.add_argument("--algo", default="dqn", help="dqn | qrdqn")
-    p.add_argument("--preset", default="robotis-fast", help="robotis-fast | robotis | sb3 | parallel")
+    p.add_argument("--preset", default="robotis-fast",
+                   help="robotis-fast (default, every stage) | robotis-sb3like | robotis | sb3 | parallel")
     p.add_argument("--steps", type=int, default=60_000, help="env transitions per seed")
     p.add_argument("--seeds", type=int, nargs="+", default=[0, 1, 2])
     p.add_argument("--num-envs", type=int, default=1)
@@ -146,6 +150,8 @@ def main(argv=None):
     total = args.steps * args.num_envs
     if acfg.eps_schedule == "linear":   # as SB3: explore over the first 10 % of training
         acfg = dataclasses.replace(acfg, exploration_steps=max(1, total // 10))
+    if acfg.lr_end is not None:          # anneal the lr over the whole run
+        acfg = dataclasses.replace(acfg, lr_decay_steps=max(1, total))
     buffer = args.buffer_size or min(acfg.buffer_size, max(total, acfg.batch_size, acfg.learning_starts, args.num_envs))
     acfg = dataclasses.replace(acfg, buffer_size=buffer).validate()
     tcfg = trainer.TrainConfig(algo=args.algo, preset=args.preset, num_envs=args.num_envs,
