@@ -90,12 +90,14 @@ def _sample_index(key, weights, batch_size, cumsum=jnp.cumsum):
     """i.i.d. draws with P(i) ~ weights[i] by inverse CDF in two levels (blocks
     of ~sqrt(capacity)), so float32 partial sums stay accurate for 1e6 slots.
 
-    Never an empty slot (weight 0), whatever the rounding of the prefix sums: inside a
-    large jitted program XLA may sum the flat tail of the CDF (the empty slots past the
-    last write) in an order that makes it creep up by an ulp, so searchsorted can land
-    past the last non-empty block or slot (it did: an empty slot, P = 0, an infinite
-    importance weight and a NaN loss at 683k steps). The draw is moved back to the last
-    non-empty block / slot, which only the rounding-sized tail mass ever reaches.
+    The buffer's non-empty slots (weight > 0) are a prefix: demonstrations, then the agent's
+    slots in write order, every priority >= eps > 0. Never an empty slot, whatever the
+    rounding of the prefix sums: inside a large jitted program XLA may sum the flat tail of
+    the CDF (the empty slots past the last write) in an order that makes it creep up by an
+    ulp, so searchsorted can land past the last non-empty block or slot (it did: an empty
+    slot, P = 0, an infinite importance weight and a NaN loss at 683k steps). The draw is
+    clamped to the last non-empty block / slot, which only the rounding-sized tail mass
+    ever reaches; inside the prefix every block and slot is non-empty.
     `cumsum`: the prefix sum (a parameter so that tests can give it rounding)."""
     cap = weights.shape[0]
     bs = max(1, int(math.ceil(math.sqrt(cap))))
@@ -108,15 +110,12 @@ def _sample_index(key, weights, batch_size, cumsum=jnp.cumsum):
     # side="right": the first block whose cumulative sum exceeds u
     b = jnp.searchsorted(block_cdf, u, side="right")
     last_block = nb - 1 - jnp.argmax(block_sum[::-1] > 0)
-    b = jnp.where((b < nb) & (block_sum[jnp.minimum(b, nb - 1)] > 0), b, last_block)
     b = jnp.minimum(b, last_block)  # past the last non-empty block: only the tail's rounding leads there
     rows = w[b]  # [B, bs]
     row_cdf = cumsum(rows, axis=1)
     v = jax.random.uniform(k2, (batch_size,)) * row_cdf[:, -1]
     j = jax.vmap(lambda c, x: jnp.searchsorted(c, x, side="right"))(row_cdf, v)
     last_slot = bs - 1 - jnp.argmax(rows[:, ::-1] > 0, axis=1)
-    jc = jnp.minimum(j, bs - 1)
-    j = jnp.where((j < bs) & (jnp.take_along_axis(rows, jc[:, None], axis=1)[:, 0] > 0), j, last_slot)
     j = jnp.minimum(j, last_slot)
     return (b * bs + j).astype(jnp.int32)
 
