@@ -1,0 +1,177 @@
+"""Which goals of a ROBOTIS stage can any policy reach? A time-expanded reachability search.
+
+    python -m experiments.robotis_reachability --stage 3          # ~minutes on 2 CPU cores
+    python -m experiments.robotis_reachability --stage 2 --cell 0.02 --yaw-bins 90
+
+The evaluation of `experiments.robotis` (a mission: the robot at the start pose at time 0,
+one goal drawn uniformly from the stage's respawn candidates, success when it is reached
+within 500 steps without a collision) has a ceiling set by the world alone: in stage 3 the
+four cylinders sweep their ring at 0.42 m/s while the robot drives at a fixed 0.15 m/s. This
+search gives that ceiling. From the start state it keeps the set of every collision-free state
+after t steps, expands it by the 5 actions with the env's own `step` (its kinematics, moving
+obstacles at time t, lidar scan and its 0.13 m collision rule), and merges states that fall into
+the same (x, y, yaw) cell (--cell m, --yaw-bins). A goal is reachable when some state of some
+step 1..horizon is within the goal range (the env's rounded distance < 0.2 m). Every goal of the
+respawn grid is answered by the one search, and the share of reachable goals is the best success
+rate any policy can have on the evaluation's missions, up to the merging of nearby states (run
+two resolutions to see its effect) and without lidar noise (the noise only adds collisions at
+the threshold).
+
+Writes --out (default runs/robotis-stage<N>-reachability): reachability.json (per goal: reachable,
+first step) and reachability.png (the goal grid coloured by the answer).
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import sys
+import time
+
+import numpy as np
+
+
+def _batched_step(env):
+    """A jitted (states at one time, action) -> (poses, alive) over a batch of poses."""
+    import jax
+    import jax.numpy as jnp
+
+    base = env.reset(jax.random.PRNGKey(0))
+
+    def one(pose, t, movers, legs, action):
+        info = dict(base.info, pose=pose, time=t, movers=movers, legs=legs)
+        nxt = env.step(base.replace(info=info), action)
+        return nxt.info["pose"], nxt.metrics["crash"] < 0.5
+
+    def step(poses, t, movers, legs):
+        acts = jnp.arange(env.config.num_actions, dtype=jnp.int32)
+        return jax.vmap(lambda a: jax.vmap(lambda p: one(p, t, movers, legs, a))(poses))(acts)
+
+    def movers_after(movers, legs, t):
+        return env._move_obstacles(movers, legs, t)
+
+    return base, jax.jit(step), jax.jit(movers_after)
+
+
+def _one_per_cell(xy, cell):
+    """One point per (cell x cell) square (the first): a goal test against thousands of points, not millions."""
+    ij = np.floor(xy / cell).astype(np.int64)
+    _, keep = np.unique((ij[:, 0] + 1_000_000) * 2_000_003 + ij[:, 1], return_index=True)
+    return xy[np.sort(keep)]
+
+
+def reachable_goals(env, goals, horizon: int = 500, cell: float = 0.02, yaw_bins: int = 72,
+                    progress: bool = False):
+    """For each goal (G, 2): the first step (1..horizon) at which some collision-free state is
+    within the env's goal range of it, or -1. Also returns per-step counts of kept states."""
+    import jax.numpy as jnp
+
+    goals = np.asarray(goals, np.float64)
+    base, step, movers_after = _batched_step(env)
+    poses = np.asarray(base.info["pose"], np.float32)[None]
+    movers, legs = base.info["movers"], base.info["legs"]
+    first = np.full(len(goals), -1, np.int64)
+    counts = []
+    dt = float(env.config.control_dt)
+    goal_range = float(env.config.goal_range)
+    yaw_step = 2 * np.pi / yaw_bins
+    for k in range(1, horizon + 1):
+        t = jnp.float32((k - 1) * dt)
+        n = len(poses)
+        size = 1 << max(int(np.ceil(np.log2(max(n, 1)))), 6)  # padded to a power of two: few compiles
+        padded = np.zeros((size, 3), np.float32)
+        padded[:n] = poses
+        new_poses, alive = step(jnp.asarray(padded), t, movers, legs)
+        new_poses = np.asarray(new_poses)[:, :n].reshape(-1, 3)
+        alive = np.asarray(alive)[:, :n].reshape(-1)
+        movers, legs = movers_after(movers, legs, jnp.float32(k * dt))
+        # the env's test, round(distance, 2) < goal_range; a step that reaches the goal counts even if
+        # it also collides (the env pays the goal reward then), so this is the permissive side
+        open_goals = np.flatnonzero(first < 0)
+        if len(open_goals):
+            xy = _one_per_cell(new_poses[:, :2].astype(np.float64), 0.005)
+            for chunk in np.array_split(open_goals, max(1, len(open_goals) * len(xy) // 4_000_000 + 1)):
+                d = np.hypot(xy[None, :, 0] - goals[chunk, None, 0], xy[None, :, 1] - goals[chunk, None, 1])
+                hit = np.any(np.round(d, 2) < goal_range, axis=1)
+                first[chunk[hit]] = k
+        poses = new_poses[alive]
+        if len(poses) == 0:
+            counts.append(0)
+            break
+        # merge states in one (x, y, yaw) cell: keep the first
+        ix = np.floor(poses[:, 0] / cell).astype(np.int64)
+        iy = np.floor(poses[:, 1] / cell).astype(np.int64)
+        iw = np.floor((poses[:, 2] + np.pi) / yaw_step).astype(np.int64) % yaw_bins
+        key = (ix + 100_000) * 400_000 * yaw_bins + (iy + 100_000) * yaw_bins + iw
+        _, keep = np.unique(key, return_index=True)
+        poses = poses[np.sort(keep)]
+        counts.append(len(poses))
+        if progress and (k % 25 == 0 or k == horizon):
+            print(f"  step {k}/{horizon}: {len(poses):,} states, {np.sum(first >= 0)}/{len(goals)} goals reached",
+                  flush=True)
+        if np.all(first >= 0):
+            break
+    return first, counts
+
+
+def parse_args(argv=None):
+    p = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    p.add_argument("--stage", type=int, default=3)
+    p.add_argument("--horizon", type=int, default=500, help="steps (default 500, the evaluation's)")
+    p.add_argument("--cell", type=float, default=0.02, help="merge states within this x / y cell (m)")
+    p.add_argument("--yaw-bins", type=int, default=72, help="merge states within 360 / this degrees of yaw")
+    p.add_argument("--out", default=None)
+    args = p.parse_args(argv)
+    if args.horizon < 1 or args.cell <= 0 or args.yaw_bins < 4:
+        p.error("--horizon must be >= 1, --cell > 0 and --yaw-bins >= 4")
+    return args
+
+
+def main(argv=None):
+    args = parse_args(argv)
+    from jaxnav.envs.robotis import RobotisConfig, RobotisEnv
+
+    env = RobotisEnv(RobotisConfig(stage=args.stage, noise_sigma=0.0))
+    goals = np.asarray(env._goals, np.float64)
+    out = args.out or os.path.join("runs", f"robotis-stage{args.stage}-reachability")
+    os.makedirs(out, exist_ok=True)
+    print(f"robotis-stage{args.stage}: {len(goals)} goal candidates, horizon {args.horizon} steps, "
+          f"cells {args.cell} m x {360 / args.yaw_bins:.1f} deg", flush=True)
+    t0 = time.time()
+    first, counts = reachable_goals(env, goals, args.horizon, args.cell, args.yaw_bins, progress=True)
+    wall = time.time() - t0
+    ok = first >= 0
+    summary = {
+        "stage": args.stage, "horizon": args.horizon, "cell_m": args.cell, "yaw_bins": args.yaw_bins,
+        "goals": len(goals), "reachable": int(ok.sum()), "reachable_share": float(ok.mean()),
+        "median_first_step": float(np.median(first[ok])) if ok.any() else None,
+        "max_states": int(max(counts)) if counts else 0, "steps_searched": len(counts), "wall_s": round(wall, 1),
+        "per_goal": [{"goal": [round(float(x), 3), round(float(y), 3)], "first_step": int(f)}
+                     for (x, y), f in zip(goals, first)],
+    }
+    with open(os.path.join(out, "reachability.json"), "w") as f:
+        json.dump(summary, f, indent=1)
+    try:
+        import matplotlib
+        matplotlib.use("Agg")
+        import matplotlib.pyplot as plt
+        fig, ax = plt.subplots(figsize=(5.5, 5))
+        env.world_outline(ax)
+        ax.scatter(goals[ok, 0], goals[ok, 1], c=first[ok], cmap="viridis", s=18, label="reachable (colour: first step)")
+        ax.scatter(goals[~ok, 0], goals[~ok, 1], marker="x", c="tab:red", s=18, label="no policy reaches it")
+        ax.plot(*env.start_pose[:2], "k^", label="start")
+        ax.set_aspect("equal")
+        ax.set_title(f"robotis-stage{args.stage}: {ok.sum()}/{len(goals)} goals reachable within {args.horizon} steps")
+        ax.legend(loc="upper right", fontsize=7)
+        fig.tight_layout()
+        fig.savefig(os.path.join(out, "reachability.png"), dpi=120)
+        plt.close(fig)
+    except ImportError:
+        pass
+    print(f"robotis-stage{args.stage}: {ok.sum()}/{len(goals)} goals ({ok.mean():.1%}) reachable by any policy "
+          f"within {args.horizon} steps; {wall:.0f} s; wrote {out}")
+    return summary
+
+
+if __name__ == "__main__":
+    sys.exit(0 if main() is not None else 1)

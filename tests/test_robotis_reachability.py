@@ -1,0 +1,41 @@
+"""The reachability search behind the stage-3 ceiling (experiments.robotis_reachability)."""
+import numpy as np
+import pytest
+
+from experiments import robotis_reachability as reach
+from jaxnav.envs.robotis import RobotisConfig, RobotisEnv
+
+
+@pytest.fixture(scope="module")
+def stage1():
+    return RobotisEnv(RobotisConfig(stage=1, noise_sigma=0.0))
+
+
+def test_a_straight_goal_is_reached_at_the_hand_computed_step_and_far_goals_never(stage1):
+    # start (0, 0) facing +x at 0.15 m/s x 0.2 s = 0.03 m per step; the goal (0.6, 0) counts once
+    # round(distance, 2) < 0.2: after 13 steps x = 0.39 (d 0.21), after 14 x = 0.42 (d 0.18).
+    # (1.2, 1.2) is 1.70 m away, beyond 20 steps (0.6 m + 0.2 m); (5, 5) is outside the arena.
+    goals = np.array([[0.6, 0.0], [1.2, 1.2], [5.0, 5.0], [0.0, 0.5]])
+    first, counts = reach.reachable_goals(stage1, goals, horizon=20, cell=0.03, yaw_bins=36)
+    assert first[0] == 14
+    assert first[1] == -1 and first[2] == -1
+    # (0, 0.5) is beside the robot: it must turn, so it takes longer than its 0.3 m / 0.03 m = 10 steps
+    assert 10 < first[3] <= 20
+    assert counts[0] == 5 and all(c > 0 for c in counts)
+
+
+def test_obstacles_never_make_a_goal_reachable_sooner():
+    env2 = RobotisEnv(RobotisConfig(stage=2, noise_sigma=0.0))
+    env1 = RobotisEnv(RobotisConfig(stage=1, noise_sigma=0.0))
+    goals = np.array([[1.0, 1.0], [0.9, 0.2], [0.0, -0.8]])
+    f1, _ = reach.reachable_goals(env1, goals, horizon=45, cell=0.03, yaw_bins=36)
+    f2, _ = reach.reachable_goals(env2, goals, horizon=45, cell=0.03, yaw_bins=36)
+    assert np.all(f1 > 0)
+    # behind the cylinder at (0.6, 0.6) the straight line is blocked: later or not within 45 steps
+    assert f2[0] == -1 or f2[0] > f1[0]
+    assert np.all((f2 == -1) | (f2 >= f1))
+
+
+def test_bad_arguments_are_refused():
+    with pytest.raises(SystemExit):
+        reach.parse_args(["--cell", "0"])
