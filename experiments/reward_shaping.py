@@ -9,7 +9,10 @@ Each configuration trains its seeds side by side (one vmapped, jitted loop,
 `sb3` (SB3 DQN and sb3-contrib QR-DQN defaults as the study; exploration over the first 10 % /
 0.5 % of the budget as theirs). The observation is the study's (x, y); `--observe-heading` adds
 cos / sin of the heading (not the study's). Then the greedy policy drives one episode from the start (the
-task is deterministic: one episode per seed says it all).
+task is deterministic: one episode per seed says it all). `--until-solved` (off by default) applies the
+corridor's stopping rule: the greedy episode is also run after every chunk, a seed's agent is kept as
+it was at its first greedy arrival (training stops once every seed has arrived), and the final episode
+is that snapshot's; a seed that never arrives is judged on its last agent.
 
 Accuracy (the study does not define it; both are reported):
 * `accuracy`: the mean over seeds of 1 - final distance / initial distance (1 at the target,
@@ -61,6 +64,9 @@ def parse_args(argv=None):
                    help="vector env steps per seed (default 6000 for reward-shaping-fast, 15000 for sb3)")
     p.add_argument("--num-envs", type=int, default=16)
     p.add_argument("--chunk-steps", type=int, default=500)
+    p.add_argument("--until-solved", action="store_true",
+                   help="keep each seed's agent at its first greedy arrival (checked after every chunk) and stop "
+                        "once every seed has arrived (default: judge the last agent)")
     p.add_argument("--out", default=os.path.join("runs", "reward-shaping"))
     p.add_argument("--no-progress", action="store_true")
     args = p.parse_args(argv)
@@ -159,8 +165,9 @@ def main(argv=None):
                                   observe_heading=args.observe_heading)
                 budget = args.steps * args.num_envs
                 acfg = agent_config(algo, budget, args.preset)
+                stop = dict(eval_every=1, eval_missions=1, until_solved=True) if args.until_solved else {}
                 tcfg = trainer.TrainConfig(algo=algo, preset=args.preset, num_envs=args.num_envs, total_steps=budget,
-                                           chunk_steps=args.chunk_steps)
+                                           chunk_steps=args.chunk_steps, **stop)
 
                 def on_chunk(ci, n, rows, wall, label=label):
                     if not args.no_progress:
@@ -171,8 +178,9 @@ def main(argv=None):
                 t1 = time.perf_counter()
                 res = trainer.run_seeds(env, tcfg, acfg, args.seeds, label=label, on_chunk=on_chunk)
                 finals, d0s = [], []
+                kept = res.solved_agents or [None] * len(args.seeds)
                 for i, seed in enumerate(args.seeds):
-                    ag = jax.tree.map(lambda x: x[i], res.carry.agent)
+                    ag = kept[i] if kept[i] is not None else jax.tree.map(lambda x: x[i], res.carry.agent)
                     f, d0, _, _ = greedy_episode(env, algo, acfg, ag)
                     finals.append(f)
                     d0s.append(d0)
@@ -191,6 +199,9 @@ def main(argv=None):
                     "final_distance": finals, "initial_distance": d0s[0], "goal": GOALS[scen],
                     "goal_reached": bool(acc["accuracy"] >= GOALS[scen] and acc["within_radius"] >= GOALS[scen]), "study_accuracy": STUDY[scen],
                     "env_steps_per_seed": res.rows[0][-1]["env_steps"], "compile_s": res.compile_s,
+                    "judged_agent": "first greedy arrival (else last)" if args.until_solved else "last",
+                    "first_arrival_env_steps": [None if t is None else t["env_steps"] for t in res.time_to_solve]
+                    if res.time_to_solve is not None else None,
                     "train_s": res.chunks_s, "wall_s": time.perf_counter() - t1}
                 x = [r["env_steps"] for r in res.rows[0]]
                 y = np.nanmedian([[r["success_rate"] for r in rows] for rows in res.rows], axis=0)
@@ -205,6 +216,7 @@ def main(argv=None):
         f.write(md)
     summary = {"results": results, "seeds": args.seeds, "num_envs": args.num_envs, "steps_per_seed": args.steps,
                "preset": args.preset, "observation": "x, y, cos yaw, sin yaw" if args.observe_heading else "x, y",
+               "until_solved": args.until_solved,
                "wall_s": time.perf_counter() - t0, "load_average": os.getloadavg()}
     with open(os.path.join(args.out, "summary.json"), "w") as f:
         json.dump(summary, f, indent=1)

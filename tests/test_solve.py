@@ -276,3 +276,27 @@ def test_restart_after_restarts_a_stalled_agent_keeps_replay_and_resumes_exactly
     assert [[r["restarts"] for r in rows] for rows in many.rows] == [[0, 1, 1, 2, 2]] * 2
     with pytest.raises(ValueError, match="restart_after needs in-training evaluation"):
         train.TrainConfig(restart_after=3).validate()
+
+
+def test_run_seeds_keeps_each_seeds_agent_at_its_first_solve():
+    """SeedsResult.solved_agents: a seed's agent as it was at its first all-goal evaluation (what
+    experiments.reward_shaping --until-solved judges), None for a seed that never solves."""
+    acfg = agents.make_config("td3", "parallel", **NET)
+    tcfg = _tcfg(total_steps=64 * 50 * 12, until_solved=True)
+    res = train.run_seeds(PointEnv(), tcfg, acfg, [0, 1], wrap_fn=wrap)
+    assert res.time_to_solve is not None and len(res.solved_agents) == 2
+    solved = [i for i, t in enumerate(res.time_to_solve) if t is not None]
+    assert solved, [[r.get("eval_success") for r in rows] for rows in res.rows]
+    last_chunk = len(res.rows[0]) - 1
+    for i in solved:
+        kept = res.solved_agents[i]
+        ev = train.evaluate(PointEnv(), "td3", res.loop.acfg, kept, jax.random.PRNGKey(10_000 + i),
+                            missions=20, episode_length=50)
+        assert ev["success"] == 20, ev  # the kept agent is the one that solved
+        final = jax.tree.map(lambda x: x[i], res.carry.agent)
+        same = all(np.array_equal(a, b) for a, b in zip(jax.tree.leaves(kept), jax.tree.leaves(final)))
+        # solved in the last chunk: the final agent; solved earlier: training went on after the snapshot
+        assert same == (res.time_to_solve[i]["chunk"] == last_chunk)
+    never = train.run_seeds(PointEnv(), _tcfg(total_steps=64 * 50 * 2, until_solved=False), acfg, [0, 1],
+                            wrap_fn=wrap, eval_env=PointEnv(goal_radius=5.0))
+    assert never.solved_agents == [None, None] and never.time_to_solve == [None, None]

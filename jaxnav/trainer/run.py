@@ -327,6 +327,9 @@ class SeedsResult:
     # per seed (with tcfg.eval_every): the first all-goal evaluation {"env_steps", "wall_s", "chunk"}
     # (wall_s: since run_seeds was called, all seeds sharing the machine), or None
     time_to_solve: Optional[list] = None
+    # per seed (with tcfg.eval_every): its agent state at that first all-goal evaluation (host
+    # arrays), or None: what an early-stopping user keeps when later updates undo the solve
+    solved_agents: Optional[list] = None
 
 
 def run_seeds(env, tcfg: TrainConfig, acfg, seeds: Sequence[int], demos=None,
@@ -374,6 +377,7 @@ def run_seeds(env, tcfg: TrainConfig, acfg, seeds: Sequence[int], demos=None,
                                                                          "eval_elapsed_s"]
     goal = loop.outcomes.goal
     solved_at = [None for _ in seeds]
+    solved_agents = [None for _ in seeds]
     stalls = [{"evals_without_goal": 0, "restarts": 0} for _ in seeds]  # tcfg.restart_after, as in `train`
     if tcfg.restart_after:
         fields = fields + ["restarts"]
@@ -405,6 +409,7 @@ def run_seeds(env, tcfg: TrainConfig, acfg, seeds: Sequence[int], demos=None,
                 rows[i][-1].update(ev, eval_missions=tcfg.eval_missions, eval_s=dt_e, eval_elapsed_s=elapsed)
                 if goal is not None and solved_at[i] is None and ev[f"eval_{goal}"] == tcfg.eval_missions:
                     solved_at[i] = {"env_steps": rows[i][-1]["env_steps"], "chunk": ci, "wall_s": elapsed}
+                    solved_agents[i] = jax.device_get(jax.tree.map(lambda x: x[i], carry.agent))
                 if tcfg.restart_after and goal is not None and solved_at[i] is None and \
                         _restart_due(stalls[i], ev[f"eval_{goal}"], tcfg.restart_after):
                     fresh = restarted_agent(loop, jax.tree.map(lambda x: x[i], carry.agent), seeds[i],
@@ -418,7 +423,8 @@ def run_seeds(env, tcfg: TrainConfig, acfg, seeds: Sequence[int], demos=None,
         if tcfg.until_solved and all(x is not None for x in solved_at):
             break
     return SeedsResult(rows, carry, compile_s, t_chunks, loop, fields,
-                       solved_at if evaluator is not None else None)
+                       solved_at if evaluator is not None else None,
+                       solved_agents if evaluator is not None else None)
 
 
 __all__ = ["TrainResult", "train", "SeedsResult", "run_seeds", "agent_config_from"]
