@@ -32,7 +32,8 @@ import numpy as np
 
 
 def _batched_step(env):
-    """A jitted (states at one time, action) -> (poses, alive) over a batch of poses."""
+    """A jitted (poses at one time, the obstacles then) -> (poses, alive, the obstacles a step later)
+    over a batch of poses and every action."""
     import jax
     import jax.numpy as jnp
 
@@ -45,19 +46,33 @@ def _batched_step(env):
 
     def step(poses, t, movers, legs):
         acts = jnp.arange(env.config.num_actions, dtype=jnp.int32)
-        return jax.vmap(lambda a: jax.vmap(lambda p: one(p, t, movers, legs, a))(poses))(acts)
+        new_poses, alive = jax.vmap(lambda a: jax.vmap(lambda p: one(p, t, movers, legs, a))(poses))(acts)
+        # the step moves the obstacles to time t + dt for every pose alike: once more here, not per pose
+        return new_poses, alive, env.move_obstacles(movers, legs, t + env.config.control_dt)
 
-    def movers_after(movers, legs, t):
-        return env._move_obstacles(movers, legs, t)
+    return base, jax.jit(step)
 
-    return base, jax.jit(step), jax.jit(movers_after)
+
+def _first_per_cell(cells):
+    """Indices (ascending) of the first row of each distinct row of the (N, D) integer cell indices.
+    The rows are packed into one int64 key (a mixed radix over each column's range), since a 1-D
+    unique is several times faster than np.unique(axis=0)."""
+    if len(cells) == 0:
+        return np.zeros(0, np.int64)
+    cells = cells - cells.min(axis=0)
+    radix = cells.max(axis=0) + 1
+    if np.prod(radix.astype(np.float64)) >= 2.0 ** 62:
+        raise OverflowError(f"cell index ranges {radix.tolist()} do not fit one int64 key")
+    key = np.zeros(len(cells), np.int64)
+    for d in range(cells.shape[1]):
+        key = key * radix[d] + cells[:, d]
+    _, keep = np.unique(key, return_index=True)
+    return np.sort(keep)
 
 
 def _one_per_cell(xy, cell):
     """One point per (cell x cell) square (the first): a goal test against thousands of points, not millions."""
-    ij = np.floor(xy / cell).astype(np.int64)
-    _, keep = np.unique((ij[:, 0] + 1_000_000) * 2_000_003 + ij[:, 1], return_index=True)
-    return xy[np.sort(keep)]
+    return xy[_first_per_cell(np.floor(xy / cell).astype(np.int64))]
 
 
 def reachable_goals(env, goals, horizon: int = 500, cell: float = 0.02, yaw_bins: int = 72,
@@ -67,7 +82,7 @@ def reachable_goals(env, goals, horizon: int = 500, cell: float = 0.02, yaw_bins
     import jax.numpy as jnp
 
     goals = np.asarray(goals, np.float64)
-    base, step, movers_after = _batched_step(env)
+    base, step = _batched_step(env)
     poses = np.asarray(base.info["pose"], np.float32)[None]
     movers, legs = base.info["movers"], base.info["legs"]
     first = np.full(len(goals), -1, np.int64)
@@ -81,10 +96,9 @@ def reachable_goals(env, goals, horizon: int = 500, cell: float = 0.02, yaw_bins
         size = 1 << max(int(np.ceil(np.log2(max(n, 1)))), 6)  # padded to a power of two: few compiles
         padded = np.zeros((size, 3), np.float32)
         padded[:n] = poses
-        new_poses, alive = step(jnp.asarray(padded), t, movers, legs)
+        new_poses, alive, (movers, legs) = step(jnp.asarray(padded), t, movers, legs)
         new_poses = np.asarray(new_poses)[:, :n].reshape(-1, 3)
         alive = np.asarray(alive)[:, :n].reshape(-1)
-        movers, legs = movers_after(movers, legs, jnp.float32(k * dt))
         # the env's test, round(distance, 2) < goal_range; a step that reaches the goal counts even if
         # it also collides (the env pays the goal reward then), so this is the permissive side
         open_goals = np.flatnonzero(first < 0)
@@ -99,12 +113,9 @@ def reachable_goals(env, goals, horizon: int = 500, cell: float = 0.02, yaw_bins
             counts.append(0)
             break
         # merge states in one (x, y, yaw) cell: keep the first
-        ix = np.floor(poses[:, 0] / cell).astype(np.int64)
-        iy = np.floor(poses[:, 1] / cell).astype(np.int64)
-        iw = np.floor((poses[:, 2] + np.pi) / yaw_step).astype(np.int64) % yaw_bins
-        key = (ix + 100_000) * 400_000 * yaw_bins + (iy + 100_000) * yaw_bins + iw
-        _, keep = np.unique(key, return_index=True)
-        poses = poses[np.sort(keep)]
+        cells = np.stack([np.floor(poses[:, 0] / cell), np.floor(poses[:, 1] / cell),
+                          np.floor((poses[:, 2] + np.pi) / yaw_step) % yaw_bins], -1).astype(np.int64)
+        poses = poses[_first_per_cell(cells)]
         counts.append(len(poses))
         if progress and (k % 25 == 0 or k == horizon):
             print(f"  step {k}/{horizon}: {len(poses):,} states, {np.sum(first >= 0)}/{len(goals)} goals reached",
@@ -132,7 +143,7 @@ def main(argv=None):
     from jaxnav.envs.robotis import RobotisConfig, RobotisEnv
 
     env = RobotisEnv(RobotisConfig(stage=args.stage, noise_sigma=0.0))
-    goals = np.asarray(env._goals, np.float64)
+    goals = np.asarray(env.goal_candidates, np.float64)
     out = args.out or os.path.join("runs", f"robotis-stage{args.stage}-reachability")
     os.makedirs(out, exist_ok=True)
     print(f"robotis-stage{args.stage}: {len(goals)} goal candidates, horizon {args.horizon} steps, "

@@ -115,7 +115,7 @@ def test_goal_respawn_rules(envs):
         assert not np.any(np.all(np.abs(goals - spot) <= 0.4 + 1e-6, -1)), spot
     assert not np.any(np.all(np.abs(goals - np.asarray(last)) < 1.0, -1))
     # uniform over what the rules leave (rejection sampling's distribution)
-    allowed = [g for g in env._goals if not np.all(np.abs(g - np.asarray(last)) < 1.0)]
+    allowed = [g for g in env.goal_candidates if not np.all(np.abs(g - np.asarray(last)) < 1.0)]
     counts = np.unique(goals, axis=0, return_counts=True)[1]
     assert len(counts) == len(allowed) and counts.min() > 0.2 * 4000 / len(allowed)
     env4 = envs[4]
@@ -132,7 +132,7 @@ def test_moving_obstacles_follow_the_scripts(envs):
     s = envs[4].step(s, jnp.int32(2))   # two 0.1 s ticks of the first legs
     np.testing.assert_allclose(np.asarray(s.info["movers"]), [[2 - 0.01, 2 - 0.024], [-2 + 0.014, -2 - 0.002]],
                                atol=1e-6)
-    step = jax.jit(envs[4]._move_obstacles)
+    step = jax.jit(envs[4].move_obstacles)
     movers, legs = s.info["movers"], s.info["legs"]
     for i in range(3000):   # 600 s: both loops come round, legs advance and wrap
         movers, legs = step(movers, legs, 0.0)

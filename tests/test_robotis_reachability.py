@@ -39,3 +39,14 @@ def test_obstacles_never_make_a_goal_reachable_sooner():
 def test_bad_arguments_are_refused():
     with pytest.raises(SystemExit):
         reach.parse_args(["--cell", "0"])
+
+
+def test_first_per_cell_keeps_the_first_row_of_each_distinct_cell():
+    rng = np.random.default_rng(0)
+    cells = np.stack([rng.integers(-40_000, 40_000, 5000) // 997, rng.integers(-3, 3, 5000),
+                      rng.integers(0, 72, 5000) // 9], -1).astype(np.int64)
+    _, first = np.unique(cells, axis=0, return_index=True)   # the slow row-wise oracle
+    np.testing.assert_array_equal(reach._first_per_cell(cells), np.sort(first))
+    assert len(reach._first_per_cell(np.zeros((0, 3), np.int64))) == 0
+    with pytest.raises(OverflowError):
+        reach._first_per_cell(np.array([[0, 0, 0], [2 ** 21, 2 ** 21, 2 ** 21]], np.int64))

@@ -193,7 +193,15 @@ class RobotisEnv(JaxnavEnv):
         """(M, 2) positions of the moving obstacles in this state."""
         return info["movers"]
 
-    def _move_obstacles(self, movers, legs_idx, t):
+    @property
+    def goal_candidates(self) -> np.ndarray:
+        """(G, 2) the goal respawn candidates (the stage 1-3 grid less its exclusions, or the stage 4
+        list); missions draw their goals uniformly from these."""
+        return self._goals.copy()
+
+    def move_obstacles(self, movers, legs_idx, t):
+        """The moving obstacles' (M, 2) positions and leg indices at time t (s) from those at the
+        previous step: stage 3 rotates about the origin, stage 4 walks its legs; static otherwise."""
         if self._rotation:
             a = self._rotation * t
             c, s = jnp.cos(a), jnp.sin(a)
@@ -270,7 +278,7 @@ class RobotisEnv(JaxnavEnv):
         chord = v * dt * jnp.sinc(half / jnp.pi)
         x, y, yaw = x + chord * jnp.cos(yaw + half), y + chord * jnp.sin(yaw + half), wrap_angle(yaw + w * dt)
         t = info["time"] + dt
-        movers, legs_idx = self._move_obstacles(info["movers"], info["legs"], t)
+        movers, legs_idx = self.move_obstacles(info["movers"], info["legs"], t)
         ranges = self.scan(x, y, yaw, movers, noise)
         goal = info["goal"]
         _, heading, distance = self._observe(ranges, x, y, yaw, goal)
