@@ -8,7 +8,9 @@ Each configuration trains its seeds side by side (one vmapped, jitted loop,
 (default: the tuned preset, exploration over 20 % of the budget, lr annealed over all of it) or
 `sb3` (SB3 DQN and sb3-contrib QR-DQN defaults as the study; exploration over the first 10 % /
 0.5 % of the budget as theirs). The observation is the study's (x, y); `--observe-heading` adds
-cos / sin of the heading (not the study's). Then the greedy policy drives one episode from the start (the
+cos / sin of the heading (not the study's). The agent has memory, as DQN on Atari stacks frames: it
+sees the newest (x, y) and the K - 1 moves before it (x10; `--history K`, default 8), from which it can
+tell its heading, which the position alone hides; `--history 1` is the study's memoryless agent. Then the greedy policy drives one episode from the start (the
 task is deterministic: one episode per seed says it all). `--until-solved` (off by default) applies the
 corridor's stopping rule: the greedy episode is also run after every chunk, a seed's agent is kept as
 it was at its first greedy arrival (training stops once every seed has arrived), and the final episode
@@ -40,6 +42,7 @@ import numpy as np
 import jaxnav
 from jaxnav import agents, cli, trainer
 from jaxnav.envs.reward_shaping import accuracy
+from jaxnav.envs.wrappers import ObservationHistory
 from jaxnav.trainer import logging
 
 ALGOS, REWARDS, SCENARIOS = ("dqn", "qrdqn"), ("negative", "positive"), ("no_obstacle", "obstacle")
@@ -47,6 +50,7 @@ GOALS = {"no_obstacle": 0.95, "obstacle": 0.90}
 STUDY = {"no_obstacle": 0.873, "obstacle": 0.745}
 PRESETS = ("reward-shaping-fast", "sb3")
 DEFAULT_STEPS = {"reward-shaping-fast": 6000, "sb3": 15_000}
+DEFAULT_HISTORY = 8   # the agent's memory of the study's (x, y): the newest and 7 moves (README "reward-shaping study")
 
 
 def parse_args(argv=None):
@@ -60,6 +64,9 @@ def parse_args(argv=None):
                    help="agent preset (sb3: the study's SB3 / sb3-contrib defaults)")
     p.add_argument("--observe-heading", action="store_true",
                    help="observe (x, y, cos yaw, sin yaw) instead of the study's position only")
+    p.add_argument("--history", type=int, default=DEFAULT_HISTORY, metavar="K",
+                   help="the agent sees the last K observations: the newest and the K-1 moves between them x10 "
+                        f"(jaxnav.envs.wrappers.ObservationHistory; default {DEFAULT_HISTORY}; 1: the study's memoryless agent)")
     p.add_argument("--steps", type=int, default=None,
                    help="vector env steps per seed (default 6000 for reward-shaping-fast, 15000 for sb3)")
     p.add_argument("--num-envs", type=int, default=16)
@@ -72,7 +79,7 @@ def parse_args(argv=None):
     args = p.parse_args(argv)
     if args.steps is None:
         args.steps = DEFAULT_STEPS[args.preset]
-    cli.check(args, positive=("steps", "num_envs", "chunk_steps"), out_dir="out")
+    cli.check(args, positive=("steps", "num_envs", "chunk_steps", "history"), out_dir="out")
 
     def bad(msg):
         raise cli.UsageError(msg)
@@ -108,6 +115,19 @@ def greedy_episode(env, algo, acfg, agent_state):
 
     final, d0, n, path = jax.device_get(run(agent_state))
     return float(final), float(d0), int(n), np.asarray(path)[:int(n)]
+
+
+# A step moves the robot at most 0.07 m: x10 makes a move an input of order one, like the position.
+MOVE_SCALE = 10.0
+
+
+def make_env(reward, scenario, observe_heading=False, history=1):
+    """The study's task; with history K > 1 the agent sees the newest observation and the K - 1 moves
+    before it (the env still observes the position only, unless observe_heading)."""
+    env = jaxnav.make("reward-shaping", reward=reward, obstacle=scenario == "obstacle", observe_heading=observe_heading)
+    if history > 1:
+        env = ObservationHistory(env, history, delta_scale=MOVE_SCALE)
+    return env
 
 
 def agent_config(algo, budget, preset="reward-shaping-fast"):
@@ -161,8 +181,7 @@ def main(argv=None):
         for reward in args.rewards:
             for scen in args.scenarios:
                 label = f"{algo}/{reward}/{scen}"
-                env = jaxnav.make("reward-shaping", reward=reward, obstacle=scen == "obstacle",
-                                  observe_heading=args.observe_heading)
+                env = make_env(reward, scen, args.observe_heading, args.history)
                 budget = args.steps * args.num_envs
                 acfg = agent_config(algo, budget, args.preset)
                 stop = dict(eval_every=1, eval_missions=1, until_solved=True) if args.until_solved else {}
@@ -216,6 +235,7 @@ def main(argv=None):
         f.write(md)
     summary = {"results": results, "seeds": args.seeds, "num_envs": args.num_envs, "steps_per_seed": args.steps,
                "preset": args.preset, "observation": "x, y, cos yaw, sin yaw" if args.observe_heading else "x, y",
+               "history": args.history, "history_move_scale": MOVE_SCALE if args.history > 1 else None,
                "until_solved": args.until_solved,
                "wall_s": time.perf_counter() - t0, "load_average": os.getloadavg()}
     with open(os.path.join(args.out, "summary.json"), "w") as f:

@@ -10,7 +10,9 @@ import numpy as np
 import pytest
 
 import jaxnav
+from jaxnav import spaces
 from jaxnav.envs import reward_shaping as rs
+from jaxnav.envs.wrappers import ObservationHistory, wrap_for_training
 
 
 @pytest.fixture(scope="module")
@@ -87,13 +89,17 @@ def test_reward_shaping_cli_smoke(tmp_path):
     out = tmp_path / "rs"
     r = _run(["experiments.reward_shaping", "--algos", "qrdqn", "--rewards", "positive", "--scenarios", "obstacle",
               "--steps", "40", "--num-envs", "2", "--seeds", "0", "1", "--chunk-steps", "20", "--out", str(out),
-              "--no-progress"], None)
+              "--history", "3", "--no-progress"], None)
     assert r.returncode == 0, r.stderr[-2000:]
-    res = json.loads((out / "summary.json").read_text())["results"]["qrdqn"]["positive"]["obstacle"]
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["history"] == 3 and summary["observation"] == "x, y"
+    res = summary["results"]["qrdqn"]["positive"]["obstacle"]
     assert len(res["final_distance"]) == 2 and -3 < res["accuracy"] <= 1 and 0 <= res["within_0.3m"] <= 1
     assert (out / "curves.png").exists() and (out / "results.md").exists()
     bad = _run(["experiments.reward_shaping", "--rewards", "shaped"], None)
     assert bad.returncode == 2 and "--rewards 'shaped'" in bad.stderr
+    bad = _run(["experiments.reward_shaping", "--history", "0"], None)
+    assert bad.returncode == 2 and "--history" in bad.stderr
 
 
 def test_robotis_cli_smoke(tmp_path):
@@ -117,3 +123,63 @@ def test_observe_heading_option():
     s1 = env.step(s, jnp.int32(6))   # turn in place by 0.6087 rad
     yaw = 0.035 * 40 / 0.23 * 0.1
     np.testing.assert_allclose(np.asarray(s1.obs[2:]), [math.cos(yaw), math.sin(yaw)], atol=1e-6)
+
+
+def test_observation_history_stacks_newest_first_and_starts_full(env):
+    hist = ObservationHistory(env, 3)
+    assert hist.observation_space.shape == (6,) and hist.observation_size == 6
+    np.testing.assert_allclose(hist.observation_space.low_array, -10.0)
+    s = hist.reset(jax.random.PRNGKey(0))
+    p0 = [0.056, 0.062]                        # the gyro link at the start, yaw 0
+    np.testing.assert_allclose(np.asarray(s.obs), p0 * 3, atol=1e-6)
+    s1 = hist.step(s, jnp.int32(0))            # both wheels forward: +0.07 m along x
+    p1 = [0.126, 0.062]
+    np.testing.assert_allclose(np.asarray(s1.obs), p1 + p0 + p0, atol=1e-6)
+    s2 = hist.step(s1, jnp.int32(0))
+    np.testing.assert_allclose(np.asarray(s2.obs), [0.196, 0.062] + p1 + p0, atol=1e-6)
+    np.testing.assert_allclose(np.asarray(s.obs), p0 * 3, atol=1e-6)   # the input state is untouched
+
+
+def test_observation_history_as_moves_shows_the_heading(env):
+    hist = ObservationHistory(env, 3, delta_scale=10.0)
+    s = hist.reset(jax.random.PRNGKey(0))
+    np.testing.assert_allclose(np.asarray(s.obs), [0.056, 0.062, 0, 0, 0, 0], atol=1e-6)
+    # turn in place: the base stays at the origin, the off-centre gyro link swings through the yaw
+    yaw = 0.035 * 40 / 0.23 * 0.1
+    g = [0.056 * math.cos(yaw) - 0.062 * math.sin(yaw), 0.056 * math.sin(yaw) + 0.062 * math.cos(yaw)]
+    s1 = hist.step(s, jnp.int32(6))
+    move = [10 * (g[0] - 0.056), 10 * (g[1] - 0.062)]
+    np.testing.assert_allclose(np.asarray(s1.obs), g + move + [0, 0], atol=1e-5)
+    s2 = hist.step(s1, jnp.int32(4))            # both wheels stopped: no move, the last one shifts back
+    np.testing.assert_allclose(np.asarray(s2.obs), g + [0, 0] + move, atol=1e-5)
+    np.testing.assert_allclose(hist.observation_space.high_array[2:], 10 * 20.0)   # a move spans the box at most
+
+
+def test_observation_history_restarts_at_an_auto_reset(env):
+    benv = wrap_for_training(ObservationHistory(env, 3), num_envs=2, episode_length=2)
+    s = benv.reset(jax.random.PRNGKey(1))
+    step = jax.jit(benv.step)
+    s = step(s, jnp.zeros(2, jnp.int32))
+    s = step(s, jnp.zeros(2, jnp.int32))       # the time limit ends both episodes here
+    assert np.all(np.asarray(s.done) == 1)
+    np.testing.assert_allclose(np.asarray(s.obs), [[0.056, 0.062] * 3] * 2, atol=1e-6)   # fresh, full of the start
+    np.testing.assert_allclose(np.asarray(s.info["next_obs"])[:, :2], [[0.196, 0.062]] * 2, atol=1e-6)
+    np.testing.assert_allclose(np.asarray(s.info["next_obs"])[:, 2:4], [[0.126, 0.062]] * 2, atol=1e-6)
+
+
+def test_observation_history_refuses_bad_arguments(env):
+    with pytest.raises(ValueError, match="history length"):
+        ObservationHistory(env, 0)
+    with pytest.raises(ValueError, match="delta_scale"):
+        ObservationHistory(env, 2, delta_scale=0.0)
+    with pytest.raises(ValueError, match="flat Box"):
+        ObservationHistory(_DiscreteObs(env), 2)
+
+
+class _DiscreteObs:
+    """An env stub whose observation is a discrete index (nothing to stack as a vector)."""
+
+    def __init__(self, env):
+        self.env = env
+
+    observation_space = property(lambda self: spaces.Discrete(4))

@@ -15,7 +15,8 @@ For our trainer::
 
 For brax's own trainers pass `wrap_env_fn=brax_wrap` (same signature as
 `brax.envs.wrappers.training.wrap`). `DiscreteActions(env, table)` turns a continuous-action
-task into a discrete one (an index picks a row of the table). The info keys are named in
+task into a discrete one (an index picks a row of the table); `ObservationHistory(env, k)`
+shows the agent its last k observations. The info keys are named in
 `jaxnav.envs.keys`.
 """
 from __future__ import annotations
@@ -161,6 +162,62 @@ class DiscreteActions(Wrapper):
 
     def step(self, state, action):
         return self.env.step(state, jnp.asarray(self.table)[action])
+
+
+class ObservationHistory(Wrapper):
+    """The last `length` observations as one flat observation (DQN's frame stack), newest first.
+
+    For a task whose observation does not show its whole state (the reward-shaping study's
+    position-only (x, y) hides the heading), the agent sees the same sensor over a few steps
+    and can infer what one reading hides. With `delta_scale` the observation is instead the
+    newest reading followed by the `length - 1` changes between successive readings, times
+    `delta_scale`: the same information, but a move of a few centimetres per step is an input
+    of order one rather than a small difference of two large ones, which a small net learns from
+    far more easily. At reset every slot holds the first observation (no move yet). Apply it
+    to the single env, before `wrap_for_training`; the history lives in `info['obs_history']`,
+    so an auto-reset starts a fresh one.
+    """
+
+    def __init__(self, env: Env, length: int, delta_scale: float | None = None):
+        super().__init__(env)
+        inner = base.observation_space(env)
+        if int(length) < 1:
+            raise ValueError(f"history length must be >= 1, got {length}")
+        if delta_scale is not None and not float(delta_scale) > 0:
+            raise ValueError(f"delta_scale must be > 0 (or None for the raw stack), got {delta_scale}")
+        if not isinstance(inner, spaces.Box) or len(inner.shape) != 1:
+            raise ValueError(f"ObservationHistory needs a flat Box observation, got {inner.describe()}")
+        self.length, self.delta_scale, self._inner = int(length), delta_scale, inner
+
+    @property
+    def observation_space(self) -> spaces.Box:
+        low, high = self._inner.low_array, self._inner.high_array
+        if self.delta_scale is None:
+            lows, highs = [low] * self.length, [high] * self.length
+        else:   # a change spans at most the box's width (unbounded where the box is)
+            width = self.delta_scale * (high - low)
+            lows, highs = [low] + [-width] * (self.length - 1), [high] + [width] * (self.length - 1)
+        return spaces.Box(np.concatenate(lows), np.concatenate(highs), (self.length * self._inner.size,))
+
+    @property
+    def observation_size(self) -> int:
+        return self.length * self._inner.size
+
+    def _observe(self, state, history):
+        state = state.replace(info={**state.info, "obs_history": history})   # a new dict: inputs stay as they were
+        if self.delta_scale is not None:
+            moves = self.delta_scale * (history[..., :-1, :] - history[..., 1:, :])
+            history = jnp.concatenate([history[..., :1, :], moves], axis=-2)
+        return state.replace(obs=history.reshape(*history.shape[:-2], -1))
+
+    def reset(self, rng):
+        state = self.env.reset(rng)
+        return self._observe(state, jnp.repeat(state.obs[..., None, :], self.length, axis=-2))
+
+    def step(self, state, action):
+        old = state.info["obs_history"]
+        state = self.env.step(state, action)
+        return self._observe(state, jnp.concatenate([state.obs[..., None, :], old[..., :-1, :]], axis=-2))
 
 
 def _episode_length(env: Env, episode_length: int | None) -> int:
