@@ -147,6 +147,9 @@ def parse_args(argv=None):
     p.add_argument("--demo-fraction-end", type=float, default=None,
                    help="mixed replay: anneal the share linearly to this value ...")
     p.add_argument("--anneal-updates", type=int, default=0, help="... over this many gradient updates")
+    p.add_argument("--pretrain-updates", type=int, default=0, metavar="N",
+                   help="with --demos (mixed / nair replay): N gradient updates on the demonstrations alone "
+                        "before the first env step")
     p.add_argument("--bc-weight", type=float, default=None,
                    help="Q-filtered behaviour cloning on demonstration samples (default 0: off)")
     p.add_argument("--set", nargs="+", default=None, metavar="KEY=VALUE", dest="agent_set",
@@ -202,6 +205,8 @@ def _demo_config(args):
         kw["demo_fraction"] = args.demo_fraction
     if args.demo_fraction_end is not None:
         kw.update(demo_fraction_end=args.demo_fraction_end, anneal_updates=args.anneal_updates)
+    if args.pretrain_updates:
+        kw["pretrain_updates"] = args.pretrain_updates
     return demo_replay.make_config(args.demo_replay, **kw)
 
 
@@ -221,8 +226,10 @@ def main(argv=None):
         raise cli.UsageError("--train-semantics with --resume: a resumed run keeps its training env")
     if args.resume and args.random_starts is not None:
         raise cli.UsageError("--random-starts with --resume: a resumed run keeps its training env")
-    cli.check(args, positive=CLI_POSITIVE, nonnegative=("checkpoint_every", "anneal_updates", "restart_after"), out_dir="out",
+    cli.check(args, positive=CLI_POSITIVE, nonnegative=("checkpoint_every", "anneal_updates", "restart_after", "pretrain_updates"), out_dir="out",
               resume="resume", files=("demos",))
+    if args.pretrain_updates and not args.demos:
+        raise cli.UsageError("--pretrain-updates needs --demos: it trains on the demonstrations alone")
     env_over = cli.env_overrides(args.env, world=args.world, robot=args.robot)  # checked like jaxnav.make
     import jax
 

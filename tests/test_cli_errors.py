@@ -87,6 +87,8 @@ CASES = [
     ("experiments.corridor", ["--episode-length", "0"], ["--episode-length 0"]),
     ("experiments.corridor", ["--eval-missions", "0"], ["--eval-missions 0"]),
     ("experiments.corridor", ["--checkpoint-every", "-1"], ["--checkpoint-every -1", ">= 0"]),
+    ("experiments.corridor", ["--pretrain-updates", "-1"], ["--pretrain-updates -1", ">= 0"]),
+    ("experiments.corridor", ["--pretrain-updates", "100"], ["--pretrain-updates", "--demos"]),
     ("experiments.corridor", ["--steps", "many"], ["--steps", "'many'", "int"]),
     ("experiments.corridor", ["--env", "nope"], ["--env", "'nope'", "corridor", "maze"]),
     ("experiments.corridor", ["--algo", "ppo"], ["--algo", "'ppo'", "td3"]),

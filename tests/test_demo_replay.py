@@ -115,6 +115,8 @@ def test_demo_fraction_anneals_linearly():
     (dict(demo_fraction_end=0.1), "anneal_updates"),
     (dict(eps=0.0), "eps"),
     (dict(is_normalise="global"), "is_normalise"),
+    (dict(pretrain_updates=-1), "pretrain_updates"),
+    (dict(mode="prioritized", pretrain_updates=10), "mixed demo replay"),
 ])
 def test_bad_demo_configs_raise(kw, msg):
     with pytest.raises(ValueError, match=msg):
@@ -438,6 +440,54 @@ def test_trainer_runs_with_demonstrations(preset, tmp_path):
     with pytest.raises(ValueError, match="demonstrations"):
         train.train(PointEnv(), tcfg, acfg, resume=str(tmp_path), wrap_fn=wrap, progress=False,
                     tensorboard=False)
+
+
+def _point_loop(pretrain_updates, bc_weight=10.0):
+    from jaxnav import trainer as train
+    from test_agents import PointEnv, wrap
+    tcfg = train.TrainConfig(algo="ddpg", preset="parallel", num_envs=16, total_steps=16 * 40,
+                             episode_length=30, chunk_steps=10, seed=1, checkpoint_every=1)
+    acfg = agents.make_config("ddpg", "parallel", actor_hidden=(32, 32), critic_hidden=(32, 32),
+                              batch_size=64, buffer_size=2000, learning_starts=64, actor_lr=1e-3,
+                              bc_weight=bc_weight, bc_q_filter=False)
+    cfg = dr.make_config("nair", pretrain_updates=pretrain_updates)
+    return PointEnv(), tcfg, acfg, cfg, wrap
+
+
+def test_pretraining_on_the_demonstrations_alone_imitates_them_and_leaves_the_run_as_it_was():
+    from jaxnav.trainer.loop import init, make_loop, pretrain
+    demos = _point_demos()
+    env, tcfg, acfg, cfg, wrap = _point_loop(300)
+    loop = make_loop(env, tcfg, acfg, demos, cfg, wrap)
+    c0 = init(loop, 1)
+    c1, info = pretrain(loop, c0, 300)
+    np.testing.assert_allclose(np.asarray(info["demo_frac"]), 1.0)   # the agent's buffer is still empty
+    assert np.asarray(info["critic_loss"]).shape == (300,) and np.all(np.isfinite(np.asarray(info["critic_loss"])))
+    err = lambda c: float(jnp.mean((ddpg.policy(acfg, c.agent, jnp.asarray(demos.obs)) - demos.action) ** 2))
+    assert err(c1) < 0.3 * err(c0), (err(c0), err(c1))
+    # nothing but the agent moved: no env step, no transition stored, the run's key and update clock unchanged
+    for name in ("replay", "env_state", "key", "vsteps", "updates"):
+        for x, y in zip(jax.tree.leaves(getattr(c1, name)), jax.tree.leaves(getattr(c0, name))):
+            np.testing.assert_array_equal(np.asarray(x), np.asarray(y), err_msg=name)
+    again, _ = pretrain(loop, c0, 300)   # a seed fixes it
+    for x, y in zip(jax.tree.leaves(again.agent), jax.tree.leaves(c1.agent)):
+        np.testing.assert_array_equal(np.asarray(x), np.asarray(y))
+
+
+def test_a_pretrained_run_resumes_exactly_without_pretraining_again(tmp_path):
+    from jaxnav import trainer as train
+    demos = _point_demos()
+    env, tcfg, acfg, cfg, wrap = _point_loop(200)
+    kw = dict(wrap_fn=wrap, progress=False, tensorboard=False, demos=demos)
+    whole = train.train(env, tcfg, acfg, out_dir=str(tmp_path / "whole"), demo_cfg=cfg, **kw)
+    train.train(env, tcfg, acfg, out_dir=str(tmp_path / "part"), demo_cfg=cfg, stop_after_chunks=2, **kw)
+    resumed = train.train(env, None, resume=str(tmp_path / "part"), **kw)
+    for x, y in zip(jax.tree.leaves(resumed.carry.agent), jax.tree.leaves(whole.carry.agent)):
+        np.testing.assert_array_equal(np.asarray(x), np.asarray(y))
+    plain = train.train(env, tcfg, acfg, out_dir=str(tmp_path / "plain"), demo_cfg=dr.make_config("nair"), **kw)
+    assert not np.array_equal(np.asarray(jax.tree.leaves(plain.carry.agent)[0]),
+                              np.asarray(jax.tree.leaves(whole.carry.agent)[0]))
+    assert train.read_meta(str(tmp_path / "whole" / "checkpoint.npz"))["demo_config"]["pretrain_updates"] == 200
 
 
 def _human_mat():

@@ -44,6 +44,9 @@ class DemoConfig:
     demo_fraction: float = 0.5  # share of every batch drawn from the demonstrations
     demo_fraction_end: Optional[float] = None  # linear anneal target (None: constant)
     anneal_updates: int = 0  # gradient updates over which f goes to demo_fraction_end
+    # gradient updates on the demonstrations alone before the first env step (mixed only; the
+    # anneal's clock starts after them)
+    pretrain_updates: int = 0
     # prioritized (defaults: the study's values)
     alpha: float = 0.3  # P(i) ~ p_i^alpha
     beta: float = 1.0  # importance weights (N P(i))^-beta
@@ -65,6 +68,11 @@ class DemoConfig:
             raise ValueError(f"anneal_updates must be >= 0, got {self.anneal_updates}")
         if self.demo_fraction_end is not None and self.anneal_updates == 0:
             raise ValueError("demo_fraction_end needs anneal_updates > 0")
+        if self.pretrain_updates < 0:
+            raise ValueError(f"pretrain_updates must be >= 0, got {self.pretrain_updates}")
+        if self.pretrain_updates and self.mode != "mixed":
+            raise ValueError(f"pretrain_updates needs the mixed demo replay (its demonstrations sit in their own "
+                             f"buffer), not mode={self.mode!r}")
         if self.alpha < 0 or self.beta < 0:
             raise ValueError(f"alpha and beta must be >= 0, got {self.alpha}, {self.beta}")
         if self.eps <= 0:

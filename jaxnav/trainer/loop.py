@@ -155,6 +155,32 @@ def update_burst(algo, acfg, rp: Replay, agent, rstate, updates, key, ready):
     return jax.lax.cond(ready, run, skip, (agent, rstate, updates))
 
 
+# salt for the pretraining key: folded into the run's key, so the key stream of the run itself is
+# the same with and without pretraining
+_PRETRAIN_SALT = 0x9E7
+
+
+def pretrain(loop: Loop, carry: Carry, num_updates: int):
+    """`num_updates` gradient updates on the demonstrations alone, before the first env step
+    (offline pretraining of actor and critic, as in DQfD and Nair et al.'s BC start): the mixed
+    replay draws its whole batch from the demonstrations while the agent's buffer is empty.
+    The update counter stays 0, so the demo-share anneal starts with the run. Returns (carry,
+    per-update info stacked over the updates)."""
+    if not loop.replay.demos or loop.replay.name != "mixed":
+        raise ValueError(f"pretraining needs demonstrations in the mixed replay, got {loop.replay.name!r}")
+    algo, acfg, rp = loop.algo, loop.acfg, loop.replay
+
+    @jax.jit
+    def run(agent, rstate, key):
+        def one(a, k):
+            a, _, info = update_step(algo, acfg, rp, a, rstate, jnp.zeros((), jnp.int32), k)
+            return a, info
+        return jax.lax.scan(one, agent, jax.random.split(key, num_updates))
+
+    agent, info = run(carry.agent, carry.replay, jax.random.fold_in(carry.key, _PRETRAIN_SALT))
+    return carry._replace(agent=agent), info
+
+
 def make_chunk(loop: Loop) -> Callable:
     """chunk(carry) -> (carry, per-iteration stats), not yet jitted."""
     algo, acfg, benv, rp, n = loop.algo, loop.acfg, loop.benv, loop.replay, loop.num_envs

@@ -25,7 +25,7 @@ from jaxnav import agents
 from jaxnav.replay import DemoConfig
 from jaxnav.trainer import checkpoint, logging
 from jaxnav.trainer.config import TrainConfig, check_configs, schedule
-from jaxnav.trainer.loop import Carry, Loop, init, make_chunk, make_loop
+from jaxnav.trainer.loop import Carry, Loop, init, make_chunk, make_loop, pretrain
 
 
 @dataclass
@@ -150,11 +150,14 @@ def train(env, tcfg: Optional[TrainConfig], acfg=None, out_dir: Optional[str] = 
     bar = logging.Progress(num_chunks * steps_per_chunk, loop.outcomes, enabled=progress)
     bar.note(logging.schedule_note(tcfg.total_steps, sched, n) if start_chunk == 0 else None)
 
+    pretrain_notes = []   # shown after the compile's progress line
+
     def first_carry():
         c = init(loop, tcfg.seed)  # eagerly, op by op, as it always was (a jitted init rounds differently)
-        if resume is not None:
+        if resume is not None:   # a checkpoint is past any pretraining
             c, meta = checkpoint.load(os.path.join(resume, checkpoint.CHECKPOINT), c)
             return c, meta.get("wall_s", 0.0)
+        c, pretrain_notes[:] = _pretrained(loop, c, demo_cfg)
         return c, 0.0
 
     evaluator, eval_s = None, 0.0
@@ -187,6 +190,8 @@ def train(env, tcfg: Optional[TrainConfig], acfg=None, out_dir: Optional[str] = 
             carry, prev_wall = first_carry()
             loop, carry, chunk_fn = distributed.compile_chunk(loop, carry, devices)
     compile_s = time.perf_counter() - t0
+    for text in pretrain_notes:
+        bar.note(text)
     info_cols, _, fields = _columns(loop, chunk_fn)
     if tcfg.eval_every:
         if evaluator is None:
@@ -293,6 +298,19 @@ def train(env, tcfg: Optional[TrainConfig], acfg=None, out_dir: Optional[str] = 
                        fields, time_to_solve, time.perf_counter() - t_call, eval_s)
 
 
+def _pretrained(loop: Loop, carry: Carry, demo_cfg: Optional[DemoConfig]) -> tuple[Carry, list]:
+    """The carry after `demo_cfg.pretrain_updates` updates on the demonstrations alone (none: as
+    given), and a note for the progress output."""
+    num = demo_cfg.pretrain_updates if demo_cfg is not None else 0
+    if not num:
+        return carry, []
+    t0 = time.perf_counter()
+    carry, info = pretrain(loop, carry, num)
+    losses = {k: float(v[-1]) for k, v in info.items() if k in ("critic_loss", "actor_loss")}
+    return carry, [f"pretrained on the demonstrations: {num} updates in {time.perf_counter() - t0:.1f} s"
+                   + "".join(f", last {k} {v:.3g}" for k, v in losses.items())]
+
+
 def _restart_due(stall: dict, goals_reached: int, restart_after: int) -> bool:
     """Count one unsolved evaluation into `stall` ({"evals_without_goal", "restarts"}, updated in place):
     True (and one more restart counted) when it makes `restart_after` in a row without a goal."""
@@ -353,7 +371,7 @@ def run_seeds(env, tcfg: TrainConfig, acfg, seeds: Sequence[int], demos=None,
     loop = make_loop(env, tcfg, acfg, demos, demo_cfg if demos is not None else None, wrap_fn)
     sched = schedule(tcfg, acfg)
     num_chunks = num_chunks or sched.num_chunks
-    carries = [init(loop, s) for s in seeds]
+    carries = [_pretrained(loop, init(loop, s), demo_cfg if demos is not None else None)[0] for s in seeds]
     carry = jax.tree.map(lambda *x: jnp.stack(x), *carries)
     del carries
     t0 = time.perf_counter()
