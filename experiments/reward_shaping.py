@@ -9,9 +9,10 @@ Each configuration trains its seeds side by side (one vmapped, jitted loop,
 `sb3` (SB3 DQN and sb3-contrib QR-DQN defaults as the study; exploration over the first 10 % /
 0.5 % of the budget as theirs). The observation is the study's (x, y); `--observe-heading` adds
 cos / sin of the heading (not the study's). The agent has memory, as DQN on Atari stacks frames: it
-sees the newest (x, y) and the K - 1 moves before it (x10; `--history K`, default 8), from which it can
-tell its heading, which the position alone hides; `--history 1` is the study's memoryless agent. Then the greedy policy drives one episode from the start (the
-task is deterministic: one episode per seed says it all). `--until-solved` (off by default) applies the
+sees the newest (x, y) and the K - 1 moves before it (x10; `--history K`, default 8), from which it
+can tell its heading, which the position alone hides; `--history 1` is the study's memoryless agent.
+Then the greedy policy drives one episode from the start (the task is deterministic: one episode per
+seed says it all). `--until-solved` (off by default) applies the
 corridor's stopping rule: the greedy episode is also run after every chunk, a seed's agent is kept as
 it was at its first greedy arrival (training stops once every seed has arrived), and the final episode
 is that snapshot's; a seed that never arrives is judged on its last agent.

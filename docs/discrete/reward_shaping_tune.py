@@ -1,5 +1,6 @@
 """Reward-shaping tuning harness (issue 11): `PYTHONPATH=$PWD python docs/discrete/reward_shaping_tune.py STEPS NUM_ENVS SPEC...`,
-SPEC = algo:reward:scenario:JSON overrides of the sb3 preset (plus "env", "exploration_frac", "lr_decay_frac");
+SPEC = algo:reward:scenario:JSON overrides of the sb3 preset (plus "env", "exploration_frac", "lr_decay_frac",
+"history" K and "deltas" (default true: the newest obs and K-1 moves x10; false: the raw stack));
 3 seeds vmapped, the greedy episode per seed; appends to scratch/tune.jsonl (this session's rows: reward_shaping_tune.jsonl)."""
 import json, os, sys, time
 sys.path.insert(0, os.getcwd())
@@ -18,7 +19,11 @@ def run(spec, steps, num_envs, seeds=(0, 1, 2), chunk=250):
         o["exploration_steps"] = int(o.pop("exploration_frac") * steps * num_envs)
     if "lr_decay_frac" in o:
         o["lr_decay_steps"] = int(o.pop("lr_decay_frac") * steps * num_envs)
+    hist = o.pop("history", 1)   # the agent's memory (experiments.reward_shaping --history)
     env = jaxnav.make("reward-shaping", reward=reward, obstacle=scen == "obstacle", **envo)
+    if hist > 1:
+        from jaxnav.envs.wrappers import ObservationHistory
+        env = ObservationHistory(env, hist, delta_scale=10.0 if o.pop("deltas", True) else None)
     acfg = agents.make_config(algo, preset, **o)
     tcfg = trainer.TrainConfig(algo=algo, preset=preset, num_envs=num_envs, total_steps=steps * num_envs,
                                chunk_steps=chunk)
