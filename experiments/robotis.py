@@ -67,6 +67,9 @@ def parse_args(argv=None):
     p.add_argument("--eval-missions", type=int, default=50)
     p.add_argument("--eval-episodes", type=int, default=10)
     p.add_argument("--out", default=None)
+    p.add_argument("--obstacle-rotation", type=float, default=None, metavar="RAD_S",
+                   help="stage 3 only: the cylinders' speed about the origin (default: the study's 0.5 rad/s; "
+                        "another speed is not the study's task)")
     p.add_argument("--no-progress", action="store_true")
     args = p.parse_args(argv)
     cli.check(args, positive=("steps", "num_envs", "chunk_steps", "eval_missions", "eval_episodes", "buffer_size"),
@@ -77,6 +80,8 @@ def parse_args(argv=None):
 
     if args.stage not in GOALS:
         bad(f"--stage {args.stage}: use one of {sorted(GOALS)}")
+    if args.obstacle_rotation is not None and (args.stage != 3 or args.obstacle_rotation < 0):
+        bad(f"--obstacle-rotation {args.obstacle_rotation}: only stage 3's cylinders rotate; use a speed >= 0 rad/s")
     if args.algo not in ("dqn", "qrdqn"):
         bad(f"--algo {args.algo!r}: use dqn or qrdqn")
     if args.preset not in agents.get(args.algo).PRESETS:
@@ -145,7 +150,8 @@ def main(argv=None):
     args = parse_args(argv)
     t_start = time.perf_counter()
     env_name = f"robotis-stage{args.stage}"
-    env = jaxnav.make(env_name)
+    over = {} if args.obstacle_rotation is None else {"obstacle_rotation": args.obstacle_rotation}
+    env = jaxnav.make(env_name, **over)
     acfg = agents.make_config(args.algo, args.preset)
     total = args.steps * args.num_envs
     if acfg.eps_schedule == "linear":   # as SB3: explore over the first 10 % of training
@@ -156,7 +162,8 @@ def main(argv=None):
     acfg = dataclasses.replace(acfg, buffer_size=buffer).validate()
     tcfg = trainer.TrainConfig(algo=args.algo, preset=args.preset, num_envs=args.num_envs,
                                total_steps=args.steps * args.num_envs, chunk_steps=args.chunk_steps)
-    out = args.out or os.path.join("runs", f"{env_name}-{args.algo}-{args.preset}")
+    tag = "" if args.obstacle_rotation is None else f"-rot{args.obstacle_rotation:g}"
+    out = args.out or os.path.join("runs", f"{env_name}{tag}-{args.algo}-{args.preset}")
     os.makedirs(out, exist_ok=True)
     title = f"{env_name} {args.algo} ({args.preset}), seeds {args.seeds}"
 
@@ -225,7 +232,8 @@ def main(argv=None):
     cf = [s["collision_free"] for s in per_seed]
     goal = GOALS[args.stage]
     summary = {
-        "env": env_name, "algo": args.algo, "preset": args.preset, "seeds": args.seeds,
+        "env": env_name, "obstacle_rotation": env.obstacle_rotation if args.stage == 3 else None,
+        "algo": args.algo, "preset": args.preset, "seeds": args.seeds,
         "env_steps_per_seed": sched.num_chunks * sched.steps_per_chunk, "num_envs": args.num_envs,
         "agent_config": dataclasses.asdict(acfg),
         "eval": {"success_rate": float(np.median(sr)), "success_rate_range": [min(sr), max(sr)],

@@ -131,10 +131,15 @@ def parse_args(argv=None):
     p.add_argument("--horizon", type=int, default=500, help="steps (default 500, the evaluation's)")
     p.add_argument("--cell", type=float, default=0.02, help="merge states within this x / y cell (m)")
     p.add_argument("--yaw-bins", type=int, default=72, help="merge states within 360 / this degrees of yaw")
+    p.add_argument("--obstacle-rotation", type=float, default=None, metavar="RAD_S",
+                   help="stage 3's cylinder speed about the origin (default: the world's 0.5 rad/s); "
+                        "not the study's task: what the goal would allow at another speed")
     p.add_argument("--out", default=None)
     args = p.parse_args(argv)
     if args.horizon < 1 or args.cell <= 0 or args.yaw_bins < 4:
         p.error("--horizon must be >= 1, --cell > 0 and --yaw-bins >= 4")
+    if args.obstacle_rotation is not None and (args.stage != 3 or args.obstacle_rotation < 0):
+        p.error("--obstacle-rotation needs --stage 3 and a speed >= 0 rad/s")
     return args
 
 
@@ -142,9 +147,10 @@ def main(argv=None):
     args = parse_args(argv)
     from jaxnav.envs.robotis import RobotisConfig, RobotisEnv
 
-    env = RobotisEnv(RobotisConfig(stage=args.stage, noise_sigma=0.0))
+    env = RobotisEnv(RobotisConfig(stage=args.stage, noise_sigma=0.0, obstacle_rotation=args.obstacle_rotation))
     goals = np.asarray(env.goal_candidates, np.float64)
-    out = args.out or os.path.join("runs", f"robotis-stage{args.stage}-reachability")
+    tag = "" if args.obstacle_rotation is None else f"-rot{args.obstacle_rotation:g}"
+    out = args.out or os.path.join("runs", f"robotis-stage{args.stage}{tag}-reachability")
     os.makedirs(out, exist_ok=True)
     print(f"robotis-stage{args.stage}: {len(goals)} goal candidates, horizon {args.horizon} steps, "
           f"cells {args.cell} m x {360 / args.yaw_bins:.1f} deg", flush=True)
@@ -153,7 +159,8 @@ def main(argv=None):
     wall = time.time() - t0
     ok = first >= 0
     summary = {
-        "stage": args.stage, "horizon": args.horizon, "cell_m": args.cell, "yaw_bins": args.yaw_bins,
+        "stage": args.stage, "obstacle_rotation_rad_s": env.obstacle_rotation, "horizon": args.horizon,
+        "cell_m": args.cell, "yaw_bins": args.yaw_bins,
         "goals": len(goals), "reachable": int(ok.sum()), "reachable_share": float(ok.mean()),
         "median_first_step": float(np.median(first[ok])) if ok.any() else None,
         "max_states": int(max(counts)) if counts else 0, "steps_searched": len(counts), "wall_s": round(wall, 1),
@@ -172,7 +179,8 @@ def main(argv=None):
         ax.scatter(goals[~ok, 0], goals[~ok, 1], marker="x", c="tab:red", s=18, label="no policy reaches it")
         ax.plot(*env.start_pose[:2], "k^", label="start")
         ax.set_aspect("equal")
-        ax.set_title(f"robotis-stage{args.stage}: {ok.sum()}/{len(goals)} goals reachable within {args.horizon} steps")
+        speed = "" if args.obstacle_rotation is None else f" (cylinders at {args.obstacle_rotation:g} rad/s)"
+        ax.set_title(f"robotis-stage{args.stage}{speed}: {ok.sum()}/{len(goals)} goals reachable within {args.horizon} steps")
         ax.legend(loc="upper right", fontsize=7)
         fig.tight_layout()
         fig.savefig(os.path.join(out, "reachability.png"), dpi=120)

@@ -139,6 +139,21 @@ def test_moving_obstacles_follow_the_scripts(envs):
     assert np.all(np.abs(np.asarray(movers)) < 2.5)
 
 
+def test_obstacle_rotation_option_sets_stage_3s_speed(envs):
+    assert envs[3].obstacle_rotation == 0.5 and envs[2].obstacle_rotation == 0.0
+    slow = jaxnav.make("robotis-stage3", noise_sigma=0.0, obstacle_rotation=0.25)
+    s = slow.step(slow.reset(jax.random.PRNGKey(0)), jnp.int32(2))   # 0.2 s at 0.25 rad/s: 0.05 rad
+    c, n = math.cos(0.05), math.sin(0.05)
+    np.testing.assert_allclose(np.asarray(s.info["movers"][0]), [0.6 * c - 0.6 * n, 0.6 * n + 0.6 * c], atol=1e-6)
+    still = jaxnav.make("robotis-stage3", noise_sigma=0.0, obstacle_rotation=0.0)
+    s = still.step(still.reset(jax.random.PRNGKey(0)), jnp.int32(2))
+    np.testing.assert_allclose(np.asarray(s.info["movers"][0]), [0.6, 0.6], atol=1e-6)
+    with pytest.raises(ValueError, match="do not rotate"):
+        jaxnav.make("robotis-stage2", obstacle_rotation=0.25)
+    with pytest.raises(ValueError, match="obstacle_rotation"):
+        jaxnav.make("robotis-stage3", obstacle_rotation=-1.0)
+
+
 def test_bad_stage_is_rejected():
     with pytest.raises(ValueError, match="stage=5"):
         jaxnav.make("robotis-stage1", stage=5)

@@ -39,6 +39,8 @@ def test_obstacles_never_make_a_goal_reachable_sooner():
 def test_bad_arguments_are_refused():
     with pytest.raises(SystemExit):
         reach.parse_args(["--cell", "0"])
+    with pytest.raises(SystemExit):
+        reach.parse_args(["--stage", "2", "--obstacle-rotation", "0.25"])
 
 
 def test_first_per_cell_keeps_the_first_row_of_each_distinct_cell():

@@ -77,6 +77,7 @@ class RobotisConfig:
     goal_range: float = 0.2
     noise_sigma: float = 0.01             # lidar range noise (m)
     first_goal: bool = False              # True: every episode starts with the first goal (0.6, 0)
+    obstacle_rotation: float | None = None  # rad/s of a rotating stage's cylinders (None: the world's, stage 3: 0.5)
 
     def __post_init__(self):
         if self.stage not in STAGES:
@@ -88,6 +89,8 @@ class RobotisConfig:
                 raise ValueError(f"{name} must be > 0, got {getattr(self, name)}")
         if self.noise_sigma < 0:
             raise ValueError(f"noise_sigma must be >= 0, got {self.noise_sigma}")
+        if self.obstacle_rotation is not None and self.obstacle_rotation < 0:
+            raise ValueError(f"obstacle_rotation must be >= 0 rad/s, got {self.obstacle_rotation}")
 
 
 def yaw_reward(heading, num_actions: int = 5):
@@ -166,6 +169,10 @@ class RobotisEnv(JaxnavEnv):
         self._mover_xy0 = np.array([p for _, _, p, _ in movers], np.float32).reshape(-1, 2)
         self._mover_r2 = np.array([r * r for *_, r in movers], np.float32)
         self._rotation = float(have["obstacle_rotation"][0]) if "obstacle_rotation" in have else 0.0
+        if cfg.obstacle_rotation is not None:
+            if "obstacle_rotation" not in have:
+                raise ValueError(f"obstacle_rotation: stage {cfg.stage}'s obstacles do not rotate (only stage 3's do)")
+            self._rotation = float(cfg.obstacle_rotation)
         legs = [have.get(f"{name}_legs") for name, *_ in movers]
         self._legs = None
         if any(leg is not None for leg in legs):
@@ -198,6 +205,11 @@ class RobotisEnv(JaxnavEnv):
         """(G, 2) the goal respawn candidates (the stage 1-3 grid less its exclusions, or the stage 4
         list); missions draw their goals uniformly from these."""
         return self._goals.copy()
+
+    @property
+    def obstacle_rotation(self) -> float:
+        """The moving cylinders' speed about the origin in rad/s (stage 3; 0: nothing rotates)."""
+        return self._rotation
 
     def move_obstacles(self, movers, legs_idx, t):
         """The moving obstacles' (M, 2) positions and leg indices at time t (s) from those at the
