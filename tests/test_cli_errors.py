@@ -165,6 +165,7 @@ CASES = [
     ("experiments.robotis", ["--eval-missions", "0"], ["--eval-missions 0"]),
     ("experiments.robotis", ["--stage", "5"], ["--stage 5", "[1, 2, 3, 4]"]),
     ("experiments.robotis", ["--algo", "td3"], ["--algo 'td3'", "dqn", "qrdqn"]),
+    ("experiments.robotis", ["--stage", "2", "--obstacle-rotation", "0.25"], ["--obstacle-rotation 0.25", "stage 3"]),
     ("experiments.robotis", ["--preset", "warp9"], ["--preset 'warp9'", "robotis"]),
     ("experiments.robotis", ["--seeds", "0", "0"], ["--seeds", "distinct"]),
     ("experiments.reward_shaping", ["--out", "{tmp}/afile"], ["--out", "afile", "existing file"]),
