@@ -472,6 +472,14 @@ def test_pretraining_on_the_demonstrations_alone_imitates_them_and_leaves_the_ru
     again, _ = pretrain(loop, c0, 300)   # a seed fixes it
     for x, y in zip(jax.tree.leaves(again.agent), jax.tree.leaves(c1.agent)):
         np.testing.assert_array_equal(np.asarray(x), np.asarray(y))
+    # run_seeds pretrains its stacked seeds in one vmapped call: the same updates as seed by seed
+    c2 = init(loop, 2)
+    stacked = jax.tree.map(lambda *x: jnp.stack(x), c0, c2)
+    both, info2 = pretrain(loop, stacked, 300, batched=True)
+    assert np.asarray(info2["critic_loss"]).shape == (2, 300)
+    for i, one in enumerate((c1, pretrain(loop, c2, 300)[0])):
+        for x, y in zip(jax.tree.leaves(both.agent), jax.tree.leaves(one.agent)):
+            np.testing.assert_allclose(np.asarray(x)[i], np.asarray(y), rtol=1e-4, atol=1e-5)
 
 
 def test_a_pretrained_run_resumes_exactly_without_pretraining_again(tmp_path):

@@ -160,24 +160,24 @@ def update_burst(algo, acfg, rp: Replay, agent, rstate, updates, key, ready):
 _PRETRAIN_SALT = 0x9E7
 
 
-def pretrain(loop: Loop, carry: Carry, num_updates: int):
+def pretrain(loop: Loop, carry: Carry, num_updates: int, batched: bool = False):
     """`num_updates` gradient updates on the demonstrations alone, before the first env step
     (offline pretraining of actor and critic, as in DQfD and Nair et al.'s BC start): the mixed
     replay draws its whole batch from the demonstrations while the agent's buffer is empty.
-    The update counter stays 0, so the demo-share anneal starts with the run. Returns (carry,
-    per-update info stacked over the updates)."""
+    The update counter stays 0, so the demo-share anneal starts with the run. `batched`: the
+    carry holds several seeds stacked on a leading axis (`run_seeds`), pretrained in one vmapped
+    call (one compile for all of them). Returns (carry, per-update info stacked over the updates)."""
     if not loop.replay.demos or loop.replay.name != "mixed":
         raise ValueError(f"pretraining needs demonstrations in the mixed replay, got {loop.replay.name!r}")
     algo, acfg, rp = loop.algo, loop.acfg, loop.replay
 
-    @jax.jit
     def run(agent, rstate, key):
         def one(a, k):
             a, _, info = update_step(algo, acfg, rp, a, rstate, jnp.zeros((), jnp.int32), k)
             return a, info
-        return jax.lax.scan(one, agent, jax.random.split(key, num_updates))
+        return jax.lax.scan(one, agent, jax.random.split(jax.random.fold_in(key, _PRETRAIN_SALT), num_updates))
 
-    agent, info = run(carry.agent, carry.replay, jax.random.fold_in(carry.key, _PRETRAIN_SALT))
+    agent, info = jax.jit(jax.vmap(run) if batched else run)(carry.agent, carry.replay, carry.key)
     return carry._replace(agent=agent), info
 
 

@@ -298,15 +298,16 @@ def train(env, tcfg: Optional[TrainConfig], acfg=None, out_dir: Optional[str] = 
                        fields, time_to_solve, time.perf_counter() - t_call, eval_s)
 
 
-def _pretrained(loop: Loop, carry: Carry, demo_cfg: Optional[DemoConfig]) -> tuple[Carry, list]:
+def _pretrained(loop: Loop, carry: Carry, demo_cfg: Optional[DemoConfig],
+                batched: bool = False) -> tuple[Carry, list]:
     """The carry after `demo_cfg.pretrain_updates` updates on the demonstrations alone (none: as
-    given), and a note for the progress output."""
+    given), and a note for the progress output. `batched`: seeds stacked (`loop.pretrain`)."""
     num = demo_cfg.pretrain_updates if demo_cfg is not None else 0
     if not num:
         return carry, []
     t0 = time.perf_counter()
-    carry, info = pretrain(loop, carry, num)
-    losses = {k: float(v[-1]) for k, v in info.items() if k in ("critic_loss", "actor_loss")}
+    carry, info = pretrain(loop, carry, num, batched=batched)
+    losses = {k: float(jnp.mean(v[..., -1])) for k, v in info.items() if k in ("critic_loss", "actor_loss")}
     return carry, [f"pretrained on the demonstrations: {num} updates in {time.perf_counter() - t0:.1f} s"
                    + "".join(f", last {k} {v:.3g}" for k, v in losses.items())]
 
@@ -371,9 +372,10 @@ def run_seeds(env, tcfg: TrainConfig, acfg, seeds: Sequence[int], demos=None,
     loop = make_loop(env, tcfg, acfg, demos, demo_cfg if demos is not None else None, wrap_fn)
     sched = schedule(tcfg, acfg)
     num_chunks = num_chunks or sched.num_chunks
-    carries = [_pretrained(loop, init(loop, s), demo_cfg if demos is not None else None)[0] for s in seeds]
+    carries = [init(loop, s) for s in seeds]
     carry = jax.tree.map(lambda *x: jnp.stack(x), *carries)
     del carries
+    carry, _ = _pretrained(loop, carry, demo_cfg if demos is not None else None, batched=True)
     t0 = time.perf_counter()
     fn = jax.jit(jax.vmap(make_chunk(loop))).lower(carry).compile()
     compile_s = time.perf_counter() - t0
