@@ -45,6 +45,7 @@ import numpy as np
 
 import jaxnav
 from jaxnav import agents, cli, trainer
+from jaxnav.envs.robotis import RobotisConfig
 from jaxnav.trainer import checkpoint, logging
 from jaxnav.trainer.evaluate import make_evaluator
 
@@ -80,8 +81,11 @@ def parse_args(argv=None):
 
     if args.stage not in GOALS:
         bad(f"--stage {args.stage}: use one of {sorted(GOALS)}")
-    if args.obstacle_rotation is not None and (args.stage != 3 or args.obstacle_rotation < 0):
-        bad(f"--obstacle-rotation {args.obstacle_rotation}: only stage 3's cylinders rotate; use a speed >= 0 rad/s")
+    if args.obstacle_rotation is not None:
+        try:  # the config's own check (stage and sign), before anything is built
+            RobotisConfig(stage=args.stage, obstacle_rotation=args.obstacle_rotation)
+        except ValueError as e:
+            bad(f"--obstacle-rotation {args.obstacle_rotation}: {e}")
     if args.algo not in ("dqn", "qrdqn"):
         bad(f"--algo {args.algo!r}: use dqn or qrdqn")
     if args.preset not in agents.get(args.algo).PRESETS:

@@ -138,8 +138,12 @@ def parse_args(argv=None):
     args = p.parse_args(argv)
     if args.horizon < 1 or args.cell <= 0 or args.yaw_bins < 4:
         p.error("--horizon must be >= 1, --cell > 0 and --yaw-bins >= 4")
-    if args.obstacle_rotation is not None and (args.stage != 3 or args.obstacle_rotation < 0):
-        p.error("--obstacle-rotation needs --stage 3 and a speed >= 0 rad/s")
+    if args.obstacle_rotation is not None:
+        from jaxnav.envs.robotis import RobotisConfig
+        try:  # the config's own check (stage and sign), before anything is built
+            RobotisConfig(stage=args.stage, obstacle_rotation=args.obstacle_rotation)
+        except ValueError as e:
+            p.error(f"--obstacle-rotation {args.obstacle_rotation}: {e}")
     return args
 
 

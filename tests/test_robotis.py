@@ -154,6 +154,18 @@ def test_obstacle_rotation_option_sets_stage_3s_speed(envs):
         jaxnav.make("robotis-stage3", obstacle_rotation=-1.0)
 
 
+def test_rotating_stages_are_the_worlds_with_a_rotation(envs):
+    """RobotisConfig refuses obstacle_rotation for a stage outside ROTATING_STAGES before any build; that
+    list must name exactly the stages whose world states a rotation."""
+    from jaxnav.envs.robotis import ROTATING_STAGES, RobotisConfig
+    for stage in (1, 2, 3, 4):
+        have = {envs[stage].mj_model.numeric(i).name for i in range(envs[stage].mj_model.nnumeric)}
+        assert ("obstacle_rotation" in have) == (stage in ROTATING_STAGES), stage
+    with pytest.raises(ValueError, match="stage 4's obstacles do not rotate"):
+        RobotisConfig(stage=4, obstacle_rotation=0.1)
+    assert RobotisConfig(stage=3, obstacle_rotation=0.0).obstacle_rotation == 0.0
+
+
 def test_bad_stage_is_rejected():
     with pytest.raises(ValueError, match="stage=5"):
         jaxnav.make("robotis-stage1", stage=5)

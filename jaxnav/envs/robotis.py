@@ -61,6 +61,9 @@ from jaxnav.envs.nav import _draws, wrap_angle
 from jaxnav.sim import diffdrive, footprint, lidar, world
 
 STAGES = (1, 2, 3, 4)
+# the stages whose world turns its cylinders about the origin (its `obstacle_rotation` numeric; a test
+# keeps this in step with the worlds), so a config can refuse a speed for the others before any build
+ROTATING_STAGES = (3,)
 OUTCOMES = TaskOutcomes(events=(("success", "goal"), ("collision", "crash")), otherwise="timeout", goal="success")
 
 
@@ -89,8 +92,12 @@ class RobotisConfig:
                 raise ValueError(f"{name} must be > 0, got {getattr(self, name)}")
         if self.noise_sigma < 0:
             raise ValueError(f"noise_sigma must be >= 0, got {self.noise_sigma}")
-        if self.obstacle_rotation is not None and self.obstacle_rotation < 0:
-            raise ValueError(f"obstacle_rotation must be >= 0 rad/s, got {self.obstacle_rotation}")
+        if self.obstacle_rotation is not None:
+            if self.obstacle_rotation < 0:
+                raise ValueError(f"obstacle_rotation must be >= 0 rad/s, got {self.obstacle_rotation}")
+            if self.world is None and self.stage not in ROTATING_STAGES:
+                raise ValueError(f"obstacle_rotation: stage {self.stage}'s obstacles do not rotate (only stage "
+                                 f"{' / '.join(map(str, ROTATING_STAGES))}'s do)")
 
 
 def yaw_reward(heading, num_actions: int = 5):
