@@ -1,7 +1,8 @@
 """Scaling over devices (and processes): env steps/s of the corridor env and of the whole TD3 loop.
 
     python -m benchmarks.scaling [--devices 1,2] [--num-envs 4096] [--out DIR] [--name NAME]
-                                 [--draws exact,table] [--no-train] [--processes 2] [--quick]
+                                 [--draws exact,table] [--kinds env,update,train] [--no-train]
+                                 [--one-core] [--rounds R] [--processes 2] [--quick]
 
 Every row runs in a fresh process, because the number of CPU devices
 (`--xla_force_host_platform_device_count`, set by `jaxnav.trainer.distributed.set_host_device_count`)
@@ -15,6 +16,12 @@ change of machine load hits both sides; ratios are taken within one run.
 * ``train``: `jaxnav.trainer.train(..., devices=D)`, TD3 preset `parallel` (batch 1024, 2 updates per
   vector step) at N envs: the trainer's per-chunk env steps/s over chunks in which every iteration
   already updated (replay past `learning_starts`).
+* ``update``: the TD3 `parallel` learner alone: `updates` gradient updates of its batch (1024) in one
+  jitted `lax.scan` on a fixed batch, the batch split over the D devices and the agent replicated
+  (the trainer's own layout). Its rate is stated as the env steps per second that the loop could take
+  if its updates were the only cost (updates/s x num_envs x update_every / updates_per_step): the
+  learner's bound on the `train` row. Like the env rows it records the cores the process kept busy,
+  which bounds what a second device can add: on C cores, at most C / (cores busy of one device).
 * ``--processes P``: an extra env row (and train row unless --no-train) from P local processes over
   loopback (`jax.distributed`, gloo), one device each; the rate is the global one (all processes' envs).
 
@@ -157,6 +164,59 @@ def train_worker(p: dict) -> dict:
             "devices": len(jax.devices()), "device": str(jax.devices()[0]), "peak_rss_mb": common.peak_rss_mb()}
 
 
+def update_worker(p: dict) -> dict:
+    distributed = _start(p)
+    import jax
+    import jax.numpy as jnp
+    from jax.sharding import NamedSharding, PartitionSpec as P
+
+    import jaxnav
+    from jaxnav import agents
+    from jaxnav.envs import base as env_base
+    from jaxnav.replay import Transition
+
+    env = jaxnav.make("corridor", mode="kinematic")
+    obs_space, action_space = env_base.observation_space(env), env_base.action_space(env)
+    algo, acfg = agents.get("td3"), agents.make_config("td3", p["preset"], **p.get("agent_overrides", {}))
+    n, batch_size, U = p["num_envs"], acfg.batch_size, p["updates"]
+    agent = algo.init(acfg, jax.random.PRNGKey(0), obs_space, action_space, n)
+    k_obs, k_next, k_act, k_rew = jax.random.split(jax.random.PRNGKey(1), 4)
+    obs_size, action_size = obs_space.shape[0], action_space.shape[0]
+    batch = Transition(obs=jax.random.normal(k_obs, (batch_size, obs_size)),
+                       action=jax.random.uniform(k_act, (batch_size, action_size), minval=-1.0, maxval=1.0),
+                       reward=jax.random.normal(k_rew, (batch_size,)),
+                       next_obs=jax.random.normal(k_next, (batch_size, obs_size)),
+                       terminated=jnp.zeros((batch_size,)), truncated=jnp.zeros((batch_size,)))
+    mesh = distributed.make_mesh(p["devices"])
+    rep, split = NamedSharding(mesh, P()), NamedSharding(mesh, P(distributed.AXIS))
+    agent, batch = distributed.place(agent, jax.tree.map(lambda _: rep, agent)), \
+        distributed.place(batch, jax.tree.map(lambda _: split, batch))
+
+    def updates(agent, batch, key):
+        def one(a, k):
+            a, info = algo.update(acfg, a, batch, k)
+            return a, info["critic_loss"]
+        return jax.lax.scan(one, agent, jax.random.split(key, U))
+
+    key = distributed.place(jax.random.PRNGKey(2), rep)
+    t = time.perf_counter()
+    fn = jax.jit(updates, in_shardings=(rep, split, rep), out_shardings=(rep, rep)).lower(agent, batch, key).compile()
+    compile_s = time.perf_counter() - t
+    jax.block_until_ready(fn(agent, batch, key))
+    times, cpu = [], []
+    for r in range(p["repeats"]):
+        k = distributed.place(jax.random.PRNGKey(3 + r), rep)
+        t, c = time.perf_counter(), time.process_time()
+        jax.block_until_ready(fn(agent, batch, k))
+        times.append(time.perf_counter() - t)
+        cpu.append(time.process_time() - c)
+    per_update_env_steps = n * acfg.update_every / acfg.updates_per_step
+    rates = [U * per_update_env_steps / x for x in times]
+    return {**p, "env_steps_per_s": common.stats(rates), "updates_per_s": common.stats([U / x for x in times]),
+            "cpu_per_wall": round(sum(cpu) / sum(times), 2), "compile_s": compile_s, "batch_size": batch_size,
+            "devices": len(jax.devices()), "device": str(jax.devices()[0]), "peak_rss_mb": common.peak_rss_mb()}
+
+
 # ============================================================== driver
 
 def _free_port() -> int:
@@ -194,9 +254,10 @@ def plan(args) -> list[dict]:
     draws = args.draws.split(",")
     partitions = args.partitions.split(",")
     env_T = 10 if args.quick else 50
+    kinds = ("env",) if args.no_train else tuple(args.kinds.split(","))
     jobs = []
     for _ in range(args.rounds):
-        for draw in draws:
+        for draw in draws if "env" in kinds else ():
             for d in devices:
                 for part in partitions if d > 1 else ["gspmd"]:  # one device: nothing to partition
                     jobs.append(dict(kind="env", devices=d, local_devices=d, processes=1, num_envs=args.num_envs,
@@ -205,15 +266,22 @@ def plan(args) -> list[dict]:
                 jobs.append(dict(kind="env", devices=1, local_devices=1, processes=1, num_envs=args.num_envs,
                                  noise_draw=draw, T=env_T, repeats=2 if args.quick else 5, partition="gspmd",
                                  cores=1))
-        if not args.no_train:
+        if "update" in kinds:
+            for d in devices:
+                jobs.append(dict(kind="update", devices=d, local_devices=d, processes=1, num_envs=args.num_envs,
+                                 preset="parallel", updates=4 if args.quick else 20, repeats=2 if args.quick else 5))
+            if args.one_core:
+                jobs.append(dict(kind="update", devices=1, local_devices=1, processes=1, num_envs=args.num_envs,
+                                 preset="parallel", updates=4 if args.quick else 20,
+                                 repeats=2 if args.quick else 5, cores=1))
+        if "train" in kinds:
             for d in devices:
                 jobs.append(dict(kind="train", devices=d, local_devices=d, processes=1, num_envs=args.num_envs,
                                  noise_draw=draws[-1], preset="parallel", chunk_steps=2 if args.quick else 10,
                                  measure_chunks=1 if args.quick else 3,
                                  agent_overrides=dict(learning_starts=args.num_envs) if args.quick else {}))
     if args.processes > 1:
-        kinds = ["env"] + ([] if args.no_train else ["train"])
-        for kind in kinds:
+        for kind in [k for k in ("env", "train") if k in kinds]:
             base = next(j for j in jobs if j["kind"] == kind)
             jobs.append(dict(base, devices=args.processes, local_devices=1, processes=args.processes,
                              **({"partition": "gspmd"} if kind == "env" else {})))
@@ -267,12 +335,23 @@ def markdown(doc: dict) -> str:
         load = ", ".join(f"{x[0]:.1f}" for x in t["load"] if x)
         part = t.get("partition", "-") + (f", pinned to {t['cores']} core" if t.get("cores") else "")
         busy = f"{t['cpu_per_wall']:.2f}" if t.get("cpu_per_wall") is not None else "-"
-        lines.append(f"| {t['kind']} | {t['noise_draw']} | {t['devices']} | {t['processes']} | "
+        lines.append(f"| {t['kind']} | {t['noise_draw'] or '-'} | {t['devices']} | {t['processes']} | "
                      f"{part} | {t['num_envs']} | "
                      f"{common.fmt_rate(t['env_steps_per_s'])} | {ratio} | {busy} | {load} |")
     errors = [r for r in doc["rows"] if "error" in r]
     for r in errors:
         lines.append(f"\nerror in {_label(r)}: {r['error'][-300:]}")
+    pinned = [(t, u) for t in doc["table"] if t["devices"] == 1 and t["processes"] == 1 and t["cores"]
+              for u in doc["table"] if u["kind"] == t["kind"] and u["noise_draw"] == t["noise_draw"]
+              and u["devices"] == 1 and u["processes"] == 1 and not u["cores"]]
+    if pinned:
+        lines += ["", "How much of the machine one device already uses (a second device can only add what it leaves "
+                      "idle; CPU seconds also count XLA's threads waiting for work, so cores busy alone overstates it):"]
+        for t, u in pinned:
+            lines.append(f"- {t['kind']}{', draw ' + t['noise_draw'] if t['noise_draw'] else ''}: one device pinned "
+                         f"to {t['cores']} core runs {common.fmt_rate(t['env_steps_per_s'])}, unpinned "
+                         f"{common.fmt_rate(u['env_steps_per_s'])}: the other cores already give one device "
+                         f"{u['env_steps_per_s'] / t['env_steps_per_s']:.2f}x")
     lines += ["", "Goals (this 2-core CPU):"]
     for kind, rate, ratio, text in GOALS:
         best = [t for t in doc["table"] if t["kind"] == kind and t["processes"] == 1 and t["devices"] > 1
@@ -299,7 +378,9 @@ def main(argv=None) -> int:
                     help="add a 1-device env row pinned to one core (how much of the machine one device already uses)")
     ap.add_argument("--rounds", type=int, default=1, help="repeat the sweep (alternating device counts)")
     ap.add_argument("--processes", type=int, default=1, help="add rows from P local processes x 1 device")
-    ap.add_argument("--no-train", action="store_true", help="env rows only")
+    ap.add_argument("--kinds", default="env,update,train",
+                    help="which rows: env (the env step), update (the TD3 learner alone), train (the whole loop)")
+    ap.add_argument("--no-train", action="store_true", help="env rows only (the same as --kinds env)")
     ap.add_argument("--quick", action="store_true", help="tiny rows for a smoke test (< 1 min on a quiet machine)")
     ap.add_argument("--name", default=None, help="results name (default scaling-cpu-2core, scaling-quick)")
     ap.add_argument("--out", default=str(common.RESULTS_DIR), help="output directory")
@@ -307,7 +388,7 @@ def main(argv=None) -> int:
     args = ap.parse_args(argv)
     if args.worker is not None:
         p = json.loads(args.worker)
-        common.emit((env_worker if p["kind"] == "env" else train_worker)(p))
+        common.emit({"env": env_worker, "update": update_worker, "train": train_worker}[p["kind"]](p))
         return 0
     devices = common.int_list("--devices", args.devices)
     common.check_positive(args, "num_envs", "rounds", "processes")
@@ -316,6 +397,7 @@ def main(argv=None) -> int:
                            f"and of --processes {args.processes}")
     common.choice_list("--draws", args.draws, ("exact", "table"))
     common.choice_list("--partitions", args.partitions, ("gspmd", "shard_map"))
+    common.choice_list("--kinds", args.kinds, ("env", "update", "train"))
     name = args.name or ("scaling-quick" if args.quick else "scaling-cpu-2core")
     common.check_name(name)
     out = common.out_dir(args.out)

@@ -68,19 +68,31 @@ def test_training_quick(tmp_path):
     assert (tmp_path / "tsmoke.md").exists() and (tmp_path / "tsmoke.png").exists()
 
 
-def test_scaling_quick_env_rows_both_partitions(tmp_path):
-    """`python -m benchmarks.scaling --quick --no-train`: one device, and two devices as one global batch
-    (gspmd) and as one batch per device (shard_map), and one device pinned to one core (--one-core), each
-    a measured row with its ratio to one device and the cores it kept busy."""
-    proc = subprocess.run([sys.executable, "-m", "benchmarks.scaling", "--quick", "--no-train", "--devices", "1,2",
-                           "--draws", "exact", "--one-core", "--name", "smoke", "--out", str(tmp_path)],
-                          cwd=ROOT, capture_output=True, text=True, timeout=600)
+def test_scaling_quick_env_and_update_rows(tmp_path):
+    """`python -m benchmarks.scaling --quick --kinds env,update --one-core`: env rows on one device, on two
+    devices as one global batch (gspmd) and as one batch per device (shard_map), and on one device pinned to
+    one core; the TD3 learner alone (update rows) on one and two devices and pinned to one core. Each is a
+    measured row with its ratio to one device and the cores it kept busy."""
+    proc = subprocess.run([sys.executable, "-m", "benchmarks.scaling", "--quick", "--kinds", "env,update",
+                           "--devices", "1,2", "--draws", "exact", "--one-core", "--name", "smoke",
+                           "--out", str(tmp_path)], cwd=ROOT, capture_output=True, text=True, timeout=900)
     assert proc.returncode == 0, proc.stderr[-2000:]
     doc = json.loads((tmp_path / "smoke.json").read_text())
-    rows = {(t["devices"], t["partition"], t["cores"]): t for t in doc["table"]}
-    assert set(rows) == {(1, "gspmd", None), (2, "gspmd", None), (2, "shard_map", None), (1, "gspmd", 1)}
+    rows = {(t["kind"], t["devices"], t["partition"], t["cores"]): t for t in doc["table"]}
+    assert set(rows) == {("env", 1, "gspmd", None), ("env", 2, "gspmd", None), ("env", 2, "shard_map", None),
+                         ("env", 1, "gspmd", 1), ("update", 1, "-", None), ("update", 2, "-", None),
+                         ("update", 1, "-", 1)}
     assert all(t["env_steps_per_s"] > 0 and t["vs_one_device"] > 0 for t in rows.values())
-    assert rows[(1, "gspmd", None)]["vs_one_device"] == 1.0
-    # the reference row pinned to one core keeps at most that core busy
-    assert 0 < rows[(1, "gspmd", 1)]["cpu_per_wall"] <= 1.05
-    assert "| shard_map |" in (tmp_path / "smoke.md").read_text()
+    assert rows[("env", 1, "gspmd", None)]["vs_one_device"] == 1.0
+    assert rows[("update", 1, "-", None)]["vs_one_device"] == 1.0
+    # the reference rows pinned to one core keep at most that core busy
+    assert 0 < rows[("env", 1, "gspmd", 1)]["cpu_per_wall"] <= 1.05
+    assert 0 < rows[("update", 1, "-", 1)]["cpu_per_wall"] <= 1.05
+    # an update row states its learner-bound rate from the updates it timed: updates/s x envs x update_every
+    # / updates_per_step (parallel: every vector step, 2 updates)
+    (update_row,) = [r for r in doc["rows"] if r["kind"] == "update" and r["devices"] == 2]
+    assert update_row["batch_size"] == 1024
+    assert update_row["env_steps_per_s"]["median"] == pytest.approx(update_row["updates_per_s"]["median"] * 4096 / 2)
+    md = (tmp_path / "smoke.md").read_text()
+    assert "| shard_map |" in md and "| update | - | 2 |" in md
+    assert "- update: one device pinned to 1 core runs" in md

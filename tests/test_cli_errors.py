@@ -180,6 +180,7 @@ CASES = [
     ("benchmarks.scaling", ["--num-envs", "5"], ["--num-envs 5", "multiple"]),
     ("benchmarks.scaling", ["--draws", "fast"], ["--draws", "fast", "exact", "table"]),
     ("benchmarks.scaling", ["--partitions", "pmap"], ["--partitions", "pmap", "gspmd", "shard_map"]),
+    ("benchmarks.scaling", ["--kinds", "env,learner"], ["--kinds", "learner", "update", "train"]),
     ("benchmarks.scaling", ["--name", "a/b"], ["--name", "a/b"]),
     ("benchmarks.biped", ["--out", "{tmp}/afile/prefix"], ["--out", "afile", "is a file"]),
     ("benchmarks.biped", ["--envs", "1,x"], ["--envs", "'1,x'", "integers"]),
