@@ -20,8 +20,9 @@ change of machine load hits both sides; ratios are taken within one run.
   jitted `lax.scan` on a fixed batch, the batch split over the D devices and the agent replicated
   (the trainer's own layout). Its rate is stated as the env steps per second that the loop could take
   if its updates were the only cost (updates/s x num_envs x update_every / updates_per_step): the
-  learner's bound on the `train` row. Like the env rows it records the cores the process kept busy,
-  which bounds what a second device can add: on C cores, at most C / (cores busy of one device).
+  learner's bound on the `train` row. Like the env rows it records the cores the process kept busy, and
+  `--one-core` adds a 1-device row pinned to one core: how much of the machine one device already uses
+  (CPU seconds also count XLA's threads waiting for work, so cores busy alone overstates it).
 * ``--processes P``: an extra env row (and train row unless --no-train) from P local processes over
   loopback (`jax.distributed`, gloo), one device each; the rate is the global one (all processes' envs).
 
