@@ -350,8 +350,13 @@ def main(argv=None):
         # the first in-training evaluation with every mission at its target (null: not solved)
         "time_to_solve": ({"env_steps": res.time_to_solve["env_steps"], "wall_s": res.time_to_solve["wall_s"]}
                           if res.time_to_solve else None),
+        # per evaluation: the counts, and each mission's outcome as one letter (S success, C collision,
+        # T timeout) in the order of `mission_targets`, the same missions as the final evaluation's
         "evaluations": [{"env_steps": r["env_steps"], "wall_s": r["eval_elapsed_s"],
-                         **{n: r[f"eval_{n}"] for n in names}} for r in hist if "eval_missions" in r],
+                         **{n: r[f"eval_{n}"] for n in names}, "missions": r.get("mission_outcomes")}
+                        for r in hist if "eval_missions" in r],
+        "mission_targets": None if ev.get("_targets") is None
+        else [[round(float(v), 3) for v in target] for target in ev["_targets"]],
         "env_steps_per_s": round(sorted(sps)[len(sps) // 2], 1) if sps else None,
         "final_chunk": {k: hist[-1][k] for k in ("ep_return", *(f"{n}_rate" for n in names), "q_mean")
                         if k in hist[-1]} if hist else None,

@@ -62,6 +62,31 @@ def test_in_training_evaluation_equals_the_final_evaluation(solved_run):
     assert int(np.sum(counts)) == 20 and int(counts[0]) <= 5
 
 
+def test_each_evaluation_records_every_missions_outcome(solved_run):
+    """`mission_outcomes`: one letter per mission (S success, C collision, T timeout) that agrees with the
+    counts, and at the last evaluation with evaluate()'s outcome of each of the same missions."""
+    res, out = solved_run
+    evals = [r for r in res.history if "eval_missions" in r]
+    for r in evals:
+        codes = r["mission_outcomes"]
+        assert len(codes) == 20 and set(codes) <= set("SCT")
+        assert (codes.count("S"), codes.count("C"), codes.count("T")) == \
+            (r["eval_success"], r["eval_collision"], r["eval_timeout"])
+    ev = train.evaluate(PointEnv(), "td3", res.acfg, res.carry.agent, jax.random.PRNGKey(10_000),
+                        missions=20, episode_length=50)
+    assert evals[-1]["mission_outcomes"] == "".join(o[0].upper() for o in ev["outcomes"])
+    with open(f"{out}/metrics.csv") as f:
+        rows = list(csv.DictReader(f))
+    assert rows[-1]["mission_outcomes"] == evals[-1]["mission_outcomes"]
+
+
+def test_mission_codes_fall_back_to_letters_where_initials_clash():
+    from jaxnav.trainer.evaluate import mission_codes, mission_outcomes
+    assert mission_codes(("success", "collision", "timeout")) == "SCT"
+    assert mission_codes(("reached", "rolled", "timeout")) == "abc"
+    assert mission_outcomes(np.array([2, 0, 1, 0]), ("success", "collision", "timeout")) == "TSCS"
+
+
 def test_unsolvable_evaluation_runs_to_the_end_without_time_to_solve():
     """Missions of one step cannot be reached: no time_to_solve, the whole budget runs."""
     acfg = agents.make_config("td3", "parallel", **NET)
@@ -300,3 +325,8 @@ def test_run_seeds_keeps_each_seeds_agent_at_its_first_solve():
     never = train.run_seeds(PointEnv(), _tcfg(total_steps=64 * 50 * 2, until_solved=False), acfg, [0, 1],
                             wrap_fn=wrap, eval_env=PointEnv(goal_radius=5.0))
     assert never.solved_agents == [None, None] and never.time_to_solve == [None, None]
+    # each seed's rows carry its own missions' outcomes, one letter per mission, in step with its counts
+    for rows in res.rows + never.rows:
+        for r in (r for r in rows if "eval_missions" in r):
+            assert len(r["mission_outcomes"]) == 20 and r["mission_outcomes"].count("S") == r["eval_success"]
+    assert all("S" not in r["mission_outcomes"] for rows in never.rows for r in rows if "eval_missions" in r)

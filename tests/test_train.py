@@ -244,6 +244,9 @@ def test_experiment_cli_end_to_end_on_the_real_corridor(tmp_path):
     # the last in-training evaluation used the same missions as the final one: the study's task, not
     # the training env's random starts (recorded for --resume)
     assert (evals[-1]["success"], evals[-1]["collision"]) == (ev["success"], ev["collision"])
+    # ... mission by mission: each evaluation's letters in the order of mission_targets (the final missions')
+    assert evals[-1]["missions"] == "".join(o[0].upper() for o in ev["outcomes"])
+    assert len(summary["mission_targets"]) == 3 and all(len(t) == 2 for t in summary["mission_targets"])
     assert summary["training_env_overrides"] == {"random_start_fraction": 0.5}
     assert summary["restarts"] == 0 and summary["train_config"]["restart_after"] == 0  # not the default learner
     assert json.loads((out / "env.json").read_text())["train_overrides"] == {"random_start_fraction": 0.5}

@@ -97,8 +97,22 @@ def evaluate(env, algo, acfg, agent_state, key, missions: int = 20,
     return res
 
 
+def mission_codes(outcome_names) -> str:
+    """One letter per outcome for `mission_outcomes`: the names' initials, upper case (S success,
+    C collision, T timeout), or a, b, c, ... in `outcome_names` order where two initials clash."""
+    initials = [n[:1].upper() for n in outcome_names]
+    return "".join(initials) if len(set(initials)) == len(initials) else "abcdefghijklmnopqrstuvwxyz"[:len(initials)]
+
+
+def mission_outcomes(positions, outcome_names) -> str:
+    """Per-mission outcome positions (`make_evaluator(..., per_mission=True)`) as one letter per mission
+    (`mission_codes`), e.g. 'SSCT': mission i's outcome is the i-th letter."""
+    codes = mission_codes(outcome_names)
+    return "".join(codes[int(i)] for i in np.asarray(positions).reshape(-1))
+
+
 def make_evaluator(env, algo, acfg, missions: int, episode_length: int, key, example_agent,
-                   batched: bool = False):
+                   batched: bool = False, per_mission: bool = False):
     """In-training evaluation: a compiled `fn(agent_state, key) -> (outcome counts, mean steps)` that runs
     the deterministic policy on the `missions` missions drawn from `key` until every mission has met its
     first event or `episode_length` steps passed (a while loop: a good policy ends early).
@@ -106,7 +120,9 @@ def make_evaluator(env, algo, acfg, missions: int, episode_length: int, key, exa
     Outcome counts are per name of `env.outcomes` (first event wins, like `evaluate`), as an int32
     vector in `outcomes.names` order; with the same key and length they equal `evaluate`'s. Compiled
     here, once, for `example_agent`'s shapes and `key`'s; `batched=True`: for agents and keys stacked on
-    a leading seed axis (`jaxnav.trainer.run_seeds`), counts [S, outcomes].
+    a leading seed axis (`jaxnav.trainer.run_seeds`), counts [S, outcomes]. `per_mission=True` adds a
+    third output: each mission's outcome as its position in `outcomes.names` (int32 [missions]), e.g. to
+    see which missions a policy still fails (`mission_outcomes` turns it into letters).
     """
     algo = agents.get(algo) if isinstance(algo, str) else algo
     outcomes = env_base.outcomes(env)
@@ -138,7 +154,12 @@ def make_evaluator(env, algo, acfg, missions: int, episode_length: int, key, exa
         counts = counts.at[other].add(jnp.sum((outcome == 0) | (outcome == n_events + 1)))
         for k, pos in enumerate(event_pos):
             counts = counts.at[pos].add(jnp.sum(outcome == k + 1))
-        return counts, jnp.mean(steps.astype(jnp.float32))
+        if not per_mission:
+            return counts, jnp.mean(steps.astype(jnp.float32))
+        is_event = (outcome >= 1) & (outcome <= n_events)
+        positions = jnp.where(is_event, jnp.asarray(event_pos, jnp.int32)[jnp.clip(outcome - 1, 0, n_events - 1)],
+                              other) if n_events else jnp.full((missions,), other, jnp.int32)
+        return counts, jnp.mean(steps.astype(jnp.float32)), positions
 
     fn = jax.vmap(run) if batched else run
     return jax.jit(fn).lower(example_agent, key).compile()

@@ -91,8 +91,9 @@ def train(env, tcfg: Optional[TrainConfig], acfg=None, out_dir: Optional[str] = 
 
     With `tcfg.eval_every` > 0 the deterministic policy is evaluated every that many chunks (and
     after the last) on `tcfg.eval_missions` fixed missions (`evaluate.make_evaluator`, compiled
-    once); each evaluation adds `eval_<outcome>` counts, `eval_missions`, `eval_s` and
-    `eval_elapsed_s` (seconds since train() was called) to that chunk's row. `tcfg.until_solved` stops at the first evaluation where every mission reached
+    once); each evaluation adds `eval_<outcome>` counts, `eval_missions`, `eval_s`,
+    `eval_elapsed_s` (seconds since train() was called) and `mission_outcomes` (one letter per
+    mission, `evaluate.mission_codes`: which missions failed, not only how many) to that chunk's row. `tcfg.until_solved` stops at the first evaluation where every mission reached
     the task's goal (`TrainResult.time_to_solve`).
 
     resume: a run directory holding checkpoint.npz; its saved configurations are used (the
@@ -163,7 +164,7 @@ def train(env, tcfg: Optional[TrainConfig], acfg=None, out_dir: Optional[str] = 
     evaluator, eval_s = None, 0.0
     if tcfg.eval_every:
         from jaxnav.envs import base as env_base
-        from jaxnav.trainer.evaluate import make_evaluator
+        from jaxnav.trainer.evaluate import make_evaluator, mission_outcomes
         eval_steps = tcfg.eval_steps or env_base.episode_length(eval_env) or loop.episode_length
         eval_seed = 10_000 + tcfg.seed if tcfg.eval_seed is None else tcfg.eval_seed
         eval_key = jax.random.PRNGKey(eval_seed)
@@ -181,7 +182,7 @@ def train(env, tcfg: Optional[TrainConfig], acfg=None, out_dir: Optional[str] = 
                     if tcfg.eval_every:
                         t_e = time.perf_counter()
                         evaluator = make_evaluator(eval_env, loop.algo, acfg, tcfg.eval_missions,
-                                                   int(eval_steps), eval_key, carry.agent)
+                                                   int(eval_steps), eval_key, carry.agent, per_mission=True)
                         eval_s += time.perf_counter() - t_e
                 finally:
                     chunk_fn = compiling.result()
@@ -197,9 +198,10 @@ def train(env, tcfg: Optional[TrainConfig], acfg=None, out_dir: Optional[str] = 
         if evaluator is None:
             t_e = time.perf_counter()
             evaluator = make_evaluator(eval_env, loop.algo, acfg, tcfg.eval_missions, int(eval_steps), eval_key,
-                                       carry.agent)
+                                       carry.agent, per_mission=True)
             eval_s += time.perf_counter() - t_e
-        fields = fields + [f"eval_{n}" for n in loop.outcomes.names] + ["eval_missions", "eval_s", "eval_elapsed_s"]
+        fields = fields + [f"eval_{n}" for n in loop.outcomes.names] + ["eval_missions", "eval_s", "eval_elapsed_s",
+                                                                         "mission_outcomes"]
         fields = fields + (["restarts"] if tcfg.restart_after else [])
     goal = loop.outcomes.goal
     time_to_solve, last_eval = None, {}
@@ -255,13 +257,13 @@ def train(env, tcfg: Optional[TrainConfig], acfg=None, out_dir: Optional[str] = 
             solved = False
             if evaluator is not None and (done_chunks % tcfg.eval_every == 0 or done_chunks == num_chunks):
                 t_e = time.perf_counter()
-                counts, _ = jax.device_get(evaluator(carry.agent, eval_key))
+                counts, _, positions = jax.device_get(evaluator(carry.agent, eval_key))
                 dt_e = time.perf_counter() - t_e
                 eval_s += dt_e
                 last_eval = {f"eval_{n}": int(c) for n, c in zip(loop.outcomes.names, counts)}
                 last_eval.update(eval_missions=tcfg.eval_missions, eval_s=round(dt_e, 3),
                                  eval_elapsed_s=round(time.perf_counter() - t_call, 1))
-                row.update(last_eval)
+                row.update(last_eval, mission_outcomes=mission_outcomes(positions, loop.outcomes.names))
                 solved = goal is not None and last_eval[f"eval_{goal}"] == tcfg.eval_missions
                 if tcfg.restart_after and goal is not None and not solved and \
                         _restart_due(stall, last_eval[f"eval_{goal}"], tcfg.restart_after):
@@ -387,14 +389,14 @@ def run_seeds(env, tcfg: TrainConfig, acfg, seeds: Sequence[int], demos=None,
     evaluator = None
     if tcfg.eval_every:
         from jaxnav.envs import base as env_base
-        from jaxnav.trainer.evaluate import make_evaluator
+        from jaxnav.trainer.evaluate import make_evaluator, mission_outcomes
         eval_steps = int(tcfg.eval_steps or env_base.episode_length(eval_env) or loop.episode_length)
         eval_keys = jnp.stack([jax.random.PRNGKey(10_000 + s if tcfg.eval_seed is None else tcfg.eval_seed)
                                for s in seeds])
         evaluator = make_evaluator(eval_env, loop.algo, acfg, tcfg.eval_missions, eval_steps, eval_keys,
-                                   carry.agent, batched=True)
+                                   carry.agent, batched=True, per_mission=True)
         fields = fields + [f"eval_{n}" for n in loop.outcomes.names] + ["eval_missions", "eval_s",
-                                                                         "eval_elapsed_s"]
+                                                                         "eval_elapsed_s", "mission_outcomes"]
     goal = loop.outcomes.goal
     solved_at = [None for _ in seeds]
     solved_agents = [None for _ in seeds]
@@ -421,12 +423,13 @@ def run_seeds(env, tcfg: TrainConfig, acfg, seeds: Sequence[int], demos=None,
                                              weights))
         if evaluator is not None and ((ci + 1) % tcfg.eval_every == 0 or ci + 1 == num_chunks):
             t_e = time.perf_counter()
-            counts = np.asarray(jax.device_get(evaluator(carry.agent, eval_keys)[0]))
+            counts, _, positions = (np.asarray(a) for a in jax.device_get(evaluator(carry.agent, eval_keys)))
             dt_e = round(time.perf_counter() - t_e, 3)
             elapsed = round(time.perf_counter() - t0, 1)
             for i in range(len(seeds)):
                 ev = {f"eval_{n}": int(c) for n, c in zip(loop.outcomes.names, counts[i])}
-                rows[i][-1].update(ev, eval_missions=tcfg.eval_missions, eval_s=dt_e, eval_elapsed_s=elapsed)
+                rows[i][-1].update(ev, eval_missions=tcfg.eval_missions, eval_s=dt_e, eval_elapsed_s=elapsed,
+                                   mission_outcomes=mission_outcomes(positions[i], loop.outcomes.names))
                 if goal is not None and solved_at[i] is None and ev[f"eval_{goal}"] == tcfg.eval_missions:
                     solved_at[i] = {"env_steps": rows[i][-1]["env_steps"], "chunk": ci, "wall_s": elapsed}
                     solved_agents[i] = jax.device_get(jax.tree.map(lambda x: x[i], carry.agent))
