@@ -268,13 +268,11 @@ def plan(args) -> list[dict]:
                                  noise_draw=draw, T=env_T, repeats=2 if args.quick else 5, partition="gspmd",
                                  cores=1))
         if "update" in kinds:
-            for d in devices:
-                jobs.append(dict(kind="update", devices=d, local_devices=d, processes=1, num_envs=args.num_envs,
-                                 preset="parallel", updates=4 if args.quick else 20, repeats=2 if args.quick else 5))
+            update = dict(kind="update", processes=1, num_envs=args.num_envs, preset="parallel",
+                          updates=4 if args.quick else 20, repeats=2 if args.quick else 5)
+            jobs += [dict(update, devices=d, local_devices=d) for d in devices]
             if args.one_core:
-                jobs.append(dict(kind="update", devices=1, local_devices=1, processes=1, num_envs=args.num_envs,
-                                 preset="parallel", updates=4 if args.quick else 20,
-                                 repeats=2 if args.quick else 5, cores=1))
+                jobs.append(dict(update, devices=1, local_devices=1, cores=1))
         if "train" in kinds:
             for d in devices:
                 jobs.append(dict(kind="train", devices=d, local_devices=d, processes=1, num_envs=args.num_envs,

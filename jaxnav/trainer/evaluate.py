@@ -149,16 +149,12 @@ def make_evaluator(env, algo, acfg, missions: int, episode_length: int, key, exa
         init = (s0, jnp.ones((missions,), bool), jnp.zeros((missions,), jnp.int32),
                 jnp.zeros((missions,), jnp.int32), jnp.zeros((), jnp.int32))
         _, _, outcome, steps, _ = jax.lax.while_loop(cond, body, init)
-        # code 0 (still running) and n_events + 1 (ended otherwise) both count as `otherwise`
-        counts = jnp.zeros((len(outcomes.names),), jnp.int32)
-        counts = counts.at[other].add(jnp.sum((outcome == 0) | (outcome == n_events + 1)))
-        for k, pos in enumerate(event_pos):
-            counts = counts.at[pos].add(jnp.sum(outcome == k + 1))
+        # each mission's outcome as its position in outcomes.names: code 0 (still running) and
+        # n_events + 1 (ended otherwise) are both `otherwise`; the counts are taken from these positions
+        positions = jnp.asarray([other, *event_pos, other], jnp.int32)[outcome]
+        counts = jnp.zeros((len(outcomes.names),), jnp.int32).at[positions].add(1)
         if not per_mission:
             return counts, jnp.mean(steps.astype(jnp.float32))
-        is_event = (outcome >= 1) & (outcome <= n_events)
-        positions = jnp.where(is_event, jnp.asarray(event_pos, jnp.int32)[jnp.clip(outcome - 1, 0, n_events - 1)],
-                              other) if n_events else jnp.full((missions,), other, jnp.int32)
         return counts, jnp.mean(steps.astype(jnp.float32)), positions
 
     fn = jax.vmap(run) if batched else run

@@ -200,8 +200,7 @@ def train(env, tcfg: Optional[TrainConfig], acfg=None, out_dir: Optional[str] = 
             evaluator = make_evaluator(eval_env, loop.algo, acfg, tcfg.eval_missions, int(eval_steps), eval_key,
                                        carry.agent, per_mission=True)
             eval_s += time.perf_counter() - t_e
-        fields = fields + [f"eval_{n}" for n in loop.outcomes.names] + ["eval_missions", "eval_s", "eval_elapsed_s",
-                                                                         "mission_outcomes"]
+        fields = fields + _eval_fields(loop.outcomes)
         fields = fields + (["restarts"] if tcfg.restart_after else [])
     goal = loop.outcomes.goal
     time_to_solve, last_eval = None, {}
@@ -300,6 +299,11 @@ def train(env, tcfg: Optional[TrainConfig], acfg=None, out_dir: Optional[str] = 
                        fields, time_to_solve, time.perf_counter() - t_call, eval_s)
 
 
+def _eval_fields(outcomes) -> list[str]:
+    """metrics.csv columns of an in-training evaluation (train and run_seeds write the same ones)."""
+    return [f"eval_{n}" for n in outcomes.names] + ["eval_missions", "eval_s", "eval_elapsed_s", "mission_outcomes"]
+
+
 def _pretrained(loop: Loop, carry: Carry, demo_cfg: Optional[DemoConfig],
                 batched: bool = False) -> tuple[Carry, list]:
     """The carry after `demo_cfg.pretrain_updates` updates on the demonstrations alone (none: as
@@ -395,8 +399,7 @@ def run_seeds(env, tcfg: TrainConfig, acfg, seeds: Sequence[int], demos=None,
                                for s in seeds])
         evaluator = make_evaluator(eval_env, loop.algo, acfg, tcfg.eval_missions, eval_steps, eval_keys,
                                    carry.agent, batched=True, per_mission=True)
-        fields = fields + [f"eval_{n}" for n in loop.outcomes.names] + ["eval_missions", "eval_s",
-                                                                         "eval_elapsed_s", "mission_outcomes"]
+        fields = fields + _eval_fields(loop.outcomes)
     goal = loop.outcomes.goal
     solved_at = [None for _ in seeds]
     solved_agents = [None for _ in seeds]
