@@ -1,19 +1,26 @@
-"""Guard for refactors: a short seeded corridor run must reproduce pinned numbers bit for bit.
+"""Guard for refactors: a short seeded corridor run must reproduce pinned numbers.
 
 Three tiny runs on the real corridor (start pose facing a box, so episodes end in crashes)
 cover the trainer's paths: TD3 `parallel` with uniform replay and random warm-up actions,
 DDPG `hrse` (epsilon noise, split critic) with the study's prioritized human-data replay,
 and TD3 `keras_rl` (OU noise, tanh nets) with mixed demo replay and Q-filtered BC. Each
-pins every chunk's losses, returns, episode counts, exploration and replay sizes, a hash of
-the final actor and critic parameters, and (runs A and B) an evaluation's outcomes and paths.
+pins every chunk's losses, returns, episode counts, exploration and replay sizes, per-layer
+statistics of the final actor and critic parameters (size, sum, sum of |x|, sum of x^2), and
+(runs A and B) an evaluation's outcomes and paths.
 A fourth run pins the vmapped multi-seed runner that experiments.compare uses (DDPG + human
 data, 2 seeds; recorded from experiments.compare.run_method, which the runner replaced).
 
 The numbers in tests/data/regression_corridor.json were recorded from the code before the
 issue-8 restructure (`python tests/test_regression.py --record`); re-record only for a change
 that is meant to alter behaviour, and say so in the commit.
+
+Counts, outcomes and strings must match exactly; floats to a relative 1e-4 (`close`). The same
+seed on the same machine reproduces a run bit for bit, but another CPU's XLA code (AVX2 against
+AVX-512) rounds differently in the last bits: on a 2-core AMD EPYC the rows of the Xeon-recorded
+fixture differed by at most ~2e-7 relative, with every count equal. A behaviour change moves
+numbers by far more than 1e-4 within four chunks. The parameter statistics were recorded on that
+AMD machine (2026-12-18), from code that matched the Xeon's bit-exact pins.
 """
-import hashlib
 import json
 import math
 import pathlib
@@ -58,13 +65,41 @@ def _plain(x):
     return x
 
 
-def _digest(tree) -> str:
-    h = hashlib.sha256()
+def _param_stats(tree) -> list:
+    """Per leaf: [size, sum, sum of |x|, sum of x^2] (float64 sums of the float32 parameters)."""
+    out = []
     for leaf in jax.tree.leaves(tree):
-        a = np.ascontiguousarray(np.asarray(leaf))
-        h.update(str((a.shape, a.dtype.str)).encode())
-        h.update(a.tobytes())
-    return h.hexdigest()
+        a = np.asarray(leaf, np.float64)
+        out.append([int(a.size), float(a.sum()), float(np.abs(a).sum()), float(np.square(a).sum())])
+    return out
+
+
+RTOL = 1e-4
+
+
+def close(got, pinned, where: str = "") -> None:
+    """Assert `got` equals `pinned`: ints, strings, bools and structure exactly, floats to RTOL
+    (relative; an absolute floor of RTOL x the scale of the list a float sits in, for sums near 0)."""
+    def scale(xs):
+        vals = [abs(v) for v in xs if isinstance(v, float) and math.isfinite(v)]
+        return max(vals) if vals else 0.0
+
+    def walk(g, p, path, sc):
+        if isinstance(p, dict):
+            assert isinstance(g, dict) and set(g) == set(p), f"{path}: keys {sorted(g)} != {sorted(p)}"
+            for k in p:
+                walk(g[k], p[k], f"{path}.{k}", 0.0)
+        elif isinstance(p, list):
+            assert isinstance(g, list) and len(g) == len(p), f"{path}: {g} != {p}"
+            s = scale(p)
+            for i, (a, b) in enumerate(zip(g, p)):
+                walk(a, b, f"{path}[{i}]", s)
+        elif isinstance(p, float) and not isinstance(p, bool):
+            assert isinstance(g, float) and math.isclose(g, p, rel_tol=RTOL, abs_tol=RTOL * sc), \
+                f"{path}: {g!r} != {p!r} (rtol {RTOL})"
+        else:
+            assert type(g) is type(p) and g == p, f"{path}: {g!r} != {p!r}"
+    walk(got, pinned, where, 0.0)
 
 
 def run_all() -> dict:
@@ -86,7 +121,7 @@ def run_all() -> dict:
         res = trainer.train(env, tcfg, acfg, progress=False, tensorboard=False,
                             demos=demos if dcfg is not None else None, demo_cfg=dcfg)
         rec = {"rows": [_row(r) for r in res.history],
-               "actor": _digest(res.carry.agent.actor), "critic": _digest(res.carry.agent.critic)}
+               "actor": _param_stats(res.carry.agent.actor), "critic": _param_stats(res.carry.agent.critic)}
         if spec["eval"]:
             ev = trainer.evaluate(env, spec["algo"], res.acfg, res.carry.agent, jax.random.PRNGKey(11),
                                   missions=4, episode_length=60)
@@ -130,7 +165,7 @@ def test_compare_runner_matches_pinned_numbers():
     for seed in pinned:
         assert len(got[seed]) == len(pinned[seed]) == 4
         for i, (g, p) in enumerate(zip(got[seed], pinned[seed])):
-            assert g == p, f"seed {seed} chunk {i}: {g} != {p}"
+            close(g, p, f"seed {seed} chunk {i}")
     assert pinned["0"] != pinned["1"]  # the seeds differ
 
 
@@ -140,9 +175,25 @@ def test_corridor_run_matches_pinned_numbers(results, name):
     got = results[name]
     assert len(got["rows"]) == len(pinned["rows"]) == 4
     for i, (g, p) in enumerate(zip(got["rows"], pinned["rows"])):
-        assert g == p, f"chunk {i}: {g} != {p}"
-    assert got["actor"] == pinned["actor"] and got["critic"] == pinned["critic"]
-    assert got.get("eval") == pinned.get("eval")
+        close(g, p, f"chunk {i}")
+    close(got["actor"], pinned["actor"], "actor")
+    close(got["critic"], pinned["critic"], "critic")
+    assert ("eval" in got) == ("eval" in pinned)
+    if "eval" in pinned:
+        close(got["eval"], pinned["eval"], "eval")
+
+
+def test_close_tolerates_rounding_but_not_changes():
+    """The guard's comparison: last-bit rounding passes; a moved count, float or outcome fails."""
+    row = {"episodes": 16, "critic_loss": 425.76556396484375, "ep_return": "nan", "demo_frac": "",
+           "stats": [[64, 1e-9, 3.2, 0.4]], "outcomes": ["timeout", "collision"]}
+    close({**row, "critic_loss": 425.765625, "stats": [[64, 2e-9, 3.2000001, 0.4]]}, row)
+    for bad in ({"episodes": 17}, {"critic_loss": 425.9}, {"ep_return": 1.0}, {"stats": [[64, 0.01, 3.2, 0.4]]},
+                {"outcomes": ["timeout", "success"]}, {"episodes": 16.0}):
+        with pytest.raises(AssertionError):
+            close({**row, **bad}, row)
+    with pytest.raises(AssertionError):
+        close({k: v for k, v in row.items() if k != "demo_frac"}, row)
 
 
 def test_pinned_runs_are_not_trivial():
