@@ -2,7 +2,7 @@
 
     python -m benchmarks.solve                              # SB3 for jaxnav's measured median time to solve
     python -m benchmarks.solve --budget-s 600 --seed 0      # an explicit budget
-    python -m benchmarks.solve --jaxnav runs/corridor-td3-parallel_c51-s0/summary.json
+    python -m benchmarks.solve --jaxnav runs/corridor-ddpg-parallel_nstep-s0/summary.json
 
 SB3 TD3 trains on the real jaxnav corridor through the Gymnasium adapter (`jaxnav.gym.make_sb3_vec`,
 one jitted batched step; 1000-step training episodes like jaxnav's default) until its wall-clock

@@ -1,10 +1,10 @@
 """Train DDPG / TD3 on the study's corridor (or maze), evaluate, plot.
 
-    python -m experiments.corridor                      # default: solves it in about 2-3 min on 2 CPU cores
+    python -m experiments.corridor                      # default: solves it in about 1-2 min on 2 CPU cores
     python -m experiments.corridor --env maze           # the maze (budget about 10 min)
     python -m experiments.corridor --algo ddpg --preset hrse --num-envs 64
     python -m experiments.corridor --full               # the study's own run (see --full)
-    python -m experiments.corridor --resume runs/corridor-td3-parallel-s0
+    python -m experiments.corridor --resume runs/corridor-ddpg-parallel_nstep-s0
     python -m experiments.corridor --demos demos/*.mcap     # learn from demonstrations too
     python -m experiments.corridor --demos ../shared/data/hrse/human_data_1000.mat --demo-replay hrse
     python -m experiments.corridor --compare                # DDPG vs DDPG + human data (experiments.compare)
@@ -46,11 +46,15 @@ import time
 DEFAULTS = dict(algo="td3", preset="parallel_nstep", num_envs=512, steps=2_000_000, episode_length=1000,
                 eval_every=1, until_solved=True)
 STEPS = {"maze": 4_000_000}  # per-env default budgets where they differ
-# per-env default presets where they differ: the corridor trains TD3 with C51 critics (parallel_c51),
-# its angle input as (cos, sin) (ANGLE_INPUTS) and restarts after 8 evaluations without a goal
-# (RESTART_AFTER): measured on seeds 0-4 (README "Solving the corridor and the maze"). The maze keeps
-# parallel_nstep (113-184 s on seeds 0-4; parallel_c51 took 300 s on its seed 0).
-PRESETS: dict = {"corridor": "parallel_c51"}
+# per-env default learners where they differ from DEFAULTS. The corridor trains DDPG (the study's
+# algorithm) on parallel_nstep with its angle input as (cos, sin) (ANGLE_INPUTS) and restarts after 8
+# evaluations without a goal (RESTART_AFTER). Measured on a 2-core AMD EPYC (README "Solving the
+# corridor and the maze"), env steps to 20/20: seeds 0-4 0.15-0.25M (median 0.15M) against TD3
+# parallel_c51's 0.25-0.74M (median 0.59M); seeds 5-9 0.20-1.23M. Without the angle input DDPG took
+# 0.49-0.93M. The maze keeps TD3 parallel_nstep (113-184 s on seeds 0-4; parallel_c51 took 300 s on its
+# seed 0).
+ALGOS: dict = {"corridor": "ddpg"}
+PRESETS: dict = {}
 # training-start curriculum per env (NavConfig.random_start_fraction; absent and --full: 0, the study's
 # start). None by default: with 0.5 the corridor solved seeds 0-2 but not 3-4 (3 of 5, against 4 of 5
 # without; README "Solving the corridor and the maze")
@@ -72,7 +76,7 @@ FULL = dict(algo="ddpg", preset="hrse", num_envs=1, steps=80_000, episode_length
 @dataclasses.dataclass(frozen=True)
 class DefaultLearner:
     """What `python -m experiments.corridor --env NAME` trains without learner flags (also
-    experiments.solve's recipe): read from DEFAULTS, STEPS, PRESETS, RESTART_AFTER, RANDOM_STARTS and
+    experiments.solve's recipe): read from DEFAULTS, STEPS, ALGOS, PRESETS, RESTART_AFTER, RANDOM_STARTS and
     TRAIN_SEMANTICS; the agent fields it sets come from `env_learner_overrides`."""
     algo: str
     preset: str
@@ -83,7 +87,7 @@ class DefaultLearner:
 
 
 def default_learner(env_name: str) -> DefaultLearner:
-    return DefaultLearner(algo=DEFAULTS["algo"], preset=PRESETS.get(env_name, DEFAULTS["preset"]),
+    return DefaultLearner(algo=ALGOS.get(env_name, DEFAULTS["algo"]), preset=PRESETS.get(env_name, DEFAULTS["preset"]),
                           steps=STEPS.get(env_name, DEFAULTS["steps"]),
                           restart_after=RESTART_AFTER.get(env_name, 0),
                           random_start_fraction=RANDOM_STARTS.get(env_name, 0.0),
@@ -109,7 +113,8 @@ def parse_args(argv=None):
 
     p = cli.ArgumentParser(prog="python -m experiments.corridor", description=__doc__,
                                 formatter_class=argparse.RawDescriptionHelpFormatter)
-    p.add_argument("--algo", choices=agents.list_agents(), default=None)
+    p.add_argument("--algo", choices=agents.list_agents(), default=None,
+                   help="default: the env's own learner (corridor: ddpg; maze and others: td3)")
     p.add_argument("--preset", default=None, help="hrse | keras_rl | parallel | parallel_nstep (default) | parallel_c51 (TD3 only)")
     p.add_argument("--num-envs", type=int, default=None)
     p.add_argument("--steps", type=int, default=None, help="env transitions in total")
@@ -237,9 +242,9 @@ def main(argv=None):
     from jaxnav import agents, trainer
 
     base = FULL if args.full else DEFAULTS
-    algo = args.algo or base["algo"]
     recipe = default_learner(args.env)
-    # the env's own learner (PRESETS, ANGLE_INPUTS, RESTART_AFTER) unless --preset, another --algo or --full
+    algo = args.algo or (base["algo"] if args.full else recipe.algo)
+    # the env's own learner (ALGOS, PRESETS, ANGLE_INPUTS, RESTART_AFTER) unless --preset, another --algo or --full
     use_recipe = args.preset is None and algo == recipe.algo and not args.full
     # a TD3-only default preset (e.g. parallel_c51) falls back to parallel_nstep for another algorithm
     preset = args.preset or (base["preset"] if args.full else recipe.preset

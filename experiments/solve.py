@@ -4,7 +4,7 @@
     python -m experiments.solve --env maze --seeds 0 1 2 3 4
     python -m experiments.solve --no-demos --seeds 0 1
 
-Runs experiments.corridor's default recipe (`experiments.corridor.default_learner(env)`, with the agent fields of `env_learner_overrides`: TD3, 512 robots, 1000-step
+Runs experiments.corridor's default recipe (`experiments.corridor.default_learner(env)`, with the agent fields of `env_learner_overrides`: 512 robots, 1000-step
 training episodes, in-training evaluation on the 20 fixed missions of each seed every
 --eval-every chunks) for every seed side by side as one vmapped, jitted chunk function
 (`jaxnav.trainer.run_seeds`: one compile per method), until every seed has solved (20/20
@@ -13,10 +13,15 @@ of its first all-success evaluation; with all seeds sharing the machine its wall
 that of the whole batch, so the single-seed wall-clock comes from `python -m
 experiments.corridor --seed S` (summary.json's time_to_solve), and here the comparison is
 in env steps (the same recipe steps at the same speed with and without demonstrations).
-The demonstrations go into mixed replay (--demo-fraction of every batch, 1-step returns).
+The demonstrations go into mixed replay (--demo-fraction of every batch, 1-step returns), or the
+replay --demo-replay names (hrse: the study's prioritized buffer; its 1-step samples step the
+recipe's n-step returns down to 1 for both methods, as experiments.corridor does).
+--algo / --preset / --set / --restart-after train another learner than the recipe, e.g. the
+study's DDPG on the parallel preset: the method names follow the algorithm ("DDPG", "DDPG + human
+data").
 
 Writes into --out (default runs/compare-<env>, where --compare writes): solve.json,
-solve_curves.png (mean reward per episode and mean Q against env steps, TD3 vs TD3 + human
+solve_curves.png (mean reward per episode and mean Q against env steps, with and without human
 data, mean and band over seeds, like the study's figures 6 and 7), solve_eval.png
 (evaluation success against env steps and wall-clock, every seed) and solve_curves.csv.
 """
@@ -39,13 +44,28 @@ def parse_args(argv=None):
     p.add_argument("--seeds", type=int, nargs="+", default=[0, 1, 2, 3, 4])
     p.add_argument("--steps", type=int, default=None, help="env steps per seed (default: experiments.corridor's)")
     p.add_argument("--num-envs", type=int, default=512)
-    p.add_argument("--eval-every", type=int, default=2, help="chunks between evaluations")
+    p.add_argument("--eval-every", type=int, default=1,
+                   help="chunks between evaluations (default 1, as experiments.corridor; the learner passes "
+                        "through solving policies: seed 0 solved at 0.15M evaluated every chunk, at 0.69M "
+                        "every 2 chunks)")
     p.add_argument("--demos", nargs="+", default=None,
                    help="demonstrations (default: the study's human_data_1000.mat)")
     p.add_argument("--no-demos", action="store_true", help="only the run without demonstrations")
     p.add_argument("--only-demos", action="store_true", help="only the run with demonstrations")
     p.add_argument("--demo-fraction", type=float, default=0.25,
                    help="mixed replay: share of every batch from the demonstrations")
+    p.add_argument("--demo-replay", default="mixed",
+                   help="jaxnav.replay.demos preset: mixed (default) | nair | hrse (the study's prioritized buffer)")
+    p.add_argument("--bc-weight", type=float, default=None,
+                   help="Q-filtered behaviour cloning weight of the run with human data (default 0)")
+    p.add_argument("--algo", choices=["ddpg", "td3"], default=None,
+                   help="learner (default: experiments.corridor's recipe for --env)")
+    p.add_argument("--preset", default=None,
+                   help="agent preset (default: the recipe's; parallel_nstep with another --algo)")
+    p.add_argument("--set", dest="agent_set", nargs="+", default=None, metavar="KEY=VALUE",
+                   help="agent config fields on the preset, as experiments.corridor --set")
+    p.add_argument("--restart-after", type=int, default=None, metavar="N",
+                   help="restart a learner after N evaluations without a goal (default: the recipe's)")
     p.add_argument("--smooth", type=int, default=4, help="chunks in the moving average of the curves")
     p.add_argument("--merge", nargs="+", default=None, metavar="DIR",
                    help="no training: combine the outputs of runs written to these directories (e.g. a "
@@ -55,8 +75,12 @@ def parse_args(argv=None):
                         "directories (metrics.csv + summary.json; one seed each, with or without --demos)")
     p.add_argument("--out", default=None)
     args = p.parse_args(argv)
-    cli.check(args, positive=("steps", "num_envs", "eval_every", "smooth"), out_dir="out",
+    cli.check(args, positive=("steps", "num_envs", "eval_every", "smooth"),
+              nonnegative=("bc_weight", "restart_after"), out_dir="out",
               files=("demos", "from_runs", "merge"))
+    from jaxnav.replay import demos as demo_replay
+    if args.demo_replay not in demo_replay.PRESETS:
+        raise cli.UsageError(f"--demo-replay {args.demo_replay}: use one of {', '.join(sorted(demo_replay.PRESETS))}")
     if not 0 <= args.demo_fraction <= 1:
         raise cli.UsageError(f"--demo-fraction {args.demo_fraction}: must be in [0, 1]")
     if not args.seeds or len(set(args.seeds)) != len(args.seeds):
@@ -77,6 +101,21 @@ def parse_args(argv=None):
     return args
 
 
+HUMAN = " + human data"
+
+
+def method_names(algo: str):
+    """The two methods' names: the algorithm alone, and with the human data ("DDPG + human data")."""
+    return algo.upper(), algo.upper() + HUMAN
+
+
+def _pair(names):
+    """(plain, with human data) among a summary's or runs' method names."""
+    human = [n for n in names if n.endswith(HUMAN)]
+    plain = [n for n in names if not n.endswith(HUMAN)]
+    return (plain[0] if plain else None), (human[0] if human else None)
+
+
 def _median_range(xs):
     """median / min / max over the seeds that solved, and `median_all_seeds`: the median over every
     seed with an unsolved one counted as the slowest (None when that median is an unsolved seed)."""
@@ -95,14 +134,14 @@ def plot_eval(path, runs, title):
     import matplotlib
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
-    colors = {"TD3": "tab:blue", "TD3 + human data": "tab:orange"}
     fig, ax = plt.subplots(1, 2, figsize=(12, 4.5))
     for name, rec in runs.items():
+        color = "tab:orange" if name.endswith(HUMAN) else "tab:blue"
         for j, seed_rows in enumerate(rec["rows"]):
             ev = [r for r in seed_rows if "eval_missions" in r]
             if not ev:
                 continue
-            kw = dict(color=colors.get(name), alpha=0.8, lw=1.2, label=name if j == 0 else None)
+            kw = dict(color=color, alpha=0.8, lw=1.2, label=name if j == 0 else None)
             ax[0].plot([r["env_steps"] for r in ev], [r["eval_success"] for r in ev], **kw)
             ax[1].plot([r["eval_elapsed_s"] for r in ev], [r["eval_success"] for r in ev], **kw)
     ax[0].set_xlabel("training env steps (per seed)")
@@ -141,11 +180,12 @@ def write_outputs(out, summary, runs, smooth_k, title):
 
     from experiments import compare
     if len(runs) == 2:
-        a, b = (summary[n]["time_to_solve_env_steps"] for n in ("TD3", "TD3 + human data"))
+        plain, human = _pair(runs)
+        a, b = (summary[n]["time_to_solve_env_steps"] for n in (plain, human))
         ratios = [y / x for x, y in zip(a, b) if x and y]
         summary["ratio_human_over_plain"] = {"per_seed": [y / x if x and y else None for x, y in zip(a, b)],
                                              **(_median_range(ratios) or {})}
-        ma, mb = summary["TD3"]["env_steps"], summary["TD3 + human data"]["env_steps"]
+        ma, mb = summary[plain]["env_steps"], summary[human]["env_steps"]
         summary["ratio_of_medians"] = mb["median"] / ma["median"] if ma and mb else None
         summary["ratio_of_medians_all_seeds"] = (mb["median_all_seeds"] / ma["median_all_seeds"]
                                                  if ma and mb and ma["median_all_seeds"] and mb["median_all_seeds"]
@@ -193,17 +233,18 @@ def merge(args):
         with open(os.path.join(d, "solve.json")) as f:
             part = json.load(f)
         rows = _read_rows(os.path.join(d, "solve_curves.csv"))
+        names = [n for n in rows if isinstance(part.get(n), dict)]  # the methods this directory ran
         if summary is None:
-            summary = {k: v for k, v in part.items() if k not in ("TD3", "TD3 + human data")}
+            summary = {k: v for k, v in part.items() if k not in names}
             summary["load_average"] = {}
         elif part["seeds"] != summary["seeds"]:
             raise ValueError(f"{d} ran seeds {part['seeds']}, the first directory {summary['seeds']}")
-        for name in ("TD3", "TD3 + human data"):
-            if name in part:
-                summary[name] = part[name]
-                runs[name] = {"rows": rows[name]}
-                summary["load_average"][name] = part["load_average"]
-    title = f"{summary['env']}: TD3 ({summary['preset']}, {summary['num_envs']} robots) seeds {summary['seeds']}"
+        for name in names:
+            summary[name] = part[name]
+            runs[name] = {"rows": rows[name]}
+            summary["load_average"][name] = part["load_average"]
+    title = (f"{summary['env']}: {_pair(runs)[0] or _pair(runs)[1].replace(HUMAN, '')} ({summary['preset']}, "
+             f"{summary['num_envs']} robots) seeds {summary['seeds']}")
     rt = write_outputs(args.out, summary, runs, args.smooth, title)
     print(rt)
     print(f"wrote {args.out}/solve.json, solve_eval.png, solve_curves.png, solve_curves.csv")
@@ -232,7 +273,8 @@ def from_runs(args):
                                     if solved else None),
                   "eval": {k: int(last.get(f"eval_{k}", 0)) for k in ("success", "collision", "timeout")},
                   "env_steps": int(rows[-1]["env_steps"]) if rows else 0}
-        name = "TD3 + human data" if sm.get("demos") else "TD3"
+        plain, human = method_names(sm.get("algo") or "td3")  # summaries before the algo key: TD3
+        name = human if sm.get("demos") else plain
         by.setdefault(name, []).append((sm, rows))
     seeds = sorted({sm["seed"] for recs in by.values() for sm, _ in recs})
     first = next(iter(by.values()))[0][0]
@@ -253,13 +295,17 @@ def from_runs(args):
                          "stopped_early": [bool(sm.get("stopped_early")) for sm, _ in recs],
                          "load_average": [sm.get("load_average") for sm, _ in recs]}
         runs[name] = {"rows": [rows for _, rows in recs]}
-    if len(runs) == 2 and summary["TD3"]["seeds"] != summary["TD3 + human data"]["seeds"]:
-        raise ValueError(f"the runs with and without demos cover different seeds: {summary['TD3']['seeds']} vs "
-                         f"{summary['TD3 + human data']['seeds']}")
-    title = f"{summary['env']}: TD3 ({summary['preset']}, {summary['num_envs']} robots) seeds {seeds}"
+    plain, human = _pair(runs)
+    if len(runs) > 2 or (len(runs) == 2 and not (plain and human)):
+        raise ValueError(f"the runs mix learners ({', '.join(sorted(runs))}); give one learner's runs")
+    if len(runs) == 2 and summary[plain]["seeds"] != summary[human]["seeds"]:
+        raise ValueError(f"the runs with and without demos cover different seeds: {summary[plain]['seeds']} vs "
+                         f"{summary[human]['seeds']}")
+    title = (f"{summary['env']}: {(plain or human).replace(HUMAN, '')} ({summary['preset']}, "
+             f"{summary['num_envs']} robots) seeds {seeds}")
     rt = write_outputs(args.out, summary, runs, args.smooth, title)
     if len(runs) == 2:
-        wa, wb = summary["TD3"]["wall_s"], summary["TD3 + human data"]["wall_s"]
+        wa, wb = summary[plain]["wall_s"], summary[human]["wall_s"]
         summary["ratio_of_median_wall_s"] = wb["median"] / wa["median"] if wa and wb else None
         summary["ratio_of_median_wall_s_all_seeds"] = (wb["median_all_seeds"] / wa["median_all_seeds"]
                                                        if wa and wb and wa["median_all_seeds"]
@@ -297,16 +343,25 @@ def main(argv=None):
         raise ValueError("--no-demos and --only-demos exclude each other")
     if len(set(args.seeds)) != len(args.seeds) or not args.seeds:
         raise ValueError(f"need one or more distinct seeds, got {args.seeds}")
+    from jaxnav import cli
     recipe = corridor.default_learner(args.env)
+    algo = args.algo or recipe.algo
+    # the recipe's learner unless --algo (another) or --preset names one, as in experiments.corridor
+    use_recipe = args.preset is None and algo == recipe.algo
+    preset = args.preset or (recipe.preset if algo == recipe.algo else "parallel_nstep")
+    over = cli.agent_overrides(algo, preset, args.agent_set)  # typed and checked, before any compile
+    restart_after = args.restart_after if args.restart_after is not None else (
+        recipe.restart_after if use_recipe else 0)
     steps = args.steps or recipe.steps
     chunk = max(1, 50_000 // args.num_envs)
-    tcfg = trainer.TrainConfig(algo=recipe.algo, preset=recipe.preset, num_envs=args.num_envs, total_steps=steps,
+    tcfg = trainer.TrainConfig(algo=algo, preset=preset, num_envs=args.num_envs, total_steps=steps,
                                episode_length=corridor.DEFAULTS["episode_length"], chunk_steps=chunk,
                                eval_every=args.eval_every, eval_missions=20, eval_steps=1000, until_solved=True,
-                               restart_after=recipe.restart_after)
-    acfg = agents.make_config(recipe.algo, recipe.preset)
+                               restart_after=restart_after)
+    acfg = agents.make_config(algo, preset, **over)
     trainer.check_configs(tcfg, acfg)
-    dcfg = demo_replay.make_config("mixed", demo_fraction=args.demo_fraction)
+    dkw = {"demo_fraction": args.demo_fraction} if args.demo_replay == "mixed" else {}
+    dcfg = demo_replay.make_config(args.demo_replay, **dkw)  # ValueError on an unknown preset
     paths = args.demos or [compare.default_demo_path()]
     out = args.out or os.path.join("runs", f"compare-{args.env}")
     if not args.no_demos:
@@ -314,17 +369,26 @@ def main(argv=None):
             if not os.path.exists(pth):
                 raise ValueError(f"demonstration file {pth} not found (pass --demos FILE, or --no-demos)")
     env = jaxnav.make(args.env)  # the study's task: every evaluation
-    acfg = dataclasses.replace(acfg, **corridor.env_learner_overrides(args.env, env, {}))  # the default learner's
+    if use_recipe:  # the default learner's angle input; the study's buffer's 1-step samples: n_step 1
+        acfg = dataclasses.replace(acfg, **corridor.env_learner_overrides(
+            args.env, env, over, dcfg.mode if not args.no_demos else None, acfg.n_step))
+    elif dcfg.mode != "mixed" and acfg.n_step > 1 and not args.no_demos and "n_step" not in over:
+        acfg = dataclasses.replace(acfg, n_step=1)  # as the recipe: the prioritized buffer samples 1-step
+    if acfg.n_step != agents.make_config(algo, preset, **over).n_step:
+        print(f"n_step {agents.make_config(algo, preset, **over).n_step} -> {acfg.n_step} for both methods: "
+              f"--demo-replay {args.demo_replay} samples 1-step transitions")
+    acfg_h = dataclasses.replace(acfg, bc_weight=args.bc_weight).validate() if args.bc_weight else acfg
     train_over = {"random_start_fraction": recipe.random_start_fraction} if recipe.random_start_fraction > 0 else {}
     if recipe.train_semantics != "episodic":  # the default recipe's training env, as experiments.corridor's
         train_over.update(semantics="trial", trial_bootstrap=recipe.train_semantics == "trial-bootstrap")
     train_env = jaxnav.make(args.env, **train_over) if train_over else env
+    plain_name, human_name = method_names(algo)
     methods = []
     if not args.only_demos:
-        methods.append(("TD3", None))
+        methods.append((plain_name, None))
     if not args.no_demos:
         from jaxnav.demos import load
-        methods.append(("TD3 + human data", load(paths, env)))
+        methods.append((human_name, load(paths, env)))
     os.makedirs(out, exist_ok=True)
     runs = {}
     for name, demos in methods:
@@ -342,7 +406,7 @@ def main(argv=None):
                 print(f"  {name:>16s} {rows[0]['env_steps']:>10,d} steps  eval success per seed {ev}  "
                       f"({time.perf_counter() - t0:.0f} s)", flush=True)
 
-        res = trainer.run_seeds(train_env, tcfg, acfg, args.seeds, demos=demos, eval_env=env,
+        res = trainer.run_seeds(train_env, tcfg, acfg if demos is None else acfg_h, args.seeds, demos=demos, eval_env=env,
                                 demo_cfg=dcfg if demos is not None else None, label=name, on_chunk=report)
         wall = time.perf_counter() - t0
         tts = res.time_to_solve
@@ -354,8 +418,9 @@ def main(argv=None):
 
     summary = {"env": args.env, "seeds": args.seeds, "num_envs": args.num_envs, "budget_env_steps": steps,
                "eval_every_chunks": args.eval_every,
-               "demo_replay": {"mode": "mixed", "demo_fraction": args.demo_fraction},
-               "train_config": dict(tcfg.__dict__), "preset": recipe.preset, "load_average": os.getloadavg()}
+               "demo_replay": dataclasses.asdict(dcfg), "bc_weight": args.bc_weight or 0.0,
+               "algo": algo, "agent_config": dataclasses.asdict(acfg),
+               "train_config": dict(tcfg.__dict__), "preset": preset, "load_average": os.getloadavg()}
     for name, rec in runs.items():
         st = [t["env_steps"] if t else None for t in rec["time_to_solve"]]
         summary[name] = {"time_to_solve_env_steps": st, "solved": sum(x is not None for x in st),
@@ -363,7 +428,7 @@ def main(argv=None):
                          "time_to_solve_wall_s_batch": [t["wall_s"] if t else None for t in rec["time_to_solve"]],
                          "compile_s": rec["compile_s"], "demos": rec["demos"],
                          "final_eval_success": [r[-1].get("eval_success") for r in rec["rows"]]}
-    title = f"{args.env}: TD3 ({recipe.preset}, {args.num_envs} robots) seeds {args.seeds}"
+    title = f"{args.env}: {plain_name} ({preset}, {args.num_envs} robots) seeds {args.seeds}"
     rt = write_outputs(out, summary, runs, args.smooth, title)
     print(rt)
     print(f"wrote {out}/solve.json, solve_eval.png, solve_curves.png, solve_curves.csv")

@@ -176,7 +176,7 @@ def test_td3_mean_of_target_critics_and_per_sample_discount():
     assert (c51.num_atoms, c51.v_min, c51.v_max) == (101, -100.0, 100.0)
     assert dataclasses.replace(c51, num_atoms=0, v_min=-100.0, v_max=100.0) == td3.make_config("parallel_nstep")
     from experiments import corridor
-    assert corridor.DEFAULTS["eval_every"] == 1 and corridor.PRESETS == {"corridor": "parallel_c51"}
+    assert corridor.DEFAULTS["eval_every"] == 1 and corridor.ALGOS == {"corridor": "ddpg"} and corridor.PRESETS == {}
     assert corridor.ANGLE_INPUTS == {"corridor": True} and corridor.RESTART_AFTER == {"corridor": 8}
     import jaxnav
     env = jaxnav.make("corridor")
@@ -191,8 +191,9 @@ def test_td3_mean_of_target_critics_and_per_sample_discount():
     # one recipe for experiments.corridor and experiments.solve
     rc, rm = corridor.default_learner("corridor"), corridor.default_learner("maze")
     assert (rc.algo, rc.preset, rc.steps, rc.restart_after, rc.train_semantics) == \
-        ("td3", "parallel_c51", 2_000_000, 8, "episodic")
-    assert (rm.preset, rm.steps, rm.restart_after, rm.random_start_fraction) == ("parallel_nstep", 4_000_000, 0, 0.0)
+        ("ddpg", "parallel_nstep", 2_000_000, 8, "episodic")
+    assert (rm.algo, rm.preset, rm.steps, rm.restart_after, rm.random_start_fraction) == \
+        ("td3", "parallel_nstep", 4_000_000, 0, 0.0)
 
 
 def _fake_runs():
@@ -227,6 +228,26 @@ def test_solve_outputs_ratio_figures_and_merge(tmp_path):
     assert merged["ratio_of_medians"] == 1500 / 3500
     for f in ("solve.json", "solve_eval.png", "solve_curves.png", "solve_curves.csv"):
         assert (tmp_path / "m" / f).stat().st_size > 0, f
+
+
+def test_solve_names_the_methods_after_the_learner(tmp_path):
+    """--merge of DDPG runs: the methods are "DDPG" and "DDPG + human data", the ratio as for TD3."""
+    from experiments import solve
+    assert solve.method_names("ddpg") == ("DDPG", "DDPG + human data")
+    assert solve._pair(["TD3 + human data", "TD3"]) == ("TD3", "TD3 + human data")
+    fake = _fake_runs()
+    runs = {"DDPG": fake["TD3"], "DDPG + human data": fake["TD3 + human data"]}
+    for name, rec in runs.items():
+        d = tmp_path / ("plain" if name == "DDPG" else "human")
+        d.mkdir()
+        st = [next(r["env_steps"] for r in rs if r["eval_success"] == 20) for rs in rec["rows"]]
+        summary = {"env": "corridor", "seeds": [0, 1], "num_envs": 4, "preset": "parallel_nstep",
+                   "load_average": [1.0, 1.0, 1.0],
+                   name: {"time_to_solve_env_steps": st, "solved": 2, "env_steps": solve._median_range(st)}}
+        solve.write_outputs(str(d), summary, {name: rec}, 2, "test")
+    merged = solve.main(["--merge", str(tmp_path / "plain"), str(tmp_path / "human"), "--out", str(tmp_path / "m")])
+    assert merged["DDPG + human data"]["time_to_solve_env_steps"] == [2000, 1000]
+    assert "TD3" not in merged and merged["ratio_of_medians"] == 1500 / 3500
 
 
 def test_peer_table_names_both_rows():

@@ -203,8 +203,10 @@ def test_nan_loss_stops_run_naming_step_and_keeps_last_good_checkpoint(tmp_path)
 
 def test_experiment_cli_rejects_bad_input_before_compile():
     from experiments import corridor
-    with pytest.raises(ValueError, match="unknown TD3 preset"):
+    with pytest.raises(ValueError, match="unknown DDPG preset"):  # the corridor's default learner is DDPG
         corridor.main(["--preset", "warp9", "--out", "/nonexistent/never-written"])
+    with pytest.raises(ValueError, match="unknown TD3 preset"):
+        corridor.main(["--env", "maze", "--preset", "warp9", "--out", "/nonexistent/never-written"])
     with pytest.raises(ValueError, match="--num-envs 0"):
         corridor.main(["--num-envs", "0", "--out", "/nonexistent/never-written"])
     with pytest.raises(ValueError, match="smaller than one vector step"):
