@@ -168,7 +168,7 @@ def _read_rows(path):
                     if k == "method":
                         row[k] = v
                     continue
-                row[k] = float(v)
+                row[k] = _number_or_text(v)
             seeds = runs.setdefault(row.pop("method"), {})
             seeds.setdefault(int(row.pop("seed")), []).append(row)
     return {m: [seeds[s] for s in sorted(seeds)] for m, seeds in runs.items()}
@@ -222,7 +222,8 @@ def write_outputs(out, summary, runs, smooth_k, title):
 
     rt = "; ".join(f"{name}: solved {summary[name]['solved']}/{len(summary['seeds'])} seeds, median "
                    + med(name) + " (env steps to 20/20)" for name in runs)
-    compare.plot(os.path.join(out, "solve_curves.png"), steps_axis, curves, "ep_return", title, rt)
+    compare.plot(os.path.join(out, "solve_curves.png"), steps_axis, curves, "ep_return", title,
+                 rt.replace("; ", "\n"))  # one line per method: a long line runs off the figure
     return rt
 
 
@@ -317,10 +318,18 @@ def from_runs(args):
     return summary
 
 
+def _number_or_text(v: str):
+    """A CSV cell as a float, or as it is for a text column (mission_outcomes: one letter per mission)."""
+    try:
+        return float(v)
+    except ValueError:
+        return v
+
+
 def _read_rows_csv(path):
-    """A run's metrics.csv as rows with numbers (empty cells left out)."""
+    """A run's metrics.csv as rows with numbers (empty cells left out; text columns kept as text)."""
     with open(path) as f:
-        return [{k: float(v) for k, v in r.items() if v not in ("", None)} for r in csv.DictReader(f)]
+        return [{k: _number_or_text(v) for k, v in r.items() if v not in ("", None)} for r in csv.DictReader(f)]
 
 
 def main(argv=None):

@@ -96,3 +96,20 @@ def test_scaling_quick_env_and_update_rows(tmp_path):
     md = (tmp_path / "smoke.md").read_text()
     assert "| shard_map |" in md and "| update | - | 2 |" in md
     assert "- update: one device pinned to 1 core runs" in md
+
+
+def test_study_scale_quick_and_its_arithmetic(tmp_path):
+    """`python -m benchmarks.study_scale --quick` times the DDPG update and projects the comparison;
+    the multiply-adds of the study's 500-wide nets are counted layer by layer."""
+    from benchmarks import study_scale
+    # actor 28*500 + 2*500^2 + 500*2 = 515,000; critic 28*500 + 2*500 + 2*500^2 + 500 = 515,500
+    assert study_scale.macs_per_sample(500) == 515_000 * 4 + 515_500 * 6
+    proc = subprocess.run([sys.executable, "-m", "benchmarks.study_scale", "--quick", "--runs", "1,2",
+                           "--out", str(tmp_path), "--name", "smoke"], capture_output=True, text=True, timeout=600)
+    assert proc.returncode == 0, proc.stderr[-2000:]
+    doc = json.loads((tmp_path / "smoke.json").read_text())
+    assert doc["updates_per_run"] == 15_898 and [r["runs"] for r in doc["rows"]] == [1, 2]
+    for r in doc["rows"]:
+        assert r["run_updates_per_s"] > 0
+        assert abs(r["comparison_min"] - 2 * 5 * 15_898 / r["run_updates_per_s"] / 60) < 1e-6
+    assert "| 2 |" in (tmp_path / "smoke.md").read_text()

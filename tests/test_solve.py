@@ -205,7 +205,7 @@ def _fake_runs():
             out.append({"env_steps": steps, "ep_return": -100.0 + 30 * c, "q_mean": -5.0 + c,
                         "eval_success": 20 if steps >= solve_at else 5 * c, "eval_collision": 0,
                         "eval_timeout": 0 if steps >= solve_at else 20 - 5 * c, "eval_missions": 20,
-                        "eval_elapsed_s": 10.0 * (c + 1)})
+                        "eval_elapsed_s": 10.0 * (c + 1), "mission_outcomes": "S" * 20 if steps >= solve_at else "T" * 20})
         return out
     return {"TD3": {"rows": [rows(4000), rows(3000)]}, "TD3 + human data": {"rows": [rows(2000), rows(1000)]}}
 
