@@ -210,19 +210,23 @@ def _fake_runs():
     return {"TD3": {"rows": [rows(4000), rows(3000)]}, "TD3 + human data": {"rows": [rows(2000), rows(1000)]}}
 
 
-def test_solve_outputs_ratio_figures_and_merge(tmp_path):
-    """experiments.solve: per-seed ratio of steps to solve, the figures, and --merge of side-by-side runs."""
+def _merge_side_by_side(tmp_path, runs):
+    """Each method written by experiments.solve into its own directory (plain/, human/), then --merge."""
     from experiments import solve
-    runs = _fake_runs()
     for name, rec in runs.items():
-        d = tmp_path / ("plain" if name == "TD3" else "human")
+        d = tmp_path / ("human" if name.endswith(solve.HUMAN) else "plain")
         d.mkdir()
         st = [next(r["env_steps"] for r in rs if r["eval_success"] == 20) for rs in rec["rows"]]
         summary = {"env": "corridor", "seeds": [0, 1], "num_envs": 4, "preset": "parallel_nstep",
                    "load_average": [1.0, 1.0, 1.0],
                    name: {"time_to_solve_env_steps": st, "solved": 2, "env_steps": solve._median_range(st)}}
         solve.write_outputs(str(d), summary, {name: rec}, 2, "test")
-    merged = solve.main(["--merge", str(tmp_path / "plain"), str(tmp_path / "human"), "--out", str(tmp_path / "m")])
+    return solve.main(["--merge", str(tmp_path / "plain"), str(tmp_path / "human"), "--out", str(tmp_path / "m")])
+
+
+def test_solve_outputs_ratio_figures_and_merge(tmp_path):
+    """experiments.solve: per-seed ratio of steps to solve, the figures, and --merge of side-by-side runs."""
+    merged = _merge_side_by_side(tmp_path, _fake_runs())
     assert merged["TD3"]["time_to_solve_env_steps"] == [4000, 3000]
     assert merged["ratio_human_over_plain"]["per_seed"] == [0.5, 1000 / 3000]
     assert merged["ratio_of_medians"] == 1500 / 3500
@@ -236,16 +240,7 @@ def test_solve_names_the_methods_after_the_learner(tmp_path):
     assert solve.method_names("ddpg") == ("DDPG", "DDPG + human data")
     assert solve._pair(["TD3 + human data", "TD3"]) == ("TD3", "TD3 + human data")
     fake = _fake_runs()
-    runs = {"DDPG": fake["TD3"], "DDPG + human data": fake["TD3 + human data"]}
-    for name, rec in runs.items():
-        d = tmp_path / ("plain" if name == "DDPG" else "human")
-        d.mkdir()
-        st = [next(r["env_steps"] for r in rs if r["eval_success"] == 20) for rs in rec["rows"]]
-        summary = {"env": "corridor", "seeds": [0, 1], "num_envs": 4, "preset": "parallel_nstep",
-                   "load_average": [1.0, 1.0, 1.0],
-                   name: {"time_to_solve_env_steps": st, "solved": 2, "env_steps": solve._median_range(st)}}
-        solve.write_outputs(str(d), summary, {name: rec}, 2, "test")
-    merged = solve.main(["--merge", str(tmp_path / "plain"), str(tmp_path / "human"), "--out", str(tmp_path / "m")])
+    merged = _merge_side_by_side(tmp_path, {"DDPG": fake["TD3"], "DDPG + human data": fake["TD3 + human data"]})
     assert merged["DDPG + human data"]["time_to_solve_env_steps"] == [2000, 1000]
     assert "TD3" not in merged and merged["ratio_of_medians"] == 1500 / 3500
 
