@@ -94,6 +94,21 @@ def default_learner(env_name: str) -> DefaultLearner:
                           train_semantics=TRAIN_SEMANTICS.get(env_name, "episodic"))
 
 
+def choose_learner(env_name: str, algo: str | None = None, preset: str | None = None, full: bool = False,
+                   restart_after: int | None = None):
+    """(algo, preset, restart_after, use_recipe) for the flags given (None: not given). The env's own
+    learner (`default_learner`: ALGOS, PRESETS, RESTART_AFTER, and `env_learner_overrides`) applies
+    unless --preset, another --algo or --full is given; a TD3-only default preset (e.g. parallel_c51)
+    falls back to parallel_nstep for another algorithm. experiments.corridor and experiments.solve."""
+    recipe = default_learner(env_name)
+    algo = algo or (FULL["algo"] if full else recipe.algo)
+    use_recipe = preset is None and algo == recipe.algo and not full
+    preset = preset or (FULL["preset"] if full else recipe.preset if algo == recipe.algo else "parallel_nstep")
+    if restart_after is None:
+        restart_after = recipe.restart_after if use_recipe else 0
+    return algo, preset, restart_after, use_recipe
+
+
 def env_learner_overrides(env_name: str, env, overrides: dict, demo_mode: str | None = None,
                           n_step: int = 1) -> dict:
     """Agent config fields the env's default learner sets (ANGLE_INPUTS), unless given with --set;
@@ -243,12 +258,8 @@ def main(argv=None):
 
     base = FULL if args.full else DEFAULTS
     recipe = default_learner(args.env)
-    algo = args.algo or (base["algo"] if args.full else recipe.algo)
-    # the env's own learner (ALGOS, PRESETS, ANGLE_INPUTS, RESTART_AFTER) unless --preset, another --algo or --full
-    use_recipe = args.preset is None and algo == recipe.algo and not args.full
-    # a TD3-only default preset (e.g. parallel_c51) falls back to parallel_nstep for another algorithm
-    preset = args.preset or (base["preset"] if args.full else recipe.preset
-                             if algo == recipe.algo else "parallel_nstep")
+    algo, preset, restart_after, use_recipe = choose_learner(args.env, args.algo, args.preset, args.full,
+                                                             args.restart_after)
     num_envs = args.num_envs if args.num_envs is not None else base["num_envs"]
     steps = args.steps if args.steps is not None else (base["steps"] if args.full else recipe.steps)
     episode_length = args.episode_length if args.episode_length is not None else base["episode_length"]
@@ -275,8 +286,7 @@ def main(argv=None):
                                    checkpoint_every=args.checkpoint_every, eval_every=eval_every,
                                    eval_missions=args.eval_missions, eval_steps=args.eval_steps,
                                    until_solved=until_solved,
-                                   restart_after=args.restart_after if args.restart_after is not None else (
-                                       recipe.restart_after if use_recipe else 0))
+                                   restart_after=restart_after)
         over = cli.agent_overrides(algo, preset, args.agent_set)  # typed and checked, before any compile
         if args.bc_weight is not None:
             over["bc_weight"] = args.bc_weight

@@ -116,6 +116,13 @@ def _pair(names):
     return (plain[0] if plain else None), (human[0] if human else None)
 
 
+def _title(summary, names, seeds) -> str:
+    """The figures' title: env, learner (from the method names), preset, robots, seeds."""
+    plain, human = _pair(names)
+    return (f"{summary['env']}: {plain or human[:-len(HUMAN)]} ({summary['preset']}, "
+            f"{summary['num_envs']} robots) seeds {seeds}")
+
+
 def _median_range(xs):
     """median / min / max over the seeds that solved, and `median_all_seeds`: the median over every
     seed with an unsolved one counted as the slowest (None when that median is an unsolved seed)."""
@@ -244,8 +251,7 @@ def merge(args):
             summary[name] = part[name]
             runs[name] = {"rows": rows[name]}
             summary["load_average"][name] = part["load_average"]
-    title = (f"{summary['env']}: {_pair(runs)[0] or _pair(runs)[1].replace(HUMAN, '')} ({summary['preset']}, "
-             f"{summary['num_envs']} robots) seeds {summary['seeds']}")
+    title = _title(summary, runs, summary["seeds"])
     rt = write_outputs(args.out, summary, runs, args.smooth, title)
     print(rt)
     print(f"wrote {args.out}/solve.json, solve_eval.png, solve_curves.png, solve_curves.csv")
@@ -302,8 +308,7 @@ def from_runs(args):
     if len(runs) == 2 and summary[plain]["seeds"] != summary[human]["seeds"]:
         raise ValueError(f"the runs with and without demos cover different seeds: {summary[plain]['seeds']} vs "
                          f"{summary[human]['seeds']}")
-    title = (f"{summary['env']}: {(plain or human).replace(HUMAN, '')} ({summary['preset']}, "
-             f"{summary['num_envs']} robots) seeds {seeds}")
+    title = _title(summary, runs, seeds)
     rt = write_outputs(args.out, summary, runs, args.smooth, title)
     if len(runs) == 2:
         wa, wb = summary[plain]["wall_s"], summary[human]["wall_s"]
@@ -354,13 +359,9 @@ def main(argv=None):
         raise ValueError(f"need one or more distinct seeds, got {args.seeds}")
     from jaxnav import cli
     recipe = corridor.default_learner(args.env)
-    algo = args.algo or recipe.algo
-    # the recipe's learner unless --algo (another) or --preset names one, as in experiments.corridor
-    use_recipe = args.preset is None and algo == recipe.algo
-    preset = args.preset or (recipe.preset if algo == recipe.algo else "parallel_nstep")
+    algo, preset, restart_after, use_recipe = corridor.choose_learner(args.env, args.algo, args.preset,
+                                                                      restart_after=args.restart_after)
     over = cli.agent_overrides(algo, preset, args.agent_set)  # typed and checked, before any compile
-    restart_after = args.restart_after if args.restart_after is not None else (
-        recipe.restart_after if use_recipe else 0)
     steps = args.steps or recipe.steps
     chunk = max(1, 50_000 // args.num_envs)
     tcfg = trainer.TrainConfig(algo=algo, preset=preset, num_envs=args.num_envs, total_steps=steps,
@@ -371,6 +372,12 @@ def main(argv=None):
     trainer.check_configs(tcfg, acfg)
     dkw = {"demo_fraction": args.demo_fraction} if args.demo_replay == "mixed" else {}
     dcfg = demo_replay.make_config(args.demo_replay, **dkw)  # ValueError on an unknown preset
+    # the recipe's n_step steps down to 1 for such a replay (env_learner_overrides); any other learner is
+    # refused here, before anything is built, rather than after its plain run
+    if (not args.no_demos and dcfg.mode != "mixed" and acfg.n_step > 1
+            and not (use_recipe and "n_step" not in over)):
+        raise cli.UsageError(f"--demo-replay {args.demo_replay} samples 1-step transitions; {preset}'s n_step is "
+                             f"{acfg.n_step}: add --set n_step=1 (or --demo-replay mixed)")
     paths = args.demos or [compare.default_demo_path()]
     out = args.out or os.path.join("runs", f"compare-{args.env}")
     if not args.no_demos:
@@ -379,13 +386,12 @@ def main(argv=None):
                 raise ValueError(f"demonstration file {pth} not found (pass --demos FILE, or --no-demos)")
     env = jaxnav.make(args.env)  # the study's task: every evaluation
     if use_recipe:  # the default learner's angle input; the study's buffer's 1-step samples: n_step 1
+        n_step = acfg.n_step
         acfg = dataclasses.replace(acfg, **corridor.env_learner_overrides(
-            args.env, env, over, dcfg.mode if not args.no_demos else None, acfg.n_step))
-    elif dcfg.mode != "mixed" and acfg.n_step > 1 and not args.no_demos and "n_step" not in over:
-        acfg = dataclasses.replace(acfg, n_step=1)  # as the recipe: the prioritized buffer samples 1-step
-    if acfg.n_step != agents.make_config(algo, preset, **over).n_step:
-        print(f"n_step {agents.make_config(algo, preset, **over).n_step} -> {acfg.n_step} for both methods: "
-              f"--demo-replay {args.demo_replay} samples 1-step transitions")
+            args.env, env, over, dcfg.mode if not args.no_demos else None, n_step))
+        if acfg.n_step != n_step:
+            print(f"n_step {n_step} -> {acfg.n_step} for both methods: --demo-replay {args.demo_replay} "
+                  "samples 1-step transitions")
     acfg_h = dataclasses.replace(acfg, bc_weight=args.bc_weight).validate() if args.bc_weight else acfg
     train_over = {"random_start_fraction": recipe.random_start_fraction} if recipe.random_start_fraction > 0 else {}
     if recipe.train_semantics != "episodic":  # the default recipe's training env, as experiments.corridor's
@@ -437,7 +443,7 @@ def main(argv=None):
                          "time_to_solve_wall_s_batch": [t["wall_s"] if t else None for t in rec["time_to_solve"]],
                          "compile_s": rec["compile_s"], "demos": rec["demos"],
                          "final_eval_success": [r[-1].get("eval_success") for r in rec["rows"]]}
-    title = f"{args.env}: {plain_name} ({preset}, {args.num_envs} robots) seeds {args.seeds}"
+    title = _title(summary, runs, args.seeds)
     rt = write_outputs(out, summary, runs, args.smooth, title)
     print(rt)
     print(f"wrote {out}/solve.json, solve_eval.png, solve_curves.png, solve_curves.csv")

@@ -155,6 +155,7 @@ CASES = [
     ("experiments.solve", ["--demo-replay", "warp"], ["--demo-replay warp", "hrse", "mixed"]),
     ("experiments.solve", ["--bc-weight", "-1"], ["--bc-weight -1.0", ">= 0"]),
     ("experiments.solve", ["--algo", "ppo"], ["--algo", "'ppo'", "ddpg"]),
+    ("experiments.solve", ["--algo", "td3", "--demo-replay", "hrse"], ["--demo-replay hrse", "n_step", "--set n_step=1"]),
     ("experiments.biped", ["--out", "{tmp}/afile"], ["--out", "afile", "existing file"]),
     ("experiments.biped", ["--steps", "0"], ["--steps 0", "> 0"]),
     ("experiments.biped", ["--num-envs", "-2"], ["--num-envs -2", "> 0"]),

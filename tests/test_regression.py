@@ -94,7 +94,7 @@ def close(got, pinned, where: str = "") -> None:
             s = scale(p)
             for i, (a, b) in enumerate(zip(g, p)):
                 walk(a, b, f"{path}[{i}]", s)
-        elif isinstance(p, float) and not isinstance(p, bool):
+        elif isinstance(p, float):
             assert isinstance(g, float) and math.isclose(g, p, rel_tol=RTOL, abs_tol=RTOL * sc), \
                 f"{path}: {g!r} != {p!r} (rtol {RTOL})"
         else:
