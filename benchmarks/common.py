@@ -174,6 +174,22 @@ def full_update_rates(history, chunk_steps: int, acfg, measure: int) -> list:
     return [r["steps_per_s"] for r in rows[-measure:]] or [history[-1]["steps_per_s"]]
 
 
+def random_transitions(key, lead: tuple[int, ...], obs_size: int, action_size: int):
+    """A replay batch of shape `lead` (e.g. (batch,) or (runs, batch)) of random transitions, for timing
+    updates without an env: normal observations and rewards, actions uniform in [-1, 1], none terminal."""
+    import jax
+    import jax.numpy as jnp
+
+    from jaxnav.replay import Transition
+
+    k_obs, k_next, k_act, k_rew = jax.random.split(key, 4)
+    return Transition(obs=jax.random.normal(k_obs, (*lead, obs_size)),
+                      action=jax.random.uniform(k_act, (*lead, action_size), minval=-1.0, maxval=1.0),
+                      reward=jax.random.normal(k_rew, lead),
+                      next_obs=jax.random.normal(k_next, (*lead, obs_size)),
+                      terminated=jnp.zeros(lead), truncated=jnp.zeros(lead))
+
+
 def stats(rates: list[float]) -> dict[str, float]:
     return {"median": statistics.median(rates), "min": min(rates), "max": max(rates), "n": len(rates)}
 

@@ -168,26 +168,19 @@ def train_worker(p: dict) -> dict:
 def update_worker(p: dict) -> dict:
     distributed = _start(p)
     import jax
-    import jax.numpy as jnp
     from jax.sharding import NamedSharding, PartitionSpec as P
 
     import jaxnav
     from jaxnav import agents
     from jaxnav.envs import base as env_base
-    from jaxnav.replay import Transition
 
     env = jaxnav.make("corridor", mode="kinematic")
     obs_space, action_space = env_base.observation_space(env), env_base.action_space(env)
     algo, acfg = agents.get("td3"), agents.make_config("td3", p["preset"], **p.get("agent_overrides", {}))
     n, batch_size, U = p["num_envs"], acfg.batch_size, p["updates"]
     agent = algo.init(acfg, jax.random.PRNGKey(0), obs_space, action_space, n)
-    k_obs, k_next, k_act, k_rew = jax.random.split(jax.random.PRNGKey(1), 4)
-    obs_size, action_size = obs_space.shape[0], action_space.shape[0]
-    batch = Transition(obs=jax.random.normal(k_obs, (batch_size, obs_size)),
-                       action=jax.random.uniform(k_act, (batch_size, action_size), minval=-1.0, maxval=1.0),
-                       reward=jax.random.normal(k_rew, (batch_size,)),
-                       next_obs=jax.random.normal(k_next, (batch_size, obs_size)),
-                       terminated=jnp.zeros((batch_size,)), truncated=jnp.zeros((batch_size,)))
+    batch = common.random_transitions(jax.random.PRNGKey(1), (batch_size,), obs_space.shape[0],
+                                      action_space.shape[0])
     mesh = distributed.make_mesh(p["devices"])
     rep, split = NamedSharding(mesh, P()), NamedSharding(mesh, P(distributed.AXIS))
     agent, batch = distributed.place(agent, jax.tree.map(lambda _: rep, agent)), \
@@ -259,14 +252,13 @@ def plan(args) -> list[dict]:
     jobs = []
     for _ in range(args.rounds):
         for draw in draws if "env" in kinds else ():
+            env = dict(kind="env", processes=1, num_envs=args.num_envs, noise_draw=draw, T=env_T,
+                       repeats=2 if args.quick else 5)
             for d in devices:
                 for part in partitions if d > 1 else ["gspmd"]:  # one device: nothing to partition
-                    jobs.append(dict(kind="env", devices=d, local_devices=d, processes=1, num_envs=args.num_envs,
-                                     noise_draw=draw, T=env_T, repeats=2 if args.quick else 5, partition=part))
+                    jobs.append(dict(env, devices=d, local_devices=d, partition=part))
             if args.one_core:
-                jobs.append(dict(kind="env", devices=1, local_devices=1, processes=1, num_envs=args.num_envs,
-                                 noise_draw=draw, T=env_T, repeats=2 if args.quick else 5, partition="gspmd",
-                                 cores=1))
+                jobs.append(dict(env, devices=1, local_devices=1, partition="gspmd", cores=1))
         if "update" in kinds:
             update = dict(kind="update", processes=1, num_envs=args.num_envs, preset="parallel",
                           updates=4 if args.quick else 20, repeats=2 if args.quick else 5)

@@ -61,25 +61,16 @@ def time_updates(width: int, batch: int, runs: int, updates: int, repeats: int) 
     """Fastest seconds per vmapped update (all `runs` at once) of the study's DDPG at `width`."""
     import jax
     import jax.numpy as jnp
-    import numpy as np
 
     from jaxnav import agents, spaces
     from jaxnav.agents import ddpg
-    from jaxnav.replay import Transition
 
     cfg = agents.make_config("ddpg", "hrse", actor_hidden=(width,) * 3, critic_hidden=(width,) * 2,
                              critic_branch=width, batch_size=batch)
     obs_space, act_space = spaces.Box(-10.0, 10.0, (28,)), spaces.Box(-1.0, 1.0, (2,))
     state = jax.vmap(lambda k: ddpg.init(cfg, k, obs_space, act_space, 1))(
         jax.random.split(jax.random.PRNGKey(0), runs))
-    rng = np.random.default_rng(0)
-
-    def arr(*shape, low=None):
-        x = rng.uniform(-1, 1, size=shape) if low is not None else rng.normal(size=shape)
-        return jnp.asarray(x, jnp.float32)
-    batch_data = Transition(obs=arr(runs, batch, 28), action=arr(runs, batch, 2, low=-1),
-                            reward=arr(runs, batch), next_obs=arr(runs, batch, 28),
-                            terminated=jnp.zeros((runs, batch)), truncated=jnp.zeros((runs, batch)))
+    batch_data = common.random_transitions(jax.random.PRNGKey(1), (runs, batch), 28, 2)
 
     @jax.jit
     def many(state, key):

@@ -45,7 +45,7 @@ import numpy as np
 
 import jaxnav
 from jaxnav import agents, cli, trainer
-from jaxnav.envs.robotis import RobotisConfig
+from jaxnav.envs.robotis import obstacle_rotation_problem
 from jaxnav.trainer import checkpoint, logging
 from jaxnav.trainer.evaluate import make_evaluator
 
@@ -81,11 +81,9 @@ def parse_args(argv=None):
 
     if args.stage not in GOALS:
         bad(f"--stage {args.stage}: use one of {sorted(GOALS)}")
-    if args.obstacle_rotation is not None:
-        try:  # the config's own check (stage and sign), before anything is built
-            RobotisConfig(stage=args.stage, obstacle_rotation=args.obstacle_rotation)
-        except ValueError as e:
-            bad(f"--obstacle-rotation {args.obstacle_rotation}: {e}")
+    problem = obstacle_rotation_problem(args.stage, args.obstacle_rotation)  # the config's own check
+    if problem:
+        bad(f"--obstacle-rotation {args.obstacle_rotation}: {problem}")
     if args.algo not in ("dqn", "qrdqn"):
         bad(f"--algo {args.algo!r}: use dqn or qrdqn")
     if args.preset not in agents.get(args.algo).PRESETS:

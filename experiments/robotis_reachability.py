@@ -22,7 +22,6 @@ first step) and reachability.png (the goal grid coloured by the answer).
 """
 from __future__ import annotations
 
-import argparse
 import json
 import os
 import sys
@@ -126,7 +125,8 @@ def reachable_goals(env, goals, horizon: int = 500, cell: float = 0.02, yaw_bins
 
 
 def parse_args(argv=None):
-    p = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    from jaxnav import cli
+    p = cli.ArgumentParser(prog="python -m experiments.robotis_reachability", description=__doc__.split("\n")[0])
     p.add_argument("--stage", type=int, default=3)
     p.add_argument("--horizon", type=int, default=500, help="steps (default 500, the evaluation's)")
     p.add_argument("--cell", type=float, default=0.02, help="merge states within this x / y cell (m)")
@@ -138,12 +138,10 @@ def parse_args(argv=None):
     args = p.parse_args(argv)
     if args.horizon < 1 or args.cell <= 0 or args.yaw_bins < 4:
         p.error("--horizon must be >= 1, --cell > 0 and --yaw-bins >= 4")
-    if args.obstacle_rotation is not None:
-        from jaxnav.envs.robotis import RobotisConfig
-        try:  # the config's own check (stage and sign), before anything is built
-            RobotisConfig(stage=args.stage, obstacle_rotation=args.obstacle_rotation)
-        except ValueError as e:
-            p.error(f"--obstacle-rotation {args.obstacle_rotation}: {e}")
+    from jaxnav.envs.robotis import obstacle_rotation_problem
+    problem = obstacle_rotation_problem(args.stage, args.obstacle_rotation)  # the config's own check
+    if problem:
+        p.error(f"--obstacle-rotation {args.obstacle_rotation}: {problem}")
     return args
 
 

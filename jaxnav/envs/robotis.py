@@ -92,12 +92,23 @@ class RobotisConfig:
                 raise ValueError(f"{name} must be > 0, got {getattr(self, name)}")
         if self.noise_sigma < 0:
             raise ValueError(f"noise_sigma must be >= 0, got {self.noise_sigma}")
-        if self.obstacle_rotation is not None:
-            if self.obstacle_rotation < 0:
-                raise ValueError(f"obstacle_rotation must be >= 0 rad/s, got {self.obstacle_rotation}")
-            if self.world is None and self.stage not in ROTATING_STAGES:
-                raise ValueError(f"obstacle_rotation: stage {self.stage}'s obstacles do not rotate (only stage "
-                                 f"{' / '.join(map(str, ROTATING_STAGES))}'s do)")
+        problem = obstacle_rotation_problem(self.stage, self.obstacle_rotation, self.world is not None)
+        if problem:
+            raise ValueError(f"obstacle_rotation={self.obstacle_rotation}: {problem}")
+
+
+def obstacle_rotation_problem(stage: int, rotation: float | None, own_world: bool = False) -> str | None:
+    """Why `obstacle_rotation` cannot be `rotation` for `stage` (None: it can). Phrased without the
+    field's name, so RobotisConfig and the CLIs' --obstacle-rotation each put their own name before it.
+    With its own world (`own_world`) the stage check waits for the build, which reads the world's numerics."""
+    if rotation is None:
+        return None
+    if rotation < 0:
+        return "must be >= 0 rad/s"
+    if not own_world and stage not in ROTATING_STAGES:
+        return (f"stage {stage}'s obstacles do not rotate (only stage "
+                f"{' / '.join(map(str, ROTATING_STAGES))}'s do)")
+    return None
 
 
 def yaw_reward(heading, num_actions: int = 5):
@@ -178,7 +189,8 @@ class RobotisEnv(JaxnavEnv):
         self._rotation = float(have["obstacle_rotation"][0]) if "obstacle_rotation" in have else 0.0
         if cfg.obstacle_rotation is not None:
             if "obstacle_rotation" not in have:
-                raise ValueError(f"obstacle_rotation: stage {cfg.stage}'s obstacles do not rotate (only stage 3's do)")
+                raise ValueError(f"obstacle_rotation={cfg.obstacle_rotation}: this world's obstacles do not rotate "
+                                 f"(it has no obstacle_rotation numeric)")
             self._rotation = float(cfg.obstacle_rotation)
         legs = [have.get(f"{name}_legs") for name, *_ in movers]
         self._legs = None
