@@ -45,9 +45,46 @@ def fail(msg) -> None:
     sys.exit(USAGE_EXIT)
 
 
+CACHE_ENV = "JAXNAV_COMPILE_CACHE"
+
+
+def compile_cache_dir() -> str | None:
+    """Where the commands keep XLA's compiled functions between runs: $JAXNAV_COMPILE_CACHE (``off``
+    or empty: no cache), else $XDG_CACHE_HOME/jaxnav/xla (~/.cache/jaxnav/xla)."""
+    chosen = os.environ.get(CACHE_ENV)
+    if chosen is not None:
+        return None if chosen.strip().lower() in ("", "0", "off", "no", "false") else chosen
+    base = os.environ.get("XDG_CACHE_HOME") or os.path.join(os.path.expanduser("~"), ".cache")
+    return os.path.join(base, "jaxnav", "xla")
+
+
+def use_compile_cache() -> str | None:
+    """Turn on JAX's persistent compilation cache at `compile_cache_dir()` (unless the user set
+    JAX_COMPILATION_CACHE_DIR): a second run of the same command loads its compiled chunk instead of
+    compiling it again (the corridor's default: 41.6 -> 22.1 s of start-up at load 5, the rest is
+    tracing). A cached executable is the compiled one, so the numbers are the same bit for bit
+    (tests/test_cli.py). Returns the directory in use (None: off)."""
+    if os.environ.get("JAX_COMPILATION_CACHE_DIR"):
+        return os.environ["JAX_COMPILATION_CACHE_DIR"]
+    path = compile_cache_dir()
+    if path is None:
+        return None
+    try:
+        os.makedirs(path, exist_ok=True)
+    except OSError:  # a read-only home: run without the cache rather than fail
+        return None
+    if "jax" in sys.modules:  # already imported (by the command's module): set it live
+        sys.modules["jax"].config.update("jax_compilation_cache_dir", path)
+    else:  # read when jax is first imported; importing it here would slow every --help
+        os.environ["JAX_COMPILATION_CACHE_DIR"] = path
+    return path
+
+
 def run(main: Callable, argv=None) -> None:
     """Call `main(argv)` and exit: 0 (or main's int), or 2 with one line for a bad input
-    (ValueError, including jaxnav's demo-file errors, or a missing file)."""
+    (ValueError, including jaxnav's demo-file errors, or a missing file). The persistent
+    compilation cache is on for the call (`use_compile_cache`)."""
+    use_compile_cache()
     try:
         rc = main(argv)
     except (ValueError, FileNotFoundError) as e:

@@ -4,6 +4,10 @@ import pathlib
 
 import pytest
 
+# The commands' persistent compilation cache (jaxnav.cli.use_compile_cache) stays off in the suite, so each
+# test compiles as on a fresh machine; tests/test_cli.py turns it on where it is the subject.
+os.environ.setdefault("JAXNAV_COMPILE_CACHE", "off")
+
 ROOT = pathlib.Path(__file__).resolve().parents[1]
 SHARED = pathlib.Path(os.environ.get("JAXNAV_SHARED", ROOT.parent / "shared"))
 HRSE = SHARED / "data" / "hrse"

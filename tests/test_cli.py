@@ -1,0 +1,55 @@
+"""jaxnav.cli's persistent compilation cache: where it lives, how it is turned off, and that a run served
+from it gives the numbers of a compiled one."""
+import csv
+import os
+import subprocess
+import sys
+
+from jaxnav import cli
+
+ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+
+
+def test_cache_dir_follows_the_environment(monkeypatch, tmp_path):
+    monkeypatch.delenv(cli.CACHE_ENV, raising=False)
+    monkeypatch.delenv("JAX_COMPILATION_CACHE_DIR", raising=False)
+    monkeypatch.setenv("XDG_CACHE_HOME", str(tmp_path))
+    assert cli.compile_cache_dir() == os.path.join(str(tmp_path), "jaxnav", "xla")
+    monkeypatch.setenv(cli.CACHE_ENV, str(tmp_path / "mine"))
+    assert cli.compile_cache_dir() == str(tmp_path / "mine")
+    for off in ("off", "", "0", "OFF", "false"):
+        monkeypatch.setenv(cli.CACHE_ENV, off)
+        assert cli.compile_cache_dir() is None
+        assert cli.use_compile_cache() is None
+
+
+def test_user_jax_cache_setting_wins(monkeypatch, tmp_path):
+    monkeypatch.setenv("JAX_COMPILATION_CACHE_DIR", str(tmp_path / "jax-own"))
+    monkeypatch.setenv(cli.CACHE_ENV, str(tmp_path / "ours"))
+    assert cli.use_compile_cache() == str(tmp_path / "jax-own")
+    assert not (tmp_path / "ours").exists()
+
+
+def _rows(path):
+    timing = {"wall_s", "steps_per_s", "eval_s", "eval_elapsed_s"}
+    return [{k: v for k, v in r.items() if k not in timing} for r in csv.DictReader(open(path))]
+
+
+def test_second_run_is_served_from_the_cache_with_the_same_numbers(tmp_path):
+    """Two runs of the corridor command with one cache directory: the first fills it, the second finds
+    every entry there (no new file) and trains to the same metrics, bit for bit."""
+    cache = tmp_path / "xla"
+    env = dict(os.environ, **{cli.CACHE_ENV: str(cache)})
+    env.pop("JAX_COMPILATION_CACHE_DIR", None)
+    listings = []
+    for run in ("first", "second"):
+        proc = subprocess.run([sys.executable, "-m", "experiments.corridor", "--num-envs", "16", "--steps", "3200",
+                               "--chunk-steps", "100", "--eval-missions", "2", "--eval-steps", "50",
+                               "--no-until-solved", "--no-progress", "--out", str(tmp_path / run)],
+                              cwd=ROOT, env=env, capture_output=True, text=True, timeout=600)
+        assert proc.returncode == 0, proc.stderr[-2000:]
+        listings.append(sorted(os.listdir(cache)))
+    assert any(name.startswith("jit_chunk") for name in listings[0]), listings[0]
+    assert listings[1] == listings[0]
+    first, second = _rows(tmp_path / "first" / "metrics.csv"), _rows(tmp_path / "second" / "metrics.csv")
+    assert len(first) == 2 and first == second
