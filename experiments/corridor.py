@@ -51,8 +51,9 @@ STEPS = {"maze": 4_000_000}  # per-env default budgets where they differ
 # evaluations without a goal (RESTART_AFTER). Measured on a 2-core AMD EPYC (README "Solving the
 # corridor and the maze"), env steps to 20/20: seeds 0-4 0.15-0.25M (median 0.15M) against TD3
 # parallel_c51's 0.25-0.74M (median 0.59M); seeds 5-9 0.20-1.23M. Without the angle input DDPG took
-# 0.49-0.93M. The maze keeps TD3 parallel_nstep (113-184 s on seeds 0-4; parallel_c51 took 300 s on its
-# seed 0).
+# 0.49-0.93M (median 0.79M), and there the study's human data does help (--demos: median 0.20M;
+# README "The study's observation"). The maze keeps TD3 parallel_nstep (113-184 s on seeds 0-4;
+# parallel_c51 took 300 s on its seed 0).
 ALGOS: dict = {"corridor": "ddpg"}
 PRESETS: dict = {}
 # training-start curriculum per env (NavConfig.random_start_fraction; absent and --full: 0, the study's
