@@ -62,8 +62,8 @@ def use_compile_cache() -> str | None:
     """Turn on JAX's persistent compilation cache at `compile_cache_dir()` (unless the user set
     JAX_COMPILATION_CACHE_DIR): a second run of the same command loads its compiled chunk instead of
     compiling it again (the corridor's default alone: about 20 -> 10 s of start-up, the rest is
-    tracing; README "Compile cache"). A cached executable is the compiled one, so the numbers are the same bit for bit
-    (tests/test_cli.py). Returns the directory in use (None: off)."""
+    tracing; README "Compile cache"). A cached executable is the compiled one, so the numbers are the
+    same bit for bit (tests/test_cli.py). Returns the directory in use (None: off)."""
     if os.environ.get("JAX_COMPILATION_CACHE_DIR"):
         return os.environ["JAX_COMPILATION_CACHE_DIR"]
     path = compile_cache_dir()

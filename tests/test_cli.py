@@ -32,7 +32,8 @@ def test_user_jax_cache_setting_wins(monkeypatch, tmp_path):
 
 def _rows(path):
     timing = {"wall_s", "steps_per_s", "eval_s", "eval_elapsed_s"}
-    return [{k: v for k, v in r.items() if k not in timing} for r in csv.DictReader(open(path))]
+    with open(path) as f:
+        return [{k: v for k, v in r.items() if k not in timing} for r in csv.DictReader(f)]
 
 
 def test_second_run_is_served_from_the_cache_with_the_same_numbers(tmp_path):
