@@ -46,6 +46,7 @@ def fail(msg) -> None:
 
 
 CACHE_ENV = "JAXNAV_COMPILE_CACHE"
+MIN_TIME_ENV = "JAX_PERSISTENT_CACHE_MIN_COMPILE_TIME_SECS"
 
 
 def compile_cache_dir() -> str | None:
@@ -61,9 +62,10 @@ def compile_cache_dir() -> str | None:
 def use_compile_cache() -> str | None:
     """Turn on JAX's persistent compilation cache at `compile_cache_dir()` (unless the user set
     JAX_COMPILATION_CACHE_DIR): a second run of the same command loads its compiled chunk instead of
-    compiling it again (the corridor's default alone: about 20 -> 10 s of start-up, the rest is
-    tracing; README "Compile cache"). A cached executable is the compiled one, so the numbers are the
-    same bit for bit (tests/test_cli.py). Returns the directory in use (None: off)."""
+    compiling it again, and the eager ops that build its first carry with it (JAX's minimum compile
+    time for an entry is set to 0 unless the user set one; README "Compile cache"). A cached
+    executable is the compiled one, so the numbers are the same bit for bit (tests/test_cli.py).
+    Returns the directory in use (None: off)."""
     if os.environ.get("JAX_COMPILATION_CACHE_DIR"):
         return os.environ["JAX_COMPILATION_CACHE_DIR"]
     path = compile_cache_dir()
@@ -73,10 +75,16 @@ def use_compile_cache() -> str | None:
         os.makedirs(path, exist_ok=True)
     except OSError:  # a read-only home: run without the cache rather than fail
         return None
+    # JAX caches only compiles of over a second by default, but start-up is ~200 compiles of eager
+    # ops of 10-400 ms each (building the first carry op by op): cached too, a warm start is ~8 s
+    # shorter (README "Compile cache"). A user's own JAX_PERSISTENT_CACHE_MIN_COMPILE_TIME_SECS wins.
+    min_time = os.environ.get(MIN_TIME_ENV, "0")
     if "jax" in sys.modules:  # already imported (by the command's module): set it live
         sys.modules["jax"].config.update("jax_compilation_cache_dir", path)
+        sys.modules["jax"].config.update("jax_persistent_cache_min_compile_time_secs", float(min_time))
     else:  # read when jax is first imported; importing it here would slow every --help
         os.environ["JAX_COMPILATION_CACHE_DIR"] = path
+        os.environ[MIN_TIME_ENV] = min_time
     return path
 
 

@@ -30,6 +30,26 @@ def test_user_jax_cache_setting_wins(monkeypatch, tmp_path):
     assert not (tmp_path / "ours").exists()
 
 
+def _min_compile_time(**overrides) -> float:
+    """JAX's minimum compile time for a cache entry once `use_compile_cache` ran (before jax's import,
+    as in a command), in a fresh interpreter: this environment without any JAX cache settings, plus
+    `overrides`."""
+    env = {k: v for k, v in os.environ.items() if k not in ("JAX_COMPILATION_CACHE_DIR", cli.MIN_TIME_ENV)}
+    env.update(overrides)
+    code = ("from jaxnav import cli; cli.use_compile_cache(); import jax; "
+            "print(jax.config.jax_persistent_cache_min_compile_time_secs)")
+    out = subprocess.run([sys.executable, "-c", code], cwd=ROOT, env=env, capture_output=True, text=True,
+                         timeout=300, check=True).stdout
+    return float(out.split()[-1])
+
+
+def test_cache_keeps_short_compiles_unless_the_user_says_otherwise(tmp_path):
+    """Start-up is mostly eager ops of under a second to compile, which JAX's default (1 s) leaves out."""
+    cache = {cli.CACHE_ENV: str(tmp_path / "xla")}
+    assert _min_compile_time(**cache) == 0.0
+    assert _min_compile_time(**cache, **{cli.MIN_TIME_ENV: "2.5"}) == 2.5
+
+
 def _rows(path):
     timing = {"wall_s", "steps_per_s", "eval_s", "eval_elapsed_s"}
     with open(path) as f:

@@ -71,7 +71,10 @@ def test_metrics_csv_tensorboard_and_checkpoint_written(learned):
     assert [int(r["env_steps"]) for r in rows] == [6400 * (i + 1) for i in range(10)]
     assert np.isfinite(float(rows[-1]["q_mean"])) and float(rows[-1]["q_mean"]) != 0.0
     tb = os.listdir(os.path.join(out, "tb"))
-    assert any(n.startswith("events.out.tfevents") for n in tb)
+    (events,) = [n for n in tb if n.startswith("events.out.tfevents")]
+    with open(os.path.join(out, "tb", events), "rb") as f:
+        raw = f.read()
+    assert raw.count(b"train/ep_return") == len(rows)  # one scalar per chunk (tests/test_tensorboard.py reads them)
     assert os.path.exists(os.path.join(out, train.CHECKPOINT))
     assert not any(n.endswith(".tmp") for n in os.listdir(out))
     meta = train.read_meta(os.path.join(out, train.CHECKPOINT))

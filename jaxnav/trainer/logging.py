@@ -97,11 +97,8 @@ class Logger:
             w.writeheader()
             w.writerows(rows)
         if tensorboard:
-            try:  # optional: tensorboardX comes with brax but is not a dependency of ours
-                from tensorboardX import SummaryWriter
-                self.tb = SummaryWriter(os.path.join(out_dir, "tb"))
-            except Exception:  # noqa: BLE001
-                self.tb = None
+            from jaxnav.trainer.tensorboard import ScalarWriter
+            self.tb = ScalarWriter(os.path.join(out_dir, "tb"))
 
     def write(self, row: dict):
         if self.csv_path is None:
