@@ -115,10 +115,12 @@ def env_learner_overrides(env_name: str, env, overrides: dict, demo_mode: str | 
     """Agent config fields the env's default learner sets (ANGLE_INPUTS), unless given with --set;
     with a demonstration replay that samples 1-step transitions only (`demo_mode` 'prioritized',
     --demo-replay hrse: the study's buffer) the preset's `n_step` returns step down to 1 rather than refuse the run."""
+    from jaxnav.replay import demos as demo_replay
     out = {}
     if ANGLE_INPUTS.get(env_name) and "angle_inputs" not in overrides:
         out["angle_inputs"] = tuple(env.angle_observations)
-    if demo_mode not in (None, "mixed") and n_step > 1 and "n_step" not in overrides:
+    one_step_demos = demo_mode is not None and not demo_replay.samples_n_step(demo_mode)
+    if one_step_demos and n_step > 1 and "n_step" not in overrides:
         out["n_step"] = 1
     return out
 

@@ -374,7 +374,7 @@ def main(argv=None):
     dcfg = demo_replay.make_config(args.demo_replay, **dkw)  # ValueError on an unknown preset
     # the recipe's n_step steps down to 1 for such a replay (env_learner_overrides); any other learner is
     # refused here, before anything is built, rather than after its plain run
-    if (not args.no_demos and dcfg.mode != "mixed" and acfg.n_step > 1
+    if (not args.no_demos and not demo_replay.samples_n_step(dcfg.mode) and acfg.n_step > 1
             and not (use_recipe and "n_step" not in over)):
         raise cli.UsageError(f"--demo-replay {args.demo_replay} samples 1-step transitions; {preset}'s n_step is "
                              f"{acfg.n_step}: add --set n_step=1 (or --demo-replay mixed)")

@@ -188,6 +188,8 @@ def test_td3_mean_of_target_critics_and_per_sample_discount():
     assert corridor.env_learner_overrides("corridor", env, {}, "prioritized", 3) == {"angle_inputs": (25,), "n_step": 1}
     assert corridor.env_learner_overrides("maze", env, {}, "mixed", 3) == {}
     assert corridor.env_learner_overrides("maze", env, {"n_step": 3}, "prioritized", 3) == {}
+    from jaxnav.replay import demos as demo_replay  # the one rule behind this, solve's refusal and replay.make
+    assert [demo_replay.samples_n_step(m) for m in demo_replay.MODES] == [m == "mixed" for m in demo_replay.MODES]
     # one recipe for experiments.corridor and experiments.solve
     rc, rm = corridor.default_learner("corridor"), corridor.default_learner("maze")
     assert (rc.algo, rc.preset, rc.steps, rc.restart_after, rc.train_semantics) == \

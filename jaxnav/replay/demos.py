@@ -104,6 +104,12 @@ def make_config(preset: str = "hrse", **overrides) -> DemoConfig:
     return dataclasses.replace(PRESETS[preset], **overrides).validate()
 
 
+def samples_n_step(mode: str) -> bool:
+    """Whether demo replay `mode` can serve n-step returns (n_step > 1); the others sample 1-step
+    transitions only (the study's prioritized buffer)."""
+    return mode == "mixed"
+
+
 def make(cfg: DemoConfig, capacity: int, batch_size: int, demos, n_step: int = 1, stride: int = 1,
          gamma: float = 0.99) -> Replay:
     """The replay bundle of `cfg.mode` holding `demos` (checked against the example at `init`);
@@ -114,7 +120,7 @@ def make(cfg: DemoConfig, capacity: int, batch_size: int, demos, n_step: int = 1
     demos = as_transition(demos)
     if cfg.mode == "mixed":
         return mixed.make(cfg, capacity, batch_size, demos, n_step, stride, gamma)
-    if n_step > 1:
+    if n_step > 1 and not samples_n_step(cfg.mode):
         raise ValueError(f"n_step={n_step} needs uniform or mixed replay; demo replay mode {cfg.mode!r} "
                          "samples 1-step transitions only (use n_step=1 or mode 'mixed')")
     return prioritized.make(cfg, capacity, batch_size, demos)
