@@ -78,13 +78,15 @@ def use_compile_cache() -> str | None:
     # JAX caches only compiles of over a second by default, but start-up is ~200 compiles of eager
     # ops of 10-400 ms each (building the first carry op by op): cached too, a warm start is ~8 s
     # shorter (README "Compile cache"). A user's own JAX_PERSISTENT_CACHE_MIN_COMPILE_TIME_SECS wins.
-    min_time = os.environ.get(MIN_TIME_ENV, "0")
+    keep_short = MIN_TIME_ENV not in os.environ  # else JAX reads the user's value itself
     if "jax" in sys.modules:  # already imported (by the command's module): set it live
         sys.modules["jax"].config.update("jax_compilation_cache_dir", path)
-        sys.modules["jax"].config.update("jax_persistent_cache_min_compile_time_secs", float(min_time))
+        if keep_short:
+            sys.modules["jax"].config.update("jax_persistent_cache_min_compile_time_secs", 0.0)
     else:  # read when jax is first imported; importing it here would slow every --help
         os.environ["JAX_COMPILATION_CACHE_DIR"] = path
-        os.environ[MIN_TIME_ENV] = min_time
+        if keep_short:
+            os.environ[MIN_TIME_ENV] = "0"
     return path
 
 
