@@ -118,11 +118,11 @@ def make(cfg: DemoConfig, capacity: int, batch_size: int, demos, n_step: int = 1
     if capacity <= 0:
         raise ValueError(f"agent replay capacity must be > 0, got {capacity}")
     demos = as_transition(demos)
-    if cfg.mode == "mixed":
-        return mixed.make(cfg, capacity, batch_size, demos, n_step, stride, gamma)
     if n_step > 1 and not samples_n_step(cfg.mode):
         raise ValueError(f"n_step={n_step} needs uniform or mixed replay; demo replay mode {cfg.mode!r} "
                          "samples 1-step transitions only (use n_step=1 or mode 'mixed')")
+    if cfg.mode == "mixed":
+        return mixed.make(cfg, capacity, batch_size, demos, n_step, stride, gamma)
     return prioritized.make(cfg, capacity, batch_size, demos)
 
 
