@@ -1,32 +1,17 @@
-"""Train DDPG / TD3 on the study's corridor (or maze), evaluate, plot.
+"""Train DDPG / TD3 on the study's corridor (or the maze), evaluate, plot.
 
-    python -m experiments.corridor                      # default: solves it in about 1-2 min on 2 CPU cores
-    python -m experiments.corridor --env maze           # the maze (budget about 10 min)
-    python -m experiments.corridor --algo ddpg --preset hrse --num-envs 64
-    python -m experiments.corridor --full               # the study's own run (see --full)
+    python -m experiments.corridor                  # the recipe: stops at the first 20/20 evaluation
+    python -m experiments.corridor --env maze       # the maze (TD3; a budget of 4M env steps)
+    python -m experiments.corridor --full           # the study's own run: DDPG hrse, 1 robot, 80k steps
+    python -m experiments.corridor --algo td3 --preset parallel_c51 --seed 1
     python -m experiments.corridor --resume runs/corridor-ddpg-parallel_nstep-s0
-    python -m experiments.corridor --demos demos/*.mcap     # learn from demonstrations too
-    python -m experiments.corridor --demos ../shared/data/hrse/human_data_1000.mat --demo-replay hrse
-    python -m experiments.corridor --compare                # DDPG vs DDPG + human data (experiments.compare)
+    python -m experiments.corridor --demos ../shared/data/hrse/human_data_1000.mat
+    python -m experiments.corridor --compare        # time to solve, with and without human data
 
---demos loads MCAP / rosbag2 / .mat files with `jaxnav.demos.load` and trains
-in the same jitted trainer (`jaxnav.trainer`) through `jaxnav.replay.demos`: --demo-replay mixed
-(default; --demo-fraction of every batch from the demonstrations, optionally
-annealed to --demo-fraction-end over --anneal-updates), nair (1/8 of every
-batch) or hrse (the study's prioritized buffer). --bc-weight adds the
-Q-filtered behaviour-cloning loss on demonstration samples. --compare runs
-`experiments.compare` with the remaining arguments (see its --help).
-
-Writes into --out (default runs/<env>-<algo>-<preset>-s<seed>): metrics.csv,
-tb/ (TensorBoard), checkpoint.npz, reward_curve.png, q_curve.png,
-trajectories.png and summary.json.
-
-Evaluation runs the deterministic policy on --eval-missions random missions
-of up to --eval-steps steps (default 1000, twice the study's 500-step training
-episode: at the robot's 0.26 m/s a 500-step trial covers 13 m, less than
-the 10.5-15.5 m to many corridor targets). --env takes any registered env
-(`jaxnav.list_envs()`); outcomes, metrics.csv columns and summary.json use the
-task's outcome names (navigation: success, collision, timeout).
+The settings come from the env's recipe (experiments/recipes.py); flags override them. The run
+evaluates the deterministic policy on 20 fixed missions after every chunk and writes metrics.csv,
+tb/, checkpoint.npz, reward_curve.png, q_curve.png, trajectories.png and summary.json into --out
+(default runs/<env>-<algo>-<preset>-s<seed>). --help-all lists every option.
 """
 from __future__ import annotations
 
@@ -38,109 +23,65 @@ import os
 import sys
 import time
 
-# Defaults measured on this project's 2-core CPU (README: "Solving the corridor and the maze"): TD3
-# with n-step returns, 512 robots, training episodes of 1000 steps (the study's 500 are too short for
-# targets 11-16 m away at 0.26 m/s), evaluated after every chunk (~50k transitions, ~0.2 s) on the 20 fixed
-# missions, stopping at the first 20/20; the step budgets cap a run that does not solve at about
-# 5 min (corridor) / 10 min (maze) on 2 cores.
-DEFAULTS = dict(algo="td3", preset="parallel_nstep", num_envs=512, steps=2_000_000, episode_length=1000,
-                eval_every=1, until_solved=True)
-STEPS = {"maze": 4_000_000}  # per-env default budgets where they differ
-# per-env default learners where they differ from DEFAULTS. The corridor trains DDPG (the study's
-# algorithm) on parallel_nstep with its angle input as (cos, sin) (ANGLE_INPUTS) and restarts after 8
-# evaluations without a goal (RESTART_AFTER). Measured on a 2-core AMD EPYC (README "Solving the
-# corridor and the maze"), env steps to 20/20: seeds 0-4 0.15-0.25M (median 0.15M) against TD3
-# parallel_c51's 0.25-0.74M (median 0.59M); seeds 5-9 0.20-1.23M. Without the angle input DDPG took
-# 0.49-0.93M (median 0.79M), and there the study's human data does help (--demos: median 0.20M;
-# README "The study's observation"). The maze keeps TD3 parallel_nstep (113-184 s on seeds 0-4;
-# parallel_c51 took 300 s on its seed 0).
-ALGOS: dict = {"corridor": "ddpg"}
-PRESETS: dict = {}
-# training-start curriculum per env (NavConfig.random_start_fraction; absent and --full: 0, the study's
-# start). None by default: with 0.5 the corridor solved seeds 0-2 but not 3-4 (3 of 5, against 4 of 5
-# without; docs/solve/README.md, "Training-start curriculum")
-RANDOM_STARTS: dict = {}
-# envs whose default learner feeds the angle to the target to the networks as (cos, sin)
-# (`angle_inputs`, the env's `angle_observations`); the env's observation stays the study's. Off with
-# `--set angle_inputs=` (empty); an explicit --preset, another --algo or --full leaves it off.
-ANGLE_INPUTS: dict = {"corridor": True}
-# TrainConfig.restart_after per env (absent: 0, never)
-RESTART_AFTER: dict = {"corridor": 8}
-# training-time semantics per env (NavConfig.semantics of the training env; absent: episodic)
-TRAIN_SEMANTICS: dict = {}
-# --full: the study's run (hrse_corridor.md): plain DDPG, its nets and schedule,
-# one robot, 80k steps (160 trials x 500 steps).
-FULL = dict(algo="ddpg", preset="hrse", num_envs=1, steps=80_000, episode_length=None, eval_every=0,
-            until_solved=False)
+from experiments import recipes
 
 
-@dataclasses.dataclass(frozen=True)
-class DefaultLearner:
+def navigation_envs() -> list[str]:
+    """The registered envs this command trains: navigation tasks (a NavConfig), not e.g. the biped."""
+    import jaxnav
+    from jaxnav.envs import _base_config
+    from jaxnav.envs.nav import NavConfig
+    return [n for n in jaxnav.list_envs() if isinstance(_base_config(n), NavConfig)]
+
+
+def default_learner(env_name: str) -> recipes.Recipe:
     """What `python -m experiments.corridor --env NAME` trains without learner flags (also
-    experiments.solve's recipe): read from DEFAULTS, STEPS, ALGOS, PRESETS, RESTART_AFTER, RANDOM_STARTS and
-    TRAIN_SEMANTICS; the agent fields it sets come from `env_learner_overrides`."""
-    algo: str
-    preset: str
-    steps: int
-    restart_after: int
-    random_start_fraction: float
-    train_semantics: str
-
-
-def default_learner(env_name: str) -> DefaultLearner:
-    return DefaultLearner(algo=ALGOS.get(env_name, DEFAULTS["algo"]), preset=PRESETS.get(env_name, DEFAULTS["preset"]),
-                          steps=STEPS.get(env_name, DEFAULTS["steps"]),
-                          restart_after=RESTART_AFTER.get(env_name, 0),
-                          random_start_fraction=RANDOM_STARTS.get(env_name, 0.0),
-                          train_semantics=TRAIN_SEMANTICS.get(env_name, "episodic"))
+    experiments.solve's): the env's recipe (`experiments.recipes`)."""
+    return recipes.recipe(env_name)
 
 
 def choose_learner(env_name: str, algo: str | None = None, preset: str | None = None, full: bool = False,
                    restart_after: int | None = None):
-    """(algo, preset, restart_after, use_recipe) for the flags given (None: not given). The env's own
-    learner (`default_learner`: ALGOS, PRESETS, RESTART_AFTER, and `env_learner_overrides`) applies
-    unless --preset, another --algo or --full is given; a TD3-only default preset (e.g. parallel_c51)
-    falls back to parallel_nstep for another algorithm. experiments.corridor and experiments.solve."""
-    recipe = default_learner(env_name)
-    algo = algo or (FULL["algo"] if full else recipe.algo)
-    use_recipe = preset is None and algo == recipe.algo and not full
-    preset = preset or (FULL["preset"] if full else recipe.preset if algo == recipe.algo else "parallel_nstep")
+    """(algo, preset, restart_after, use_recipe) for the flags given (None: not given). The env's recipe
+    (its learner, restart rule and env-dependent agent fields) applies unless --preset, another --algo or
+    --full is given; another algorithm than the recipe's falls back to parallel_nstep.
+    experiments.corridor and experiments.solve."""
+    r = recipes.recipe(env_name, full)
+    algo = algo or r.algo
+    use_recipe = preset is None and algo == r.algo and not full
+    preset = preset or (r.preset if algo == r.algo else "parallel_nstep")
     if restart_after is None:
-        restart_after = recipe.restart_after if use_recipe else 0
+        restart_after = r.restart_after if use_recipe else 0
     return algo, preset, restart_after, use_recipe
 
 
 def env_learner_overrides(env_name: str, env, overrides: dict, demo_mode: str | None = None,
                           n_step: int = 1) -> dict:
-    """Agent config fields the env's default learner sets (ANGLE_INPUTS), unless given with --set;
+    """Agent config fields the env's recipe sets from the env (angle_inputs), unless given with --set;
     with a demonstration replay that samples 1-step transitions only (`demo_mode` 'prioritized',
     --demo-replay hrse: the study's buffer) the preset's `n_step` returns step down to 1 rather than refuse the run."""
-    from jaxnav.replay import demos as demo_replay
-    out = {}
-    if ANGLE_INPUTS.get(env_name) and "angle_inputs" not in overrides:
-        out["angle_inputs"] = tuple(env.angle_observations)
-    one_step_demos = demo_mode is not None and not demo_replay.samples_n_step(demo_mode)
-    if one_step_demos and n_step > 1 and "n_step" not in overrides:
-        out["n_step"] = 1
-    return out
+    return recipes.recipe(env_name).env_learner_overrides(env, overrides, demo_mode, n_step)
 
 
 def parse_args(argv=None):
     import jaxnav
     from jaxnav import agents, cli
 
-    p = cli.ArgumentParser(prog="python -m experiments.corridor", description=__doc__,
-                                formatter_class=argparse.RawDescriptionHelpFormatter)
+    p = cli.ArgumentParser(prog="python -m experiments.corridor", description=__doc__, usage="%(prog)s [options]",
+                           formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("--help-all", action="help", help="show every option and exit")
     p.add_argument("--algo", choices=agents.list_agents(), default=None,
-                   help="default: the env's own learner (corridor: ddpg; maze and others: td3)")
-    p.add_argument("--preset", default=None, help="hrse | keras_rl | parallel | parallel_nstep (default) | parallel_c51 (TD3 only)")
-    p.add_argument("--num-envs", type=int, default=None)
-    p.add_argument("--steps", type=int, default=None, help="env transitions in total")
-    p.add_argument("--seed", type=int, default=0)
-    p.add_argument("--env", choices=jaxnav.list_envs(), default="corridor")
+                   help="default: the recipe's (corridor ddpg, maze td3)")
+    p.add_argument("--preset", default=None, help="hrse | keras_rl | parallel | parallel_nstep (default) | "
+                                                  "parallel_c51 (TD3)")
+    p.add_argument("--num-envs", type=int, default=None, help="robots trained side by side (default 512)")
+    p.add_argument("--steps", type=int, default=None, help="env transitions in total (the step budget)")
+    p.add_argument("--seed", type=int, default=0, help="fixes the run (default 0)")
+    p.add_argument("--env", choices=navigation_envs(), default="corridor",
+                   help="a navigation env (default corridor; the other studies have their own commands)")
     p.add_argument("--world", default=None, metavar="FILE", help="a study world name or an MJCF file (default: the env's)")
     p.add_argument("--robot", default=None, metavar="NAME", help="robot model, e.g. burger (default: the env's)")
-    p.add_argument("--out", default=None)
+    p.add_argument("--out", default=None, help="run directory (default runs/<env>-<algo>-<preset>-s<seed>)")
     p.add_argument("--resume", default=None, metavar="DIR",
                    help="continue the run in DIR from its checkpoint (its settings are used)")
     p.add_argument("--full", action="store_true",
@@ -161,7 +102,7 @@ def parse_args(argv=None):
                         "--resume from one refills the buffer and is not bit-identical")
     p.add_argument("--eval-missions", type=int, default=20)
     p.add_argument("--eval-steps", type=int, default=1000)
-    p.add_argument("--no-progress", action="store_true")
+    p.add_argument("--no-progress", action="store_true", help="no progress line")
     p.add_argument("--demos", nargs="+", default=None, metavar="FILE",
                    help="demonstrations: MCAP / rosbag2 / .mat files (jaxnav.demos.load)")
     p.add_argument("--demo-replay", default="mixed", help="jaxnav.replay.demos preset: mixed | nair | hrse")
@@ -176,12 +117,11 @@ def parse_args(argv=None):
     p.add_argument("--bc-weight", type=float, default=None,
                    help="Q-filtered behaviour cloning on demonstration samples (default 0: off)")
     p.add_argument("--set", nargs="+", default=None, metavar="KEY=VALUE", dest="agent_set",
-                   help="agent config overrides on the preset, e.g. --set batch_size=512 actor_lr=1e-3 "
-                        "(fields of the algorithm's config; recorded in the checkpoint and summary.json)")
+                   help="agent config fields on the preset, e.g. --set batch_size=512 actor_lr=1e-3")
     p.add_argument("--random-starts", type=float, default=None, metavar="FRACTION",
                    help="training curriculum: this share of training episodes starts at a random free pose "
                         "(NavConfig.random_start_fraction); evaluation always uses the study's start "
-                        "(default: %s)" % (", ".join(f"{k} {v}" for k, v in RANDOM_STARTS.items()) or "0"))
+                        "(default: the recipe's, 0)")
     p.add_argument("--restart-after", type=int, default=None, metavar="N",
                    help="restart the agent (fresh networks, replay kept) after N in-training evaluations in a "
                         "row without a goal (TrainConfig.restart_after; default: the env's, 0: never)")
@@ -189,15 +129,22 @@ def parse_args(argv=None):
                    help="what ends a training episode: 'episodic' (crash and arrival) or 'trial' (the study's "
                         "original: a crash resets the robot to the start, an arrival draws a new target, only "
                         "the time limit ends it; 'trial-bootstrap': the same, and the learner's targets run on "
-                        "through those resets); evaluation always runs episodic missions (default: %s)"
-                        % (", ".join(f"{k} {v}" for k, v in TRAIN_SEMANTICS.items()) or "episodic"))
+                        "through those resets); evaluation always runs episodic missions (default: episodic)")
     p.add_argument("--devices", type=int, default=None, metavar="N",
                    help="data-parallel over N devices (on CPU: N forced host devices; README 'Scaling')")
     p.add_argument("--compare", action="store_true",
-                   help="run experiments.compare (plain DDPG vs DDPG + human data) instead")
+                   help="time to solve over seeds, with and without human data (experiments.compare; "
+                        "see --compare --help)")
+    if "--help-all" not in (sys.argv[1:] if argv is None else argv):
+        for action in p._actions:  # --help shows the common options; --help-all every one
+            if action.dest not in HELP_OPTIONS:
+                action.help = argparse.SUPPRESS
     return p.parse_args(argv)
 
 
+# the options --help lists (--help-all: every one)
+HELP_OPTIONS = ("help", "help_all", "env", "seed", "out", "algo", "preset", "num_envs", "steps", "resume", "full",
+                "demos", "agent_set", "no_progress", "compare")
 CLI_POSITIVE = ("num_envs", "steps", "episode_length", "chunk_steps", "eval_missions", "eval_steps")
 ENV_FILE = "env.json"  # the run's --world / --robot, read back on --resume
 
@@ -254,25 +201,23 @@ def main(argv=None):
     if args.pretrain_updates and not args.demos:
         raise cli.UsageError("--pretrain-updates needs --demos: it trains on the demonstrations alone")
     env_over = cli.env_overrides(args.env, world=args.world, robot=args.robot)  # checked like jaxnav.make
+    env_over = {**recipes.recipe(args.env, args.full).env_overrides, **env_over}
     import jax
 
     import jaxnav
     from jaxnav import agents, trainer
 
-    base = FULL if args.full else DEFAULTS
-    recipe = default_learner(args.env)
+    recipe = recipes.recipe(args.env, args.full)
     algo, preset, restart_after, use_recipe = choose_learner(args.env, args.algo, args.preset, args.full,
                                                              args.restart_after)
-    num_envs = args.num_envs if args.num_envs is not None else base["num_envs"]
-    steps = args.steps if args.steps is not None else (base["steps"] if args.full else recipe.steps)
-    episode_length = args.episode_length if args.episode_length is not None else base["episode_length"]
-    eval_every = args.eval_every if args.eval_every is not None else base["eval_every"]
-    until_solved = args.until_solved if args.until_solved is not None else base["until_solved"]
+    num_envs = args.num_envs if args.num_envs is not None else recipe.num_envs
+    steps = args.steps if args.steps is not None else recipe.steps
+    episode_length = args.episode_length if args.episode_length is not None else recipe.episode_length
+    eval_every = args.eval_every if args.eval_every is not None else recipe.eval_every
+    until_solved = args.until_solved if args.until_solved is not None else recipe.until_solved
     if until_solved and not eval_every:
         eval_every = 1
-    chunk = args.chunk_steps or max(1, 50_000 // max(num_envs, 1))
-    if args.full and args.chunk_steps is None:
-        chunk = 5000
+    chunk = args.chunk_steps or recipe.chunk_steps_for(num_envs)
 
     if args.resume:
         meta = trainer.read_meta(os.path.join(args.resume, trainer.CHECKPOINT))
@@ -296,12 +241,14 @@ def main(argv=None):
         acfg = agents.make_config(algo, preset, **over)  # ValueError on a bad preset, before any compile
         trainer.check_configs(tcfg, acfg)
         env_name = args.env
-        fraction = args.random_starts if args.random_starts is not None else (
-            0.0 if args.full else recipe.random_start_fraction)
-        if not 0.0 <= fraction <= 1.0:
-            raise cli.UsageError(f"--random-starts {fraction}: a share of episodes, in [0, 1]")
-        train_over = {"random_start_fraction": fraction} if fraction > 0 else {}
-        semantics = args.train_semantics or ("episodic" if args.full else recipe.train_semantics)
+        train_over = dict(recipe.train_env_overrides)  # the recipe's curriculum, if any; the flags win
+        if args.random_starts is not None:
+            if not 0.0 <= args.random_starts <= 1.0:
+                raise cli.UsageError(f"--random-starts {args.random_starts}: a share of episodes, in [0, 1]")
+            train_over.pop("random_start_fraction", None)
+            if args.random_starts > 0:
+                train_over["random_start_fraction"] = args.random_starts
+        semantics = args.train_semantics or "episodic"
         if semantics != "episodic":
             train_over.update(semantics="trial", trial_bootstrap=semantics == "trial-bootstrap")
         tag = f"-demos-{args.demo_replay}" if args.demos else ""
@@ -341,11 +288,13 @@ def main(argv=None):
     t_train = time.perf_counter() - t0
 
     t1 = time.perf_counter()
-    print(f"evaluating on {args.eval_missions} missions of up to {args.eval_steps} steps (compiles first) ...",
-          file=sys.stderr, flush=True)
+    # the in-training evaluator where it ran the same missions (nothing compiles again)
+    same = res.eval_spec == (args.eval_missions, args.eval_steps, 10_000 + res.tcfg.seed)
+    print(f"evaluating on {args.eval_missions} missions of up to {args.eval_steps} steps"
+          f"{'' if same else ' (compiles first)'} ...", file=sys.stderr, flush=True)
     ev = trainer.evaluate(env, res.tcfg.algo, res.acfg, res.carry.agent,
                           jax.random.PRNGKey(10_000 + res.tcfg.seed), missions=args.eval_missions,
-                          episode_length=args.eval_steps)
+                          episode_length=args.eval_steps, evaluator=res.evaluator if same else None)
     t_eval = time.perf_counter() - t1
     names = res.loop.outcomes.names
     counts = ", ".join(f"{ev[n]}/{ev['missions']} {n}" if i == 0 else f"{ev[n]} {n}" for i, n in enumerate(names))
@@ -386,6 +335,8 @@ def main(argv=None):
         "demos": {"paths": args.demos, "transitions": demos.count,
                   "demo_replay": trainer.read_meta(os.path.join(out, trainer.CHECKPOINT)).get("demo_config")}
         if demos is not None else None,
+        # wall-clock instants (time.time()) of train()'s call, its first chunk and the solve (benchmarks.startup)
+        "timeline": res.timeline,
         "train_config": dataclasses.asdict(res.tcfg), "agent_config": dataclasses.asdict(res.acfg),
         "checkpoint_mb": round(os.path.getsize(os.path.join(out, trainer.CHECKPOINT)) / 2 ** 20, 1),
     }

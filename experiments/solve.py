@@ -4,7 +4,7 @@
     python -m experiments.solve --env maze --seeds 0 1 2 3 4
     python -m experiments.solve --no-demos --seeds 0 1
 
-Runs experiments.corridor's default recipe (`experiments.corridor.default_learner(env)`, with the agent fields of `env_learner_overrides`: 512 robots, 1000-step
+Runs the env's recipe (`experiments.recipes`, as experiments.corridor does: 512 robots, 1000-step
 training episodes, in-training evaluation on the 20 fixed missions of each seed every
 --eval-every chunks) for every seed side by side as one vmapped, jitted chunk function
 (`jaxnav.trainer.run_seeds`: one compile per method), until every seed has solved (20/20
@@ -365,7 +365,7 @@ def main(argv=None):
     steps = args.steps or recipe.steps
     chunk = max(1, 50_000 // args.num_envs)
     tcfg = trainer.TrainConfig(algo=algo, preset=preset, num_envs=args.num_envs, total_steps=steps,
-                               episode_length=corridor.DEFAULTS["episode_length"], chunk_steps=chunk,
+                               episode_length=recipe.episode_length, chunk_steps=chunk,
                                eval_every=args.eval_every, eval_missions=20, eval_steps=1000, until_solved=True,
                                restart_after=restart_after)
     acfg = agents.make_config(algo, preset, **over)
@@ -384,7 +384,7 @@ def main(argv=None):
         for pth in paths:
             if not os.path.exists(pth):
                 raise ValueError(f"demonstration file {pth} not found (pass --demos FILE, or --no-demos)")
-    env = jaxnav.make(args.env)  # the study's task: every evaluation
+    env = jaxnav.make(args.env, **recipe.env_overrides)  # the study's task: every evaluation
     if use_recipe:  # the default learner's angle input; the study's buffer's 1-step samples: n_step 1
         n_step = acfg.n_step
         acfg = dataclasses.replace(acfg, **corridor.env_learner_overrides(
@@ -393,9 +393,7 @@ def main(argv=None):
             print(f"n_step {n_step} -> {acfg.n_step} for both methods: --demo-replay {args.demo_replay} "
                   "samples 1-step transitions")
     acfg_h = dataclasses.replace(acfg, bc_weight=args.bc_weight).validate() if args.bc_weight else acfg
-    train_over = {"random_start_fraction": recipe.random_start_fraction} if recipe.random_start_fraction > 0 else {}
-    if recipe.train_semantics != "episodic":  # the default recipe's training env, as experiments.corridor's
-        train_over.update(semantics="trial", trial_bootstrap=recipe.train_semantics == "trial-bootstrap")
+    train_over = dict(recipe.train_env_overrides)  # the recipe's training env, as experiments.corridor's
     train_env = jaxnav.make(args.env, **train_over) if train_over else env
     plain_name, human_name = method_names(algo)
     methods = []

@@ -10,9 +10,11 @@ statistics of the final actor and critic parameters (size, sum, sum of |x|, sum 
 A fourth run pins the vmapped multi-seed runner that experiments.compare uses (DDPG + human
 data, 2 seeds; recorded from experiments.compare.run_method, which the runner replaced).
 
-The numbers in tests/data/regression_corridor.json were recorded from the code before the
-issue-8 restructure (`python tests/test_regression.py --record`); re-record only for a change
-that is meant to alter behaviour, and say so in the commit.
+The numbers in tests/data/regression_corridor.json were recorded (`python tests/test_regression.py
+--record`) from the code that builds the first carry in one jitted function (an eager, op-by-op
+build rounds differently in the last bits); re-record only for a change that is meant to alter
+behaviour, and say so in the commit. Within one version a seed fixes a run bit for bit
+(`test_a_seed_fixes_the_run_bit_for_bit`).
 
 Counts, outcomes and strings must match exactly; floats to a relative 1e-4 (`close`). The same
 seed on the same machine reproduces a run bit for bit, but another CPU's XLA code (AVX2 against
@@ -181,6 +183,22 @@ def test_corridor_run_matches_pinned_numbers(results, name):
     assert ("eval" in got) == ("eval" in pinned)
     if "eval" in pinned:
         close(got["eval"], pinned["eval"], "eval")
+
+
+def test_a_seed_fixes_the_run_bit_for_bit(results):
+    """The same seed in the same version and process: every pinned number again, exactly (no tolerance)."""
+    import jaxnav
+    from jaxnav import agents, trainer
+    spec = RUNS["td3_parallel_uniform"]
+    env = jaxnav.make("corridor", start_pose=(-1.0, -0.6, math.pi))
+    tcfg = trainer.TrainConfig(algo=spec["algo"], preset=spec["preset"], num_envs=16, total_steps=16 * 20 * 4,
+                               episode_length=40, chunk_steps=20, seed=5)
+    acfg = agents.make_config(spec["algo"], spec["preset"], **{**SMALL, **spec["agent"]})
+    res = trainer.train(env, tcfg, acfg, progress=False, tensorboard=False)
+    again = {"rows": [_row(r) for r in res.history], "actor": _param_stats(res.carry.agent.actor),
+             "critic": _param_stats(res.carry.agent.critic)}
+    first = {k: v for k, v in results["td3_parallel_uniform"].items() if k != "eval"}
+    assert json.dumps(again) == json.dumps(first)
 
 
 def test_close_tolerates_rounding_but_not_changes():

@@ -175,9 +175,12 @@ def test_td3_mean_of_target_critics_and_per_sample_discount():
     c51 = td3.make_config("parallel_c51")  # parallel_nstep + C51 critics
     assert (c51.num_atoms, c51.v_min, c51.v_max) == (101, -100.0, 100.0)
     assert dataclasses.replace(c51, num_atoms=0, v_min=-100.0, v_max=100.0) == td3.make_config("parallel_nstep")
-    from experiments import corridor
-    assert corridor.DEFAULTS["eval_every"] == 1 and corridor.ALGOS == {"corridor": "ddpg"} and corridor.PRESETS == {}
-    assert corridor.ANGLE_INPUTS == {"corridor": True} and corridor.RESTART_AFTER == {"corridor": 8}
+    from experiments import corridor, recipes
+    rc = recipes.recipe("corridor")
+    assert (rc.eval_every, rc.algo, rc.preset, rc.angle_inputs, rc.restart_after) == \
+        (1, "ddpg", "parallel_nstep", True, 8)
+    assert rc.train_config(seed=3).chunk_steps == 50_000 // 512 and rc.train_config(seed=3).seed == 3
+    assert recipes.recipe("corridor", full=True).train_config().num_envs == 1
     import jaxnav
     env = jaxnav.make("corridor")
     assert corridor.env_learner_overrides("corridor", env, {}) == {"angle_inputs": (25,)}
@@ -192,10 +195,12 @@ def test_td3_mean_of_target_critics_and_per_sample_discount():
     assert [demo_replay.samples_n_step(m) for m in demo_replay.MODES] == [m == "mixed" for m in demo_replay.MODES]
     # one recipe for experiments.corridor and experiments.solve
     rc, rm = corridor.default_learner("corridor"), corridor.default_learner("maze")
-    assert (rc.algo, rc.preset, rc.steps, rc.restart_after, rc.train_semantics) == \
-        ("ddpg", "parallel_nstep", 2_000_000, 8, "episodic")
-    assert (rm.algo, rm.preset, rm.steps, rm.restart_after, rm.random_start_fraction) == \
-        ("td3", "parallel_nstep", 4_000_000, 0, 0.0)
+    assert (rc.algo, rc.preset, rc.steps, rc.restart_after, rc.train_env_overrides) == \
+        ("ddpg", "parallel_nstep", 2_000_000, 8, {})
+    assert (rm.algo, rm.preset, rm.steps, rm.restart_after, rm.train_env_overrides) == \
+        ("td3", "parallel_nstep", 4_000_000, 0, {})
+    # the recipe's agent config: the preset with the env's angle input
+    assert rc.agent_config(env) == agents.make_config("ddpg", "parallel_nstep", angle_inputs=(25,))
 
 
 def _fake_runs():

@@ -1,4 +1,6 @@
-"""Agents as modules of pure functions, by name: `get("td3")`, `make_config("td3", "parallel")`.
+"""Agents as modules of pure functions, by name: `get("td3")`, `make_config("td3", "parallel")`, and
+built once for a task: `make("td3", cfg, observation_space, action_space)` (an `AgentFns` bundle of
+pure functions closed over the agent's networks; what the trainer and the evaluator use).
 
 | name   | module                 | action space | presets                    |
 |--------|------------------------|--------------|----------------------------|
@@ -16,7 +18,7 @@ import importlib
 from types import ModuleType
 from typing import Union
 
-from jaxnav.agents.base import Agent, OffPolicyConfig  # noqa: F401
+from jaxnav.agents.base import Agent, AgentFns, OffPolicyConfig  # noqa: F401
 
 _REGISTRY: dict[str, Union[str, ModuleType]] = {}
 _REQUIRED = ("NAME", "ACTION_SPACE", "PRESETS", "make_config", "check_spaces", "init", "policy", "act",
@@ -53,6 +55,22 @@ def get(algo: str) -> ModuleType:
 
 def make_config(algo: str, preset: str, **overrides):
     return get(algo).make_config(preset, **overrides)
+
+
+def make(name: str, cfg, observation_space, action_space) -> AgentFns:
+    """Agent `name` built once for `cfg` (a config, or a preset name) and the task's spaces: the
+    module's own `build(cfg, observation_space, action_space)` where it has one (networks built here,
+    once), else its functions with `cfg` and the spaces bound (`base.from_module`). Checks the spaces
+    first (ValueError naming both, before anything compiles)."""
+    from jaxnav.agents import base
+    module = get(name)
+    if isinstance(cfg, str):
+        cfg = module.make_config(cfg)
+    module.check_spaces(observation_space, action_space)
+    build = getattr(module, "build", None)
+    if build is not None:
+        return build(cfg, observation_space, action_space)
+    return base.from_module(module, cfg, observation_space, action_space)
 
 
 def check_spaces(algo: str, obs_space, action_space) -> None:

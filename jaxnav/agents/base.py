@@ -32,7 +32,7 @@ from __future__ import annotations
 
 import dataclasses
 from dataclasses import dataclass
-from typing import Any, Mapping, Optional, Protocol
+from typing import Any, Callable, Mapping, Optional, Protocol
 
 import jax
 
@@ -106,3 +106,52 @@ def make_config(presets: Mapping[str, OffPolicyConfig], label: str, preset: str,
     if preset not in presets:
         raise ValueError(f"unknown {label} preset {preset!r}; known: {sorted(presets)}")
     return dataclasses.replace(presets[preset], **(overrides or {})).validate()
+
+
+@dataclass(frozen=True, eq=False)
+class AgentFns:
+    """An agent built once for its config and spaces (`jaxnav.agents.make`): pure functions closed over
+    its networks, as brax builds its losses around the network. No function reads a shape back from a
+    state: the networks' sizes come from the spaces given to `make`. Hashable by identity, so a jitted
+    function may close over it.
+
+        init(key, num_envs)                      -> state
+        policy(state, obs)                       -> deterministic actions for a batch
+        act(state, obs, key, new_episode)        -> (exploratory actions, state)
+        observe(state, obs)                      -> state
+        update(state, batch, key, weights=None, demo_mask=None, per_sample=False, discount=None)
+                                                 -> (state, info)
+        warmup_action(key, n)                    -> n actions before learning
+        metrics(state)                           -> dict of scalars to log
+    """
+    name: str
+    cfg: Any
+    obs_space: Any
+    action_space: Any
+    init: Callable
+    policy: Callable
+    act: Callable
+    observe: Callable
+    update: Callable
+    warmup_action: Callable
+    metrics: Callable
+    info_keys: tuple = ()
+    info_weights: Mapping = dataclasses.field(default_factory=dict)
+
+
+def from_module(module, cfg, obs_space, action_space) -> AgentFns:
+    """The bundle of an agent module that has no `build` of its own: its functions with `cfg` and the
+    spaces bound (`Agent` protocol)."""
+    def update(st, batch, key, **kwargs):
+        return module.update(cfg, st, batch, key, **kwargs)
+
+    return AgentFns(
+        name=module.NAME, cfg=cfg, obs_space=obs_space, action_space=action_space,
+        init=lambda key, num_envs: module.init(cfg, key, obs_space, action_space, num_envs),
+        policy=lambda st, obs: module.policy(cfg, st, obs),
+        act=lambda st, obs, key, new_episode: module.act(cfg, st, obs, key, new_episode),
+        observe=lambda st, obs: module.observe(cfg, st, obs),
+        update=update,
+        warmup_action=lambda key, n: module.warmup_action(cfg, key, action_space, n),
+        metrics=module.metrics,
+        info_keys=tuple(getattr(module, "INFO_KEYS", ())), info_weights=dict(getattr(module, "INFO_WEIGHTS", {})))

@@ -21,6 +21,7 @@ noise comes from `jaxnav.agents.explore` (shared with TD3); the presets' values 
 from __future__ import annotations
 
 import dataclasses
+import sys
 from dataclasses import dataclass
 from typing import Any, NamedTuple, Optional, Tuple
 
@@ -191,13 +192,15 @@ def _obs(cfg, st, obs):
     return jnp.concatenate([x[..., keep], jnp.cos(angles), jnp.sin(angles)], -1)
 
 
-def policy(cfg, st: AgentState, obs):
-    actor, _ = networks(cfg, obs.shape[-1], st.explore.ou.shape[-1])
+def policy(cfg, st: AgentState, obs, actor=None):
+    """Deterministic actions; `actor`: the network (`build` passes the one built from the spaces; the
+    module form builds it here: MLP.apply takes its sizes from the parameters)."""
+    actor = actor or networks(cfg, obs.shape[-1], 1)[0]
     return actor.apply(st.actor, _obs(cfg, st, obs))
 
 
-def act(cfg, st: AgentState, obs, key, new_episode):
-    a, es = explore.explore(cfg, st.explore, policy(cfg, st, obs), key, new_episode)
+def act(cfg, st: AgentState, obs, key, new_episode, actor=None):
+    a, es = explore.explore(cfg, st.explore, policy(cfg, st, obs, actor), key, new_episode)
     return a, st._replace(explore=es)
 
 
@@ -220,9 +223,10 @@ def bootstrap_discount(cfg, discount=None):
     return cfg.gamma if discount is None else discount
 
 
-def td_target(cfg: DDPGConfig, st: AgentState, batch: Transition, key=None, discount=None):
-    """y = r + gamma (1 - terminated) Q'(s', mu'(s')), in reward_scale units (n-step: `discount` = gamma^k)."""
-    actor, critic = networks(cfg, batch.obs.shape[-1], batch.action.shape[-1])
+def td_target(cfg: DDPGConfig, st: AgentState, batch: Transition, key=None, discount=None, nets_=None):
+    """y = r + gamma (1 - terminated) Q'(s', mu'(s')), in reward_scale units (n-step: `discount` = gamma^k).
+    `nets_`: (actor, critic) built once (`build`); None: built here from the batch's shapes."""
+    actor, critic = nets_ or networks(cfg, batch.obs.shape[-1], batch.action.shape[-1])
     next_obs = _obs(cfg, st, batch.next_obs)
     q_next = critic.apply(st.target_critic, next_obs, actor.apply(st.target_actor, next_obs))
     # Bootstrap through truncation (time limits), never through termination.
@@ -243,11 +247,11 @@ def weighted_mean(x, weights=None):
 
 
 def update(cfg: DDPGConfig, st: AgentState, batch: Transition, key, weights=None,
-           demo_mask=None, per_sample: bool = False, discount=None):
-    actor, critic = networks(cfg, batch.obs.shape[-1], batch.action.shape[-1])
+           demo_mask=None, per_sample: bool = False, discount=None, nets_=None):
+    actor, critic = nets_ or networks(cfg, batch.obs.shape[-1], batch.action.shape[-1])
     opt_a, opt_c = optimisers(cfg)
     obs = _obs(cfg, st, batch.obs)
-    y = td_target(cfg, st, batch, key, discount)
+    y = td_target(cfg, st, batch, key, discount, (actor, critic))
     use_bc = cfg.bc_weight > 0 and demo_mask is not None
 
     def critic_loss(pc):
@@ -285,3 +289,29 @@ def update(cfg: DDPGConfig, st: AgentState, batch: Transition, key, weights=None
         info.update(td_error=jax.lax.stop_gradient(q - y), q_sa=jax.lax.stop_gradient(q),
                     q_pi=jax.lax.stop_gradient(a_aux["q_pi"]))
     return st, info
+
+
+def bundle(module, cfg, obs_space, action_space, actor, critic) -> base.AgentFns:
+    """DDPG's or TD3's (`module`) functions closed over networks built once from the spaces."""
+    nets_ = (actor, critic)
+
+    def update_fn(st, batch, key, **kwargs):
+        return module.update(cfg, st, batch, key, nets_=nets_, **kwargs)
+
+    return base.AgentFns(
+        name=module.NAME, cfg=cfg, obs_space=obs_space, action_space=action_space,
+        init=lambda key, num_envs: module.init(cfg, key, obs_space, action_space, num_envs),
+        policy=lambda st, obs: policy(cfg, st, obs, actor),
+        act=lambda st, obs, key, new_episode: act(cfg, st, obs, key, new_episode, actor),
+        observe=lambda st, obs: observe(cfg, st, obs),
+        update=update_fn,
+        warmup_action=lambda key, n: warmup_action(cfg, key, action_space, n),
+        metrics=metrics, info_keys=module.INFO_KEYS, info_weights=dict(module.INFO_WEIGHTS))
+
+
+def build(cfg: DDPGConfig, obs_space, action_space) -> base.AgentFns:
+    """DDPG built once for these spaces (`jaxnav.agents.make`)."""
+    check_spaces(obs_space, action_space)
+    check_angle_inputs(cfg, obs_space.size)
+    return bundle(sys.modules[__name__], cfg, obs_space, action_space,
+                  *networks(cfg, obs_space.size, action_space.size))

@@ -16,6 +16,7 @@ so both run as one batched matmul. Exploration noise comes from `jaxnav.agents.e
 from __future__ import annotations
 
 import dataclasses
+import sys
 from dataclasses import dataclass
 
 import jax
@@ -139,11 +140,12 @@ policy = ddpg.policy
 act = ddpg.act
 
 
-def td_target(cfg: TD3Config, st: AgentState, batch: Transition, key, discount=None):
+def td_target(cfg: TD3Config, st: AgentState, batch: Transition, key, discount=None, nets_=None):
     """y = r + gamma (1 - terminated) min_i Q'_i(s', smoothed mu'(s')) (mean_i with
     `clipped_double_q=False`; n-step: `discount` = gamma^k). Distributional critics: the projected
-    target distribution [B, atoms] (of the target critic with the smaller mean, or the two averaged)."""
-    actor, critic = networks(cfg, batch.obs.shape[-1], batch.action.shape[-1])
+    target distribution [B, atoms] (of the target critic with the smaller mean, or the two averaged).
+    `nets_`: (actor, critic) built once (`build`); None: built here from the batch's shapes."""
+    actor, critic = nets_ or networks(cfg, batch.obs.shape[-1], batch.action.shape[-1])
     next_obs = ddpg._obs(cfg, st, batch.next_obs)
     # Target policy smoothing: a' = clip(mu'(s') + clip(N(0, 0.2), -0.5, 0.5)).
     next_actor = st.target_actor if cfg.use_target_actor else st.actor
@@ -168,11 +170,11 @@ def td_target(cfg: TD3Config, st: AgentState, batch: Transition, key, discount=N
 
 
 def update(cfg: TD3Config, st: AgentState, batch: Transition, key, weights=None,
-           demo_mask=None, per_sample: bool = False, discount=None):
-    actor, critic = networks(cfg, batch.obs.shape[-1], batch.action.shape[-1])
+           demo_mask=None, per_sample: bool = False, discount=None, nets_=None):
+    actor, critic = nets_ or networks(cfg, batch.obs.shape[-1], batch.action.shape[-1])
     opt_a, opt_c = ddpg.optimisers(cfg)
     obs = ddpg._obs(cfg, st, batch.obs)
-    y = td_target(cfg, st, batch, key, discount)  # C51: the target distribution [B, atoms]
+    y = td_target(cfg, st, batch, key, discount, (actor, critic))  # C51: the target distribution [B, atoms]
     use_bc = cfg.bc_weight > 0 and demo_mask is not None
     zero = jnp.zeros((), jnp.float32)
 
@@ -226,3 +228,11 @@ def update(cfg: TD3Config, st: AgentState, batch: Transition, key, weights=None,
         info.update(td_error=jax.lax.stop_gradient(q[0] - y_q), q_sa=jax.lax.stop_gradient(q[0]),
                     q_pi=jax.lax.stop_gradient(q_pi))
     return st, info
+
+
+def build(cfg: TD3Config, obs_space, action_space) -> base.AgentFns:
+    """TD3 built once for these spaces (`jaxnav.agents.make`)."""
+    check_spaces(obs_space, action_space)
+    ddpg.check_angle_inputs(cfg, obs_space.size, NAME)
+    return ddpg.bundle(sys.modules[__name__], cfg, obs_space, action_space,
+                       *networks(cfg, obs_space.size, action_space.size))

@@ -10,12 +10,14 @@ from jaxnav import agents
 
 @dataclass(frozen=True)
 class TrainConfig:
-    algo: str = "td3"
-    preset: str = "parallel"
-    num_envs: int = 1024
-    total_steps: int = 1_000_000  # env transitions; rounded up to whole iterations (see schedule)
+    """The trainer's settings. The defaults are the corridor recipe's (`experiments.recipes`), the
+    project's default run; each study's recipe sets its own."""
+    algo: str = "ddpg"
+    preset: str = "parallel_nstep"
+    num_envs: int = 512
+    total_steps: int = 2_000_000  # env transitions; rounded up to whole iterations (see schedule)
     episode_length: Optional[int] = None  # steps before the time limit; None: the task's episode_length
-    chunk_steps: int = 100  # vector env steps per jitted chunk
+    chunk_steps: int = 97  # vector env steps per jitted chunk (about 50k transitions on 512 envs)
     seed: int = 0
     checkpoint_every: int = 0  # chunks between checkpoints (0: only at the end)
     # in-training evaluation: the deterministic policy on `eval_missions` fixed missions of up to

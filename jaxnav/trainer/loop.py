@@ -53,8 +53,9 @@ class Carry(NamedTuple):
 class Loop:
     """The static pieces of a run: everything the jitted chunk closes over."""
     benv: Any
-    algo: ModuleType
+    algo: ModuleType     # the agent's module (its INFO_KEYS, for the log's columns)
     acfg: Any
+    agent: agents.AgentFns  # the agent built once for acfg and the env's spaces (`jaxnav.agents.make`)
     replay: Replay
     outcomes: env_base.TaskOutcomes
     obs_space: spaces.Space
@@ -81,6 +82,7 @@ def make_loop(env, tcfg: TrainConfig, acfg, demos=None, demo_cfg=None,
         demo_cfg.validate()
     benv = (wrap_fn or default_wrap)(env, tcfg.num_envs, episode_length)
     return Loop(benv=benv, algo=agents.get(tcfg.algo), acfg=acfg,
+                agent=agents.make(tcfg.algo, acfg, obs_space, action_space),
                 replay=replay_lib.make(acfg, demos, demo_cfg, tcfg.num_envs), outcomes=env_base.outcomes(env),
                 obs_space=obs_space, action_space=action_space, num_envs=tcfg.num_envs,
                 chunk_iters=schedule(tcfg, acfg).chunk_iters, episode_length=int(episode_length))
@@ -93,19 +95,30 @@ def example_transition(loop: Loop) -> Transition:
                       next_obs=obs, terminated=jnp.zeros(()), truncated=jnp.zeros(()))
 
 
-def init(loop: Loop, seed: int) -> Carry:
+def init(loop: Loop, seed) -> Carry:
+    """The first carry for `seed` (an int, or a traced int32 inside `jit` / `vmap`): call it through
+    `make_init` (one compilation) rather than eagerly (about 150 single-op compilations)."""
     key = jax.random.PRNGKey(seed)
     key, k_env, k_agent = jax.random.split(key, 3)
     env_state = loop.benv.reset(k_env)
     n = env_state.obs.shape[0]
-    agent = loop.algo.init(loop.acfg, k_agent, loop.obs_space, loop.action_space, n)
+    agent = loop.agent.init(k_agent, n)
     z = jnp.zeros((n,), jnp.float32)
     return Carry(agent, loop.replay.init(example_transition(loop)), env_state, jnp.ones((n,), bool), z,
                  tuple(z for _ in loop.outcomes.events), key, jnp.zeros((), jnp.int32), jnp.zeros((), jnp.int32))
 
 
+def make_init(loop: Loop, batched: bool = False) -> Callable:
+    """`init` for `loop` as one jitted function of the seed: `fn(seed) -> Carry` (one compilation per
+    loop); `batched=True`: `fn(seeds)` for an int32 vector of seeds, carries stacked on a leading axis."""
+    def one(seed):
+        return init(loop, seed)
+    return jax.jit(jax.vmap(one) if batched else one)
+
+
 def update_step(algo, acfg, rp: Replay, agent, rstate, updates, key):
-    """One gradient update of agent module `algo` from replay bundle `rp`: sample, update the
+    """One gradient update of agent `algo` (an `AgentFns` bundle, or an agent module with its config
+    `acfg`) from replay bundle `rp`: sample, update the
     agent (importance weights, demo mask and per-sample outputs as the replay kind needs), set
     priorities. `updates`: gradient updates done so far. Returns (agent, replay state, info)
     with scalar info (`demo_frac`, the batch's demonstration share, with demos)."""
@@ -120,7 +133,10 @@ def update_step(algo, acfg, rp: Replay, agent, rstate, updates, key):
         kwargs["per_sample"] = True
     if smp.discount is not None:  # n-step returns: each sample's own gamma^k
         kwargs["discount"] = smp.discount
-    agent, info = algo.update(acfg, agent, batch, k_u, **kwargs)
+    if isinstance(algo, agents.AgentFns):
+        agent, info = algo.update(agent, batch, k_u, **kwargs)
+    else:
+        agent, info = algo.update(acfg, agent, batch, k_u, **kwargs)
     info = dict(info)
     if rp.per_sample:
         per_sample = {k: info.pop(k) for k in PER_SAMPLE_KEYS}
@@ -169,7 +185,7 @@ def pretrain(loop: Loop, carry: Carry, num_updates: int, batched: bool = False):
     call (one compile for all of them). Returns (carry, per-update info stacked over the updates)."""
     if not loop.replay.demos or loop.replay.name != "mixed":
         raise ValueError(f"pretraining needs demonstrations in the mixed replay, got {loop.replay.name!r}")
-    algo, acfg, rp = loop.algo, loop.acfg, loop.replay
+    algo, acfg, rp = loop.agent, loop.acfg, loop.replay
 
     def run(agent, rstate, key):
         def one(a, k):
@@ -183,16 +199,16 @@ def pretrain(loop: Loop, carry: Carry, num_updates: int, batched: bool = False):
 
 def make_chunk(loop: Loop) -> Callable:
     """chunk(carry) -> (carry, per-iteration stats), not yet jitted."""
-    algo, acfg, benv, rp, n = loop.algo, loop.acfg, loop.benv, loop.replay, loop.num_envs
+    algo, acfg, benv, rp, n = loop.agent, loop.acfg, loop.benv, loop.replay, loop.num_envs
     events = loop.outcomes.events
 
     def env_step(c: Carry, _):
         key, k_act, k_rand = jax.random.split(c.key, 3)
         obs = c.env_state.obs
-        agent = algo.observe(acfg, c.agent, obs)
-        action, agent = algo.act(acfg, agent, obs, k_act, c.new_episode)
+        agent = algo.observe(c.agent, obs)
+        action, agent = algo.act(agent, obs, k_act, c.new_episode)
         if acfg.random_steps > 0:
-            warm = algo.warmup_action(acfg, k_rand, loop.action_space, n)
+            warm = algo.warmup_action(k_rand, n)
             action = jnp.where(c.vsteps * n < acfg.random_steps, warm, action)
         ns = benv.step(c.env_state, action)
         info = ns.info

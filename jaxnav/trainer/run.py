@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import concurrent.futures
 import dataclasses
+import functools
 import os
 import time
 from dataclasses import dataclass
@@ -25,7 +26,7 @@ from jaxnav import agents
 from jaxnav.replay import DemoConfig
 from jaxnav.trainer import checkpoint, logging
 from jaxnav.trainer.config import TrainConfig, check_configs, schedule
-from jaxnav.trainer.loop import Carry, Loop, init, make_chunk, make_loop, pretrain
+from jaxnav.trainer.loop import Carry, Loop, init, make_chunk, make_init, make_loop, pretrain
 
 
 @dataclass
@@ -45,6 +46,14 @@ class TrainResult:
     time_to_solve: Optional[dict] = None
     wall_s: float = 0.0   # train() from call to return: env build, compile, chunks, evaluations
     eval_s: float = 0.0   # in-training evaluations (compile included)
+    # the compiled in-training evaluator (`evaluate.make_evaluator(..., per_mission=True, trajectories=True)`)
+    # and its (missions, steps, eval seed): `evaluate(..., evaluator=)` reuses it for the same missions
+    evaluator: Any = None
+    eval_spec: Optional[tuple] = None
+    # wall-clock instants (time.time()): "called" (train() called), "first_chunk" (the first chunk starts:
+    # start-up ends), "solved" (the first all-goal evaluation, else None), "end" (the last chunk's end);
+    # benchmarks.startup reads them
+    timeline: Optional[dict] = None
 
 
 def _tuplify(d: dict) -> dict:
@@ -65,7 +74,7 @@ def agent_config_from(meta: dict):
 def _columns(loop: Loop, compiled) -> tuple[list, list, list]:
     stats = compiled.out_info[1]
     info_cols = logging.info_columns(loop.algo, list(stats), loop.outcomes)
-    metric_cols = list(jax.eval_shape(loop.algo.metrics, compiled.out_info[0].agent))
+    metric_cols = list(jax.eval_shape(loop.agent.metrics, compiled.out_info[0].agent))
     return info_cols, metric_cols, logging.columns(loop.outcomes, info_cols, metric_cols, loop.replay.demos)
 
 
@@ -108,6 +117,7 @@ def train(env, tcfg: Optional[TrainConfig], acfg=None, out_dir: Optional[str] = 
     where `env` trains with a curriculum (NavConfig.random_start_fraction); same spaces as `env`.
     """
     t_call, cpu_call = time.perf_counter(), time.process_time()
+    timeline = {"called": time.time(), "first_chunk": None, "solved": None}
     if resume is not None:
         ckpt = os.path.join(resume, checkpoint.CHECKPOINT)
         if not os.path.exists(ckpt):
@@ -154,7 +164,7 @@ def train(env, tcfg: Optional[TrainConfig], acfg=None, out_dir: Optional[str] = 
     pretrain_notes = []   # shown after the compile's progress line
 
     def first_carry():
-        c = init(loop, tcfg.seed)  # eagerly, op by op, as it always was (a jitted init rounds differently)
+        c = make_init(loop)(tcfg.seed)  # one compilation (eagerly: one per op, ~150)
         if resume is not None:   # a checkpoint is past any pretraining
             c, meta = checkpoint.load(os.path.join(resume, checkpoint.CHECKPOINT), c)
             return c, meta.get("wall_s", 0.0)
@@ -172,8 +182,8 @@ def train(env, tcfg: Optional[TrainConfig], acfg=None, out_dir: Optional[str] = 
     with bar.compiling():
         if devices is None:
             # The chunk compiles from the carry's shapes on a second thread while this one builds the
-            # carry (the eager init compiles its ops one by one: ~20 s) and compiles the evaluator:
-            # XLA compiles without the GIL, so on 2 cores start-up takes about the chunk's compile alone.
+            # carry and compiles the evaluator: XLA compiles without the GIL, so on 2 cores start-up
+            # takes about the chunk's compile alone.
             shapes = jax.eval_shape(lambda: init(loop, tcfg.seed))
             with concurrent.futures.ThreadPoolExecutor(1) as pool:
                 compiling = pool.submit(lambda: jax.jit(make_chunk(loop)).lower(shapes).compile())
@@ -181,8 +191,9 @@ def train(env, tcfg: Optional[TrainConfig], acfg=None, out_dir: Optional[str] = 
                     carry, prev_wall = first_carry()
                     if tcfg.eval_every:
                         t_e = time.perf_counter()
-                        evaluator = make_evaluator(eval_env, loop.algo, acfg, tcfg.eval_missions,
-                                                   int(eval_steps), eval_key, carry.agent, per_mission=True)
+                        evaluator = make_evaluator(eval_env, loop.agent, acfg, tcfg.eval_missions,
+                                                   int(eval_steps), eval_key, carry.agent, per_mission=True,
+                                                   trajectories=True)
                         eval_s += time.perf_counter() - t_e
                 finally:
                     chunk_fn = compiling.result()
@@ -197,8 +208,8 @@ def train(env, tcfg: Optional[TrainConfig], acfg=None, out_dir: Optional[str] = 
     if tcfg.eval_every:
         if evaluator is None:
             t_e = time.perf_counter()
-            evaluator = make_evaluator(eval_env, loop.algo, acfg, tcfg.eval_missions, int(eval_steps), eval_key,
-                                       carry.agent, per_mission=True)
+            evaluator = make_evaluator(eval_env, loop.agent, acfg, tcfg.eval_missions, int(eval_steps), eval_key,
+                                       carry.agent, per_mission=True, trajectories=True)
             eval_s += time.perf_counter() - t_e
         fields = fields + _eval_fields(loop.outcomes)
         fields = fields + (["restarts"] if tcfg.restart_after else [])
@@ -213,7 +224,7 @@ def train(env, tcfg: Optional[TrainConfig], acfg=None, out_dir: Optional[str] = 
     logger = logging.Logger(out_dir, fields, start_chunk, tensorboard)
     history, train_s = [], 0.0
     ep_window = []  # recent chunks' episode stats for a smoother progress line
-    weights = dict(getattr(loop.algo, "INFO_WEIGHTS", {}))
+    weights = dict(loop.agent.info_weights)
     saved = []
 
     def save(c, chunk_done, wall):
@@ -231,6 +242,7 @@ def train(env, tcfg: Optional[TrainConfig], acfg=None, out_dir: Optional[str] = 
             saved.append(sizes)
 
     try:
+        timeline["first_chunk"] = time.time()
         for ci in range(start_chunk, num_chunks):
             t1 = time.perf_counter()
             new_carry, out = chunk_fn(carry)
@@ -250,13 +262,13 @@ def train(env, tcfg: Optional[TrainConfig], acfg=None, out_dir: Optional[str] = 
 
             row = logging.summarise(out, ci, steps_per_chunk, dt, prev_wall + train_s, int(carry.updates),
                                     int(loop.replay.size(carry.replay)),
-                                    jax.device_get(loop.algo.metrics(carry.agent)), loop.outcomes, info_cols,
+                                    jax.device_get(loop.agent.metrics(carry.agent)), loop.outcomes, info_cols,
                                     weights)
             done_chunks = ci + 1
             solved = False
             if evaluator is not None and (done_chunks % tcfg.eval_every == 0 or done_chunks == num_chunks):
                 t_e = time.perf_counter()
-                counts, _, positions = jax.device_get(evaluator(carry.agent, eval_key))
+                counts, _, positions, _ = jax.device_get(evaluator(carry.agent, eval_key))
                 dt_e = time.perf_counter() - t_e
                 eval_s += dt_e
                 last_eval = {f"eval_{n}": int(c) for n, c in zip(loop.outcomes.names, counts)}
@@ -271,6 +283,7 @@ def train(env, tcfg: Optional[TrainConfig], acfg=None, out_dir: Optional[str] = 
                              f"(restart {stall['restarts']}) at env step {row['env_steps']:,}; replay kept")
                 if solved and time_to_solve is None:
                     # 3 decimals, as metrics.csv: coarser rounding could put it past the run's own wall_s
+                    timeline["solved"] = time.time()
                     time_to_solve = {"env_steps": row["env_steps"], "chunk": ci,
                                      "wall_s": round(time.perf_counter() - t_call, 3),
                                      # CPU seconds of this process (all threads): a load-independent cost
@@ -293,10 +306,13 @@ def train(env, tcfg: Optional[TrainConfig], acfg=None, out_dir: Optional[str] = 
         else:
             save(carry, num_chunks, prev_wall + train_s)
     finally:
+        timeline["end"] = time.time()
         logger.close()
         bar.close()
     return TrainResult(carry, history, tcfg, acfg, compile_s, train_s, int(carry.vsteps) * n, out_dir, loop,
-                       fields, time_to_solve, time.perf_counter() - t_call, eval_s)
+                       fields, time_to_solve, time.perf_counter() - t_call, eval_s, evaluator,
+                       (tcfg.eval_missions, int(eval_steps), eval_seed) if evaluator is not None else None,
+                       timeline)
 
 
 def _eval_fields(outcomes) -> list[str]:
@@ -332,13 +348,20 @@ def _restart_due(stall: dict, goals_reached: int, restart_after: int) -> bool:
 def restarted_agent(loop: Loop, agent, seed: int, restart: int):
     """A fresh agent (networks, optimiser, exploration) for `TrainConfig.restart_after`, from a key folded
     from the seed and the restart count; the observation normaliser (`norm`, where the agent has one)
-    is kept, so the replay's observations keep their scale."""
-    key = jax.random.fold_in(jax.random.PRNGKey(seed), 1_000_003 + restart)
-    fresh = loop.algo.init(loop.acfg, key, loop.obs_space, loop.action_space, loop.num_envs)
-    if hasattr(agent, "norm") and hasattr(fresh, "_replace"):
-        fresh = fresh._replace(norm=agent.norm)
-    # the same structure, shapes and dtypes as before, so the compiled chunk runs it as it is
-    return jax.tree.map(lambda new, old: jnp.asarray(new, old.dtype).reshape(old.shape), fresh, agent)
+    is kept, so the replay's observations keep their scale. One compilation per loop."""
+    return _restart_fn(loop)(agent, jnp.asarray(seed, jnp.int32), jnp.asarray(restart, jnp.int32))
+
+
+@functools.lru_cache(maxsize=8)
+def _restart_fn(loop: Loop):
+    def fn(agent, seed, restart):
+        key = jax.random.fold_in(jax.random.PRNGKey(seed), 1_000_003 + restart)
+        fresh = loop.agent.init(key, loop.num_envs)
+        if hasattr(agent, "norm") and hasattr(fresh, "_replace"):
+            fresh = fresh._replace(norm=agent.norm)
+        # the same structure, shapes and dtypes as before, so the compiled chunk runs it as it is
+        return jax.tree.map(lambda new, old: jnp.asarray(new, old.dtype).reshape(old.shape), fresh, agent)
+    return jax.jit(fn)
 
 
 @dataclass
@@ -378,18 +401,16 @@ def run_seeds(env, tcfg: TrainConfig, acfg, seeds: Sequence[int], demos=None,
     loop = make_loop(env, tcfg, acfg, demos, demo_cfg if demos is not None else None, wrap_fn)
     sched = schedule(tcfg, acfg)
     num_chunks = num_chunks or sched.num_chunks
-    carries = [init(loop, s) for s in seeds]
-    carry = jax.tree.map(lambda *x: jnp.stack(x), *carries)
-    del carries
+    carry = make_init(loop, batched=True)(jnp.asarray(seeds, jnp.int32))  # one compilation for all seeds
     carry, _ = _pretrained(loop, carry, demo_cfg if demos is not None else None, batched=True)
     t0 = time.perf_counter()
     fn = jax.jit(jax.vmap(make_chunk(loop))).lower(carry).compile()
     compile_s = time.perf_counter() - t0
     stats = jax.tree.map(lambda s: jax.ShapeDtypeStruct(s.shape[1:], s.dtype), fn.out_info[1])
     info_cols = logging.info_columns(loop.algo, list(stats), loop.outcomes)
-    metric_cols = list(jax.eval_shape(jax.vmap(loop.algo.metrics), fn.out_info[0].agent))
+    metric_cols = list(jax.eval_shape(jax.vmap(loop.agent.metrics), fn.out_info[0].agent))
     fields = logging.columns(loop.outcomes, info_cols, metric_cols, loop.replay.demos)
-    weights = dict(getattr(loop.algo, "INFO_WEIGHTS", {}))
+    weights = dict(loop.agent.info_weights)
     evaluator = None
     if tcfg.eval_every:
         from jaxnav.envs import base as env_base
@@ -397,7 +418,7 @@ def run_seeds(env, tcfg: TrainConfig, acfg, seeds: Sequence[int], demos=None,
         eval_steps = int(tcfg.eval_steps or env_base.episode_length(eval_env) or loop.episode_length)
         eval_keys = jnp.stack([jax.random.PRNGKey(10_000 + s if tcfg.eval_seed is None else tcfg.eval_seed)
                                for s in seeds])
-        evaluator = make_evaluator(eval_env, loop.algo, acfg, tcfg.eval_missions, eval_steps, eval_keys,
+        evaluator = make_evaluator(eval_env, loop.agent, acfg, tcfg.eval_missions, eval_steps, eval_keys,
                                    carry.agent, batched=True, per_mission=True)
         fields = fields + _eval_fields(loop.outcomes)
     goal = loop.outcomes.goal
@@ -416,7 +437,7 @@ def run_seeds(env, tcfg: TrainConfig, acfg, seeds: Sequence[int], demos=None,
         t_chunks += dt
         upd = np.asarray(jax.device_get(carry.updates))
         size = np.asarray(jax.device_get(jax.vmap(loop.replay.size)(carry.replay)))
-        metrics = jax.device_get(jax.vmap(loop.algo.metrics)(carry.agent))
+        metrics = jax.device_get(jax.vmap(loop.agent.metrics)(carry.agent))
         for i, seed in enumerate(seeds):
             o = jax.tree.map(lambda x: x[i], out)
             if logging.finite_rows_check(o, info_cols) is not None:
