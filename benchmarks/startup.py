@@ -71,13 +71,16 @@ def run_one(study: str, seed: int, timeout: float, quick: bool = False) -> dict:
                 else:
                     tail[:] = (tail + [line])[-30:]
 
+        # stderr is read here, line by line as it arrives (communicate() would read it too); stdout drained
         reader = threading.Thread(target=read_stderr, daemon=True)
+        drain = threading.Thread(target=proc.stdout.read, daemon=True)
         reader.start()
+        drain.start()
         try:
-            stdout, _ = proc.communicate(timeout=timeout)
+            proc.wait(timeout=timeout)
         except subprocess.TimeoutExpired:
             proc.kill()
-            proc.communicate()
+            proc.wait()
             return {"study": study, "seed": seed, "error": f"timed out after {timeout:.0f} s"}
         t_end = time.time()
         cpu1 = resource.getrusage(resource.RUSAGE_CHILDREN)

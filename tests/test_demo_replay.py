@@ -394,7 +394,7 @@ def test_update_step_runs_under_jit_and_sets_priorities(preset):
 
 def _point_demos(n_episodes=40, T=12):
     """Scripted point-env demonstrations: straight to the goal at full speed."""
-    from test_agents import PointEnv
+    from helpers import PointEnv
     env = PointEnv()
     obs, act, rew, nxt, term = [], [], [], [], []
     for i in range(n_episodes):
@@ -415,7 +415,7 @@ def _point_demos(n_episodes=40, T=12):
 @pytest.mark.parametrize("preset", ["hrse", "mixed"])
 def test_trainer_runs_with_demonstrations(preset, tmp_path):
     from jaxnav import trainer as train
-    from test_agents import PointEnv, wrap
+    from helpers import PointEnv, wrap
     demos = _point_demos()
     tcfg = train.TrainConfig(algo="ddpg", preset="parallel", num_envs=16, total_steps=16 * 40,
                              episode_length=30, chunk_steps=20, seed=1)
@@ -444,7 +444,7 @@ def test_trainer_runs_with_demonstrations(preset, tmp_path):
 
 def _point_loop(pretrain_updates, bc_weight=10.0):
     from jaxnav import trainer as train
-    from test_agents import PointEnv, wrap
+    from helpers import PointEnv, wrap
     tcfg = train.TrainConfig(algo="ddpg", preset="parallel", num_envs=16, total_steps=16 * 40,
                              episode_length=30, chunk_steps=10, seed=1, checkpoint_every=1)
     acfg = agents.make_config("ddpg", "parallel", actor_hidden=(32, 32), critic_hidden=(32, 32),

@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 
 from jaxnav import agents, trainer as train
-from test_agents import PointEnv, wrap  # the stand-in env and contract wrapper
+from helpers import PointEnv, wrap  # the stand-in env and contract wrapper
 
 NET = dict(actor_hidden=(64, 64), critic_hidden=(64, 64), batch_size=256, buffer_size=50_000,
            learning_starts=1000)

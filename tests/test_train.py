@@ -10,7 +10,7 @@ import jax.numpy as jnp
 import pytest
 
 from jaxnav import agents, trainer as train
-from test_agents import PointEnv, wrap  # the stand-in env and contract wrapper
+from helpers import PointEnv, wrap  # the stand-in env and contract wrapper
 
 SMALL = dict(actor_hidden=(32, 32), critic_hidden=(32, 32), batch_size=128, buffer_size=20_000,
              learning_starts=256)

@@ -16,7 +16,7 @@ import functools
 import os
 import time
 from dataclasses import dataclass
-from typing import Any, Callable, Optional, Sequence
+from typing import Any, Callable, NamedTuple, Optional, Sequence
 
 import jax
 import jax.numpy as jnp
@@ -26,6 +26,7 @@ from jaxnav import agents
 from jaxnav.replay import DemoConfig
 from jaxnav.trainer import checkpoint, logging
 from jaxnav.trainer.config import TrainConfig, check_configs, schedule
+from jaxnav.trainer.evaluate import make_evaluator, mission_outcomes
 from jaxnav.trainer.loop import Carry, Loop, init, make_chunk, make_init, make_loop, pretrain
 
 
@@ -171,49 +172,18 @@ def train(env, tcfg: Optional[TrainConfig], acfg=None, out_dir: Optional[str] = 
         c, pretrain_notes[:] = _pretrained(loop, c, demo_cfg)
         return c, 0.0
 
-    evaluator, eval_s = None, 0.0
-    if tcfg.eval_every:
-        from jaxnav.envs import base as env_base
-        from jaxnav.trainer.evaluate import make_evaluator, mission_outcomes
-        eval_steps = tcfg.eval_steps or env_base.episode_length(eval_env) or loop.episode_length
-        eval_seed = 10_000 + tcfg.seed if tcfg.eval_seed is None else tcfg.eval_seed
-        eval_key = jax.random.PRNGKey(eval_seed)
     t0 = time.perf_counter()
     with bar.compiling():
-        if devices is None:
-            # The chunk compiles from the carry's shapes on a second thread while this one builds the
-            # carry and compiles the evaluator: XLA compiles without the GIL, so on 2 cores start-up
-            # takes about the chunk's compile alone.
-            shapes = jax.eval_shape(lambda: init(loop, tcfg.seed))
-            with concurrent.futures.ThreadPoolExecutor(1) as pool:
-                compiling = pool.submit(lambda: jax.jit(make_chunk(loop)).lower(shapes).compile())
-                try:
-                    carry, prev_wall = first_carry()
-                    if tcfg.eval_every:
-                        t_e = time.perf_counter()
-                        evaluator = make_evaluator(eval_env, loop.agent, acfg, tcfg.eval_missions,
-                                                   int(eval_steps), eval_key, carry.agent, per_mission=True,
-                                                   trajectories=True)
-                        eval_s += time.perf_counter() - t_e
-                finally:
-                    chunk_fn = compiling.result()
-        else:  # env batch, replay and learner batch split over the devices (GSPMD)
-            from jaxnav.trainer import distributed
-            carry, prev_wall = first_carry()
-            loop, carry, chunk_fn = distributed.compile_chunk(loop, carry, devices)
+        loop, carry, prev_wall, chunk_fn, ev = _compile(loop, tcfg, eval_env, first_carry, devices)
     compile_s = time.perf_counter() - t0
     for text in pretrain_notes:
         bar.note(text)
     info_cols, _, fields = _columns(loop, chunk_fn)
     if tcfg.eval_every:
-        if evaluator is None:
-            t_e = time.perf_counter()
-            evaluator = make_evaluator(eval_env, loop.agent, acfg, tcfg.eval_missions, int(eval_steps), eval_key,
-                                       carry.agent, per_mission=True, trajectories=True)
-            eval_s += time.perf_counter() - t_e
+        if ev.fn is None:  # with devices: for the sharded carry's agent
+            ev = _make_evaluation(loop, tcfg, eval_env, carry.agent)
         fields = fields + _eval_fields(loop.outcomes)
         fields = fields + (["restarts"] if tcfg.restart_after else [])
-    goal = loop.outcomes.goal
     time_to_solve, last_eval = None, {}
 
     meta_base = {"train_config": dataclasses.asdict(tcfg), "agent_config": dataclasses.asdict(acfg),
@@ -222,7 +192,7 @@ def train(env, tcfg: Optional[TrainConfig], acfg=None, out_dir: Optional[str] = 
                  "demo_config": dataclasses.asdict(demo_cfg) if demo_cfg is not None else None}
     ckpt_path = os.path.join(out_dir, checkpoint.CHECKPOINT) if out_dir else None
     logger = logging.Logger(out_dir, fields, start_chunk, tensorboard)
-    history, train_s = [], 0.0
+    history, train_s, eval_s = [], 0.0, ev.compile_s
     ep_window = []  # recent chunks' episode stats for a smoother progress line
     weights = dict(loop.agent.info_weights)
     saved = []
@@ -230,6 +200,7 @@ def train(env, tcfg: Optional[TrainConfig], acfg=None, out_dir: Optional[str] = 
     def save(c, chunk_done, wall):
         if ckpt_path:
             if devices is not None:  # every process joins the gather; process 0 writes
+                from jaxnav.trainer import distributed
                 c = distributed.gather(c)
                 if jax.process_index() != 0:
                     return
@@ -266,18 +237,16 @@ def train(env, tcfg: Optional[TrainConfig], acfg=None, out_dir: Optional[str] = 
                                     weights)
             done_chunks = ci + 1
             solved = False
-            if evaluator is not None and (done_chunks % tcfg.eval_every == 0 or done_chunks == num_chunks):
+            if ev.fn is not None and (done_chunks % tcfg.eval_every == 0 or done_chunks == num_chunks):
                 t_e = time.perf_counter()
-                counts, _, positions, _ = jax.device_get(evaluator(carry.agent, eval_key))
+                counts, _, positions, _ = jax.device_get(ev.fn(carry.agent, ev.key))
                 dt_e = time.perf_counter() - t_e
                 eval_s += dt_e
-                last_eval = {f"eval_{n}": int(c) for n, c in zip(loop.outcomes.names, counts)}
-                last_eval.update(eval_missions=tcfg.eval_missions, eval_s=round(dt_e, 3),
-                                 eval_elapsed_s=round(time.perf_counter() - t_call, 1))
-                row.update(last_eval, mission_outcomes=mission_outcomes(positions, loop.outcomes.names))
-                solved = goal is not None and last_eval[f"eval_{goal}"] == tcfg.eval_missions
-                if tcfg.restart_after and goal is not None and not solved and \
-                        _restart_due(stall, last_eval[f"eval_{goal}"], tcfg.restart_after):
+                last_eval, codes, solved, restart = _judge(loop, tcfg, counts, positions, stall,
+                                                           time_to_solve is not None)
+                last_eval.update(eval_s=round(dt_e, 3), eval_elapsed_s=round(time.perf_counter() - t_call, 1))
+                row.update(last_eval, mission_outcomes=codes)
+                if restart:
                     carry = carry._replace(agent=restarted_agent(loop, carry.agent, tcfg.seed, stall["restarts"]))
                     bar.note(f"no goal in {tcfg.restart_after} evaluations in a row: agent restarted "
                              f"(restart {stall['restarts']}) at env step {row['env_steps']:,}; replay kept")
@@ -310,9 +279,51 @@ def train(env, tcfg: Optional[TrainConfig], acfg=None, out_dir: Optional[str] = 
         logger.close()
         bar.close()
     return TrainResult(carry, history, tcfg, acfg, compile_s, train_s, int(carry.vsteps) * n, out_dir, loop,
-                       fields, time_to_solve, time.perf_counter() - t_call, eval_s, evaluator,
-                       (tcfg.eval_missions, int(eval_steps), eval_seed) if evaluator is not None else None,
-                       timeline)
+                       fields, time_to_solve, time.perf_counter() - t_call, eval_s, ev.fn, ev.spec, timeline)
+
+
+class _Evaluation(NamedTuple):
+    fn: Any = None            # the compiled evaluator (None: no in-training evaluation)
+    key: Any = None           # its missions' key
+    spec: Optional[tuple] = None  # (missions, steps, eval seed): `TrainResult.eval_spec`
+    compile_s: float = 0.0
+
+
+def _make_evaluation(loop: Loop, tcfg: TrainConfig, eval_env, example_agent) -> _Evaluation:
+    """The in-training evaluator of `train`, compiled once: `tcfg.eval_missions` missions from the key
+    10_000 + seed (or `tcfg.eval_seed`), of `tcfg.eval_steps` steps (default: the task's episode)."""
+    from jaxnav.envs import base as env_base
+    t0 = time.perf_counter()
+    steps = int(tcfg.eval_steps or env_base.episode_length(eval_env) or loop.episode_length)
+    seed = 10_000 + tcfg.seed if tcfg.eval_seed is None else tcfg.eval_seed
+    key = jax.random.PRNGKey(seed)
+    fn = make_evaluator(eval_env, loop.agent, loop.acfg, tcfg.eval_missions, steps, key, example_agent,
+                        per_mission=True, trajectories=True)
+    return _Evaluation(fn, key, (tcfg.eval_missions, steps, seed), time.perf_counter() - t0)
+
+
+def _compile(loop: Loop, tcfg: TrainConfig, eval_env, first_carry: Callable, devices=None):
+    """Build the first carry (`first_carry() -> (carry, wall_s so far)`) and compile the chunk and the
+    evaluator. Returns (loop, carry, wall_s so far, compiled chunk, `_Evaluation`)."""
+    if devices is not None:  # env batch, replay and learner batch split over the devices (GSPMD)
+        from jaxnav.trainer import distributed
+        carry, prev_wall = first_carry()
+        loop, carry, chunk_fn = distributed.compile_chunk(loop, carry, devices)
+        return loop, carry, prev_wall, chunk_fn, _Evaluation()  # the evaluator: once the carry is sharded
+    # The chunk compiles from the carry's shapes on a second thread while this one builds the carry and
+    # compiles the evaluator: XLA compiles without the GIL, so on 2 cores start-up takes about the
+    # chunk's compile alone.
+    shapes = jax.eval_shape(lambda: init(loop, tcfg.seed))
+    ev = _Evaluation()
+    with concurrent.futures.ThreadPoolExecutor(1) as pool:
+        compiling = pool.submit(lambda: jax.jit(make_chunk(loop)).lower(shapes).compile())
+        try:
+            carry, prev_wall = first_carry()
+            if tcfg.eval_every:
+                ev = _make_evaluation(loop, tcfg, eval_env, carry.agent)
+        finally:
+            chunk_fn = compiling.result()
+    return loop, carry, prev_wall, chunk_fn, ev
 
 
 def _eval_fields(outcomes) -> list[str]:
@@ -332,6 +343,20 @@ def _pretrained(loop: Loop, carry: Carry, demo_cfg: Optional[DemoConfig],
     losses = {k: float(jnp.mean(v[..., -1])) for k, v in info.items() if k in ("critic_loss", "actor_loss")}
     return carry, [f"pretrained on the demonstrations: {num} updates in {time.perf_counter() - t0:.1f} s"
                    + "".join(f", last {k} {v:.3g}" for k, v in losses.items())]
+
+
+def _judge(loop: Loop, tcfg: TrainConfig, counts, positions, stall: dict, solved_before: bool):
+    """One seed's in-training evaluation judged, as `train` and `run_seeds` both do: (the row's fields
+    `eval_<outcome>` and `eval_missions`, the missions' outcome letters, whether every mission reached the
+    goal, whether the agent restarts now). A restart comes after `tcfg.restart_after` evaluations in a
+    row without any goal, in a seed that has not solved (`stall` counts them, in place)."""
+    names, goal = loop.outcomes.names, loop.outcomes.goal
+    fields = {f"eval_{n}": int(c) for n, c in zip(names, counts)}
+    fields["eval_missions"] = tcfg.eval_missions
+    solved = goal is not None and fields[f"eval_{goal}"] == tcfg.eval_missions
+    restart = (bool(tcfg.restart_after) and goal is not None and not solved and not solved_before
+               and _restart_due(stall, fields[f"eval_{goal}"], tcfg.restart_after))
+    return fields, mission_outcomes(positions, names), solved, restart
 
 
 def _restart_due(stall: dict, goals_reached: int, restart_after: int) -> bool:
@@ -414,14 +439,12 @@ def run_seeds(env, tcfg: TrainConfig, acfg, seeds: Sequence[int], demos=None,
     evaluator = None
     if tcfg.eval_every:
         from jaxnav.envs import base as env_base
-        from jaxnav.trainer.evaluate import make_evaluator, mission_outcomes
         eval_steps = int(tcfg.eval_steps or env_base.episode_length(eval_env) or loop.episode_length)
         eval_keys = jnp.stack([jax.random.PRNGKey(10_000 + s if tcfg.eval_seed is None else tcfg.eval_seed)
                                for s in seeds])
         evaluator = make_evaluator(eval_env, loop.agent, acfg, tcfg.eval_missions, eval_steps, eval_keys,
                                    carry.agent, batched=True, per_mission=True)
         fields = fields + _eval_fields(loop.outcomes)
-    goal = loop.outcomes.goal
     solved_at = [None for _ in seeds]
     solved_agents = [None for _ in seeds]
     stalls = [{"evals_without_goal": 0, "restarts": 0} for _ in seeds]  # tcfg.restart_after, as in `train`
@@ -451,14 +474,13 @@ def run_seeds(env, tcfg: TrainConfig, acfg, seeds: Sequence[int], demos=None,
             dt_e = round(time.perf_counter() - t_e, 3)
             elapsed = round(time.perf_counter() - t0, 1)
             for i in range(len(seeds)):
-                ev = {f"eval_{n}": int(c) for n, c in zip(loop.outcomes.names, counts[i])}
-                rows[i][-1].update(ev, eval_missions=tcfg.eval_missions, eval_s=dt_e, eval_elapsed_s=elapsed,
-                                   mission_outcomes=mission_outcomes(positions[i], loop.outcomes.names))
-                if goal is not None and solved_at[i] is None and ev[f"eval_{goal}"] == tcfg.eval_missions:
+                ev, codes, solved, restart = _judge(loop, tcfg, counts[i], positions[i], stalls[i],
+                                                    solved_at[i] is not None)
+                rows[i][-1].update(ev, eval_s=dt_e, eval_elapsed_s=elapsed, mission_outcomes=codes)
+                if solved and solved_at[i] is None:
                     solved_at[i] = {"env_steps": rows[i][-1]["env_steps"], "chunk": ci, "wall_s": elapsed}
                     solved_agents[i] = jax.device_get(jax.tree.map(lambda x: x[i], carry.agent))
-                if tcfg.restart_after and goal is not None and solved_at[i] is None and \
-                        _restart_due(stalls[i], ev[f"eval_{goal}"], tcfg.restart_after):
+                if restart:
                     fresh = restarted_agent(loop, jax.tree.map(lambda x: x[i], carry.agent), seeds[i],
                                             stalls[i]["restarts"])
                     carry = carry._replace(agent=jax.tree.map(lambda x, f: x.at[i].set(f), carry.agent, fresh))
