@@ -44,7 +44,7 @@ import jaxnav
 from jaxnav import agents, cli, trainer
 from jaxnav.envs.reward_shaping import accuracy
 from jaxnav.envs.wrappers import ObservationHistory
-from jaxnav.trainer import logging
+from jaxnav.trainer import records
 
 ALGOS, REWARDS, SCENARIOS = ("dqn", "qrdqn"), ("negative", "positive"), ("no_obstacle", "obstacle")
 GOALS = {"no_obstacle": 0.95, "obstacle": 0.90}
@@ -206,7 +206,7 @@ def main(argv=None):
                     d0s.append(d0)
                     sdir = os.path.join(args.out, algo, reward, scen, f"seed{seed}")
                     os.makedirs(sdir, exist_ok=True)
-                    log = logging.Logger(sdir, res.columns, 0, False)
+                    log = records.Logger(sdir, res.columns, 0, False)
                     for r in res.rows[i]:
                         log.write(r)
                     log.close()

@@ -46,7 +46,7 @@ import numpy as np
 import jaxnav
 from jaxnav import agents, cli, trainer
 from jaxnav.envs.robotis import obstacle_rotation_problem
-from jaxnav.trainer import checkpoint, logging
+from jaxnav.trainer import checkpoint, records
 from jaxnav.trainer.evaluate import make_evaluator
 
 GOALS = {1: 0.95, 2: 0.95, 3: 0.90, 4: 0.90}
@@ -197,7 +197,7 @@ def main(argv=None):
         carry = jax.tree.map(lambda x: x[i], res.carry)
         sdir = os.path.join(out, f"seed{seed}")
         os.makedirs(sdir, exist_ok=True)
-        log = logging.Logger(sdir, res.columns, 0, True)
+        log = records.Logger(sdir, res.columns, 0, True)
         for r in rows:
             log.write(r)
         log.close()

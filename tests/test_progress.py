@@ -8,7 +8,7 @@ import pytest
 
 from jaxnav import agents
 from jaxnav.envs.base import NAVIGATION
-from jaxnav.trainer import config, logging
+from jaxnav.trainer import config, records
 
 
 class _Stream(io.StringIO):
@@ -29,13 +29,13 @@ def _row(ci, steps_per_chunk=1000, **extra):
 @pytest.fixture
 def clock(monkeypatch):
     now = [100.0]
-    monkeypatch.setattr(logging.time, "perf_counter", lambda: now[0])
+    monkeypatch.setattr(records.time, "perf_counter", lambda: now[0])
     return now
 
 
 def test_terminal_rewrites_one_line_in_place(clock):
     s = _Stream(tty=True)
-    bar = logging.Progress(10_000, NAVIGATION, stream=s)
+    bar = records.Progress(10_000, NAVIGATION, stream=s)
     for ci in range(10):
         bar.update(_row(ci), [_row(ci)])
     bar.close()
@@ -46,7 +46,7 @@ def test_terminal_rewrites_one_line_in_place(clock):
 
 def test_log_gets_a_line_every_few_seconds_not_carriage_returns(clock):
     s = _Stream(tty=False)
-    bar = logging.Progress(20_000, NAVIGATION, stream=s, interval_s=5.0)
+    bar = records.Progress(20_000, NAVIGATION, stream=s, interval_s=5.0)
     for ci in range(20):       # a chunk per second
         bar.update(_row(ci), [_row(ci)])
         clock[0] += 1.0
@@ -60,7 +60,7 @@ def test_log_gets_a_line_every_few_seconds_not_carriage_returns(clock):
 
 def test_line_labels_training_episodes_and_shows_eval_columns(clock):
     s = _Stream(tty=False)
-    bar = logging.Progress(3000, NAVIGATION, stream=s, interval_s=0.0)
+    bar = records.Progress(3000, NAVIGATION, stream=s, interval_s=0.0)
     bar.update(_row(0), [_row(0)])
     bar.update(_row(1, eval_success=0.8, eval_collision=0.1, eval_return=123.4), [_row(1)])
     bar.update(_row(2, eval_success=float("nan")), [_row(2)])   # no evaluation this chunk
@@ -73,23 +73,23 @@ def test_line_labels_training_episodes_and_shows_eval_columns(clock):
     # the trainer's in-training evaluation: counts out of eval_missions, timings left out
     row = _row(2, eval_success=12, eval_collision=3, eval_timeout=5, eval_missions=20, eval_s=1.5,
                eval_elapsed_s=300.0)
-    assert logging.progress_line(row, 3000, [row], NAVIGATION).endswith(
+    assert records.progress_line(row, 3000, [row], NAVIGATION).endswith(
         "| eval success 12/20 collision 3/20 timeout 5/20")
 
 
 def test_compiling_line_on_a_log_and_on_a_terminal(clock):
     s = _Stream(tty=False)
-    bar = logging.Progress(1000, NAVIGATION, stream=s)
+    bar = records.Progress(1000, NAVIGATION, stream=s)
     with bar.compiling():
         clock[0] += 17.25
     assert s.getvalue() == "compiling (first call) ...\ncompiled in 17.2 s\n"
     t = _Stream(tty=True)
-    bar = logging.Progress(1000, NAVIGATION, stream=t)
+    bar = records.Progress(1000, NAVIGATION, stream=t)
     with bar.compiling():
         clock[0] += 3.0
     assert t.getvalue().startswith("compiling (first call) ...") and t.getvalue().endswith("done in 3.0 s\n")
     off = _Stream(tty=True)
-    with logging.Progress(1000, NAVIGATION, stream=off, enabled=False).compiling():
+    with records.Progress(1000, NAVIGATION, stream=off, enabled=False).compiling():
         pass
     assert off.getvalue() == ""
 
@@ -100,11 +100,11 @@ def test_steps_round_to_whole_iterations_not_chunks_and_say_so():
     sched = config.schedule(tcfg, acfg)
     assert sched.num_chunks * sched.steps_per_chunk == 100_352   # 196 iterations of 512 (was 148,992)
     assert (sched.num_chunks, sched.chunk_iters) == (4, 49)
-    note = logging.schedule_note(100_000, sched, 512)
+    note = records.schedule_note(100_000, sched, 512)
     assert "running 100,352 env steps, not 100,000" in note and "512 envs" in note
     exact = config.TrainConfig(num_envs=512, total_steps=512 * 97 * 3, chunk_steps=97)
     s2 = config.schedule(exact, acfg)
-    assert (s2.chunk_iters, s2.num_chunks) == (97, 3) and logging.schedule_note(exact.total_steps, s2, 512) is None
+    assert (s2.chunk_iters, s2.num_chunks) == (97, 3) and records.schedule_note(exact.total_steps, s2, 512) is None
     hrse = agents.make_config("ddpg", "hrse")             # update_every 5
     s3 = config.schedule(config.TrainConfig(algo="ddpg", preset="hrse", num_envs=1, total_steps=80_000,
                                             chunk_steps=5000), hrse)

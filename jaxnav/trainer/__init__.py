@@ -6,7 +6,7 @@
 | `loop`          | `Loop` (static pieces), `Carry`, `init`, `make_chunk`: the jitted loop, no I/O |
 | `run`           | `train` (one seed: logs, checkpoints, exact resume), `run_seeds` (vmapped seeds) |
 | `checkpoint`    | the carry as .npz + JSON header                                       |
-| `logging`       | per-chunk rows, metrics.csv, TensorBoard, the progress bar            |
+| `records`       | per-chunk rows, metrics.csv, TensorBoard, the progress bar            |
 | `evaluate`      | deterministic evaluation named by the task's outcomes                 |
 | `plots`         | learning curves and evaluation trajectories                          |
 

@@ -24,7 +24,7 @@ import numpy as np
 
 from jaxnav import agents
 from jaxnav.replay import DemoConfig
-from jaxnav.trainer import checkpoint, logging
+from jaxnav.trainer import checkpoint, records
 from jaxnav.trainer.config import TrainConfig, check_configs, schedule
 from jaxnav.trainer.evaluate import make_evaluator, mission_outcomes
 from jaxnav.trainer.loop import Carry, Loop, init, make_chunk, make_init, make_loop, pretrain
@@ -74,9 +74,9 @@ def agent_config_from(meta: dict):
 
 def _columns(loop: Loop, compiled) -> tuple[list, list, list]:
     stats = compiled.out_info[1]
-    info_cols = logging.info_columns(loop.algo, list(stats), loop.outcomes)
+    info_cols = records.info_columns(loop.algo, list(stats), loop.outcomes)
     metric_cols = list(jax.eval_shape(loop.agent.metrics, compiled.out_info[0].agent))
-    return info_cols, metric_cols, logging.columns(loop.outcomes, info_cols, metric_cols, loop.replay.demos)
+    return info_cols, metric_cols, records.columns(loop.outcomes, info_cols, metric_cols, loop.replay.demos)
 
 
 def _eval_env(env, eval_env):
@@ -159,8 +159,8 @@ def train(env, tcfg: Optional[TrainConfig], acfg=None, out_dir: Optional[str] = 
         resume_meta = checkpoint.read_meta(os.path.join(resume, checkpoint.CHECKPOINT))
         start_chunk = resume_meta["chunk"]
         stall.update(resume_meta.get("restart_state", {}))
-    bar = logging.Progress(num_chunks * steps_per_chunk, loop.outcomes, enabled=progress)
-    bar.note(logging.schedule_note(tcfg.total_steps, sched, n) if start_chunk == 0 else None)
+    bar = records.Progress(num_chunks * steps_per_chunk, loop.outcomes, enabled=progress)
+    bar.note(records.schedule_note(tcfg.total_steps, sched, n) if start_chunk == 0 else None)
 
     pretrain_notes = []   # shown after the compile's progress line
 
@@ -191,7 +191,7 @@ def train(env, tcfg: Optional[TrainConfig], acfg=None, out_dir: Optional[str] = 
                  "steps_per_chunk": steps_per_chunk, "outcomes": list(loop.outcomes.names),
                  "demo_config": dataclasses.asdict(demo_cfg) if demo_cfg is not None else None}
     ckpt_path = os.path.join(out_dir, checkpoint.CHECKPOINT) if out_dir else None
-    logger = logging.Logger(out_dir, fields, start_chunk, tensorboard)
+    logger = records.Logger(out_dir, fields, start_chunk, tensorboard)
     history, train_s, eval_s = [], 0.0, ev.compile_s
     ep_window = []  # recent chunks' episode stats for a smoother progress line
     weights = dict(loop.agent.info_weights)
@@ -221,7 +221,7 @@ def train(env, tcfg: Optional[TrainConfig], acfg=None, out_dir: Optional[str] = 
             dt = time.perf_counter() - t1
             train_s += dt
 
-            i = logging.finite_rows_check(out, info_cols)
+            i = records.finite_rows_check(out, info_cols)
             if i is not None:
                 step = (ci * sched.chunk_iters + i + 1) * acfg.update_every * n
                 save(carry, ci, prev_wall + train_s)
@@ -231,7 +231,7 @@ def train(env, tcfg: Optional[TrainConfig], acfg=None, out_dir: Optional[str] = 
                     + (f" in {ckpt_path}" if ckpt_path else " nowhere (no out_dir)"))
             carry = new_carry
 
-            row = logging.summarise(out, ci, steps_per_chunk, dt, prev_wall + train_s, int(carry.updates),
+            row = records.summarise(out, ci, steps_per_chunk, dt, prev_wall + train_s, int(carry.updates),
                                     int(loop.replay.size(carry.replay)),
                                     jax.device_get(loop.agent.metrics(carry.agent)), loop.outcomes, info_cols,
                                     weights)
@@ -391,7 +391,7 @@ def _restart_fn(loop: Loop):
 
 @dataclass
 class SeedsResult:
-    rows: list            # per seed, the per-chunk rows (`jaxnav.trainer.logging.summarise`)
+    rows: list            # per seed, the per-chunk rows (`jaxnav.trainer.records.summarise`)
     carry: Carry          # the seeds' carries, stacked on a leading axis
     compile_s: float
     chunks_s: float
@@ -432,9 +432,9 @@ def run_seeds(env, tcfg: TrainConfig, acfg, seeds: Sequence[int], demos=None,
     fn = jax.jit(jax.vmap(make_chunk(loop))).lower(carry).compile()
     compile_s = time.perf_counter() - t0
     stats = jax.tree.map(lambda s: jax.ShapeDtypeStruct(s.shape[1:], s.dtype), fn.out_info[1])
-    info_cols = logging.info_columns(loop.algo, list(stats), loop.outcomes)
+    info_cols = records.info_columns(loop.algo, list(stats), loop.outcomes)
     metric_cols = list(jax.eval_shape(jax.vmap(loop.agent.metrics), fn.out_info[0].agent))
-    fields = logging.columns(loop.outcomes, info_cols, metric_cols, loop.replay.demos)
+    fields = records.columns(loop.outcomes, info_cols, metric_cols, loop.replay.demos)
     weights = dict(loop.agent.info_weights)
     evaluator = None
     if tcfg.eval_every:
@@ -463,9 +463,9 @@ def run_seeds(env, tcfg: TrainConfig, acfg, seeds: Sequence[int], demos=None,
         metrics = jax.device_get(jax.vmap(loop.agent.metrics)(carry.agent))
         for i, seed in enumerate(seeds):
             o = jax.tree.map(lambda x: x[i], out)
-            if logging.finite_rows_check(o, info_cols) is not None:
+            if records.finite_rows_check(o, info_cols) is not None:
                 raise FloatingPointError(f"{label} seed {seed}: non-finite loss in chunk {ci}")
-            rows[i].append(logging.summarise(o, ci, sched.steps_per_chunk, dt, t_chunks, int(upd[i]), int(size[i]),
+            rows[i].append(records.summarise(o, ci, sched.steps_per_chunk, dt, t_chunks, int(upd[i]), int(size[i]),
                                              {k: v[i] for k, v in metrics.items()}, loop.outcomes, info_cols,
                                              weights))
         if evaluator is not None and ((ci + 1) % tcfg.eval_every == 0 or ci + 1 == num_chunks):
