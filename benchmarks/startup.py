@@ -158,20 +158,24 @@ def main(argv=None):
     out = common.out_dir(args.out, args.quick)
     doc = {"benchmark": "startup", "quick": args.quick, "machine": common.machine(), "versions": common.versions(),
            "load_average_start": common.load_average(), "runs": []}
+    stem = out / f"startup-{args.name}"
+
+    def write():  # after every run: a long benchmark cut short keeps what it measured
+        doc["load_average_end"] = common.load_average()
+        doc["summary"] = {s: {k: _median([r for r in doc["runs"] if r["study"] == s and "error" not in r], k)
+                              for k in ("compilations_before_first_chunk", "compilations", "startup_s", "training_s",
+                                        "time_to_solve_s", "env_steps_to_solve", "process_s", "process_cpu_s")}
+                          for s in studies}
+        stem.with_suffix(".json").write_text(json.dumps(doc, indent=1) + "\n")
+        stem.with_suffix(".md").write_text(markdown(doc))
+
     for study in studies:
         for seed in seeds:
             print(f"{study} seed {seed} ...", file=sys.stderr, flush=True)
             row = run_one(study, seed, args.timeout, args.quick)
             doc["runs"].append(row)
-            print("  " + json.dumps(row)[:400], file=sys.stderr, flush=True)
-    doc["load_average_end"] = common.load_average()
-    doc["summary"] = {s: {k: _median([r for r in doc["runs"] if r["study"] == s and "error" not in r], k)
-                          for k in ("compilations_before_first_chunk", "compilations", "startup_s", "training_s",
-                                    "time_to_solve_s", "env_steps_to_solve", "process_s", "process_cpu_s")}
-                      for s in studies}
-    stem = out / f"startup-{args.name}"
-    stem.with_suffix(".json").write_text(json.dumps(doc, indent=1) + "\n")
-    stem.with_suffix(".md").write_text(markdown(doc))
+            print("  " + json.dumps(row), file=sys.stderr, flush=True)
+            write()
     print(markdown(doc))
     print(f"wrote {stem}.json and {stem}.md", file=sys.stderr)
     return 1 if any("error" in r for r in doc["runs"]) else 0
