@@ -65,5 +65,11 @@ def test_readme_sb3_example_runs_as_written(capsys):
     exec(compile(block, "README.md (SB3 example)", "exec"), scope)
     assert scope["model"].num_timesteps >= 640 and scope["model"].replay_buffer.size() > 0
     assert isinstance(scope["env"].unwrapped, jgym.JaxnavGymEnv)
-    printed = capsys.readouterr().out.split()
-    assert all(word in ("success", "collision", "timeout") for word in printed[::2]), printed
+    # the example plays one episode to its end and prints its outcome and final distance (one line)
+    lines = capsys.readouterr().out.splitlines()
+    assert len(lines) == 1, lines
+    outcome, distance = lines[0].split()
+    info = scope["info"]
+    assert scope["terminated"] or scope["truncated"]
+    assert outcome in ("success", "collision", "timeout") and outcome == info["outcome"], lines
+    assert float(distance) == round(info["distance"], 2) and float(distance) >= 0.0

@@ -175,3 +175,40 @@ def test_program_in_a_pty_records_what_was_driven(tmp_path, quit_with):
     assert len(rec.messages[SCAN_TOPIC]) == len(all_cmds) + 1
     ends = [m.data for _, _, m in rec.messages[EPISODE_TOPIC]]
     assert '"start"' in ends[0] and '"recording stopped"' in ends[-1]
+
+
+@pytest.mark.parametrize("flags, says", [
+    (["--robot", "nope"], "--robot nope: robot='nope' is not valid: use one of ['burger', 'waffle_pi']"),
+    (["--world", "nope"], "--world nope: unknown world 'nope': use one of ['corridor', 'maze'"),
+    (["--world", "missing.xml"], "--world missing.xml: no such file"),
+])
+def test_world_and_robot_are_checked_as_jaxnav_make_checks_them(tmp_path, capsys, flags, says):
+    from jaxnav import cli
+    from jaxnav.demos import teleop
+
+    out = tmp_path / "t.mcap"
+    with pytest.raises(SystemExit) as e:
+        cli.run(teleop.main, ["--out", str(out), *flags])
+    err = capsys.readouterr().err
+    assert e.value.code == 2 and says in err and len(err.strip().splitlines()) == 1, err
+    assert not out.exists()
+
+
+def test_world_and_robot_build_the_env_driven(tmp_path, monkeypatch):
+    """--world / --robot reach the env the session drives (stopped right after it is built)."""
+    from jaxnav.demos import record, teleop
+
+    built = {}
+
+    def make_env(name, **overrides):
+        built.update(overrides, name=name)
+        raise KeyboardInterrupt  # stop before curses takes the terminal
+
+    monkeypatch.setattr(record, "make_env", make_env)
+    monkeypatch.setattr(sys.stdin, "isatty", lambda: True, raising=False)
+    monkeypatch.setattr(sys.stdout, "isatty", lambda: True, raising=False)
+    monkeypatch.setenv("TERM", "xterm")
+    with pytest.raises(KeyboardInterrupt):
+        teleop.main(["--out", str(tmp_path / "t.mcap"), "--env", "corridor", "--world", "maze",
+                     "--robot", "waffle_pi"])
+    assert built == {"name": "corridor", "world": "maze", "robot": "waffle_pi"}

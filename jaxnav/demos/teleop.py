@@ -1,6 +1,7 @@
 """Drive a jaxnav env from the keyboard and record it as a ROS 2 MCAP demonstration.
 
     python -m jaxnav.demos.teleop --env corridor --out demos/NAME.mcap   (or: python -m jaxnav.teleop)
+    python -m jaxnav.teleop --env corridor --world maze --robot waffle_pi --out demos/NAME.mcap
 
 Keys follow turtlebot3_teleop_key: w/x raise/lower the target linear velocity by
 0.01 m/s, a/d the target angular velocity by 0.1 rad/s, s or space stop; the
@@ -262,6 +263,9 @@ def main(argv=None) -> int:
                                 formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--env", default="corridor", choices=jaxnav.list_envs())
     p.add_argument("--out", required=True, help="MCAP file to record into")
+    p.add_argument("--world", default=None, metavar="NAME|FILE",
+                   help="a study world name or an MJCF file (default: the env's)")
+    p.add_argument("--robot", default=None, metavar="NAME", help="robot model, e.g. burger (default: the env's)")
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--force", action="store_true", help="overwrite an existing --out file")
     p.add_argument("--progress-file", metavar="PATH",
@@ -269,6 +273,8 @@ def main(argv=None) -> int:
                         "watching a session)")
     a = p.parse_args(argv)
     cli.check(a, out_file="out", out_suffix=".mcap")
+    # checked as jaxnav.make checks them (one line, exit 2), before the terminal checks and any build
+    env_over = cli.env_overrides(a.env, world=a.world, robot=a.robot)
     if os.path.exists(a.out) and not a.force:
         # a human session cannot be re-run: never overwrite one by accident
         print(f"{a.out} exists; choose another --out or pass --force", file=sys.stderr)
@@ -301,7 +307,7 @@ def main(argv=None) -> int:
     for sig in (signal.SIGINT, signal.SIGTERM, signal.SIGHUP):
         signal.signal(sig, on_signal)
     print(f"building env {a.env!r} ...", flush=True)
-    env = make_env(a.env)
+    env = make_env(a.env, **env_over)
     if _STOP:
         print("interrupted before recording started; nothing written", file=sys.stderr)
         return 1

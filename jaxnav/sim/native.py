@@ -261,7 +261,20 @@ def _warn_once(message: str) -> None:
         warnings.warn(message, RuntimeWarning, stacklevel=3)
 
 
-if __name__ == "__main__":  # python -m jaxnav.sim.native: build (or find) the FFI library and say where
+def main(argv=None) -> int:
+    """`python -m jaxnav.sim.native`: build (or find) the FFI library and print its path."""
+    from jaxnav import cli
+
+    p = cli.ArgumentParser(prog="python -m jaxnav.sim.native",
+                           description="Build the native physics FFI library (or find it in the cache) and print "
+                                       "its path; exit 1 with the reason where it cannot be built. The library "
+                                       "is cached in $JAXNAV_CACHE_DIR (default ~/.cache/jaxnav) and every "
+                                       "native-physics env builds it on first use anyway.")
+    p.parse_args(argv)  # --help prints and exits here, before anything is built
     lib = ffi_library()
     print(library_path() if lib is not None else f"FFI library unavailable: {ffi_error()}")
-    sys.exit(0 if lib is not None else 1)
+    return 0 if lib is not None else 1
+
+
+if __name__ == "__main__":
+    sys.exit(main())
