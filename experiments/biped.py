@@ -307,9 +307,15 @@ def run_seed(args, seed: int) -> dict:
     chunk = args.chunk_steps or max(1, 10_000 // num_envs)
     out = args.out if args.out and len(args.seeds) == 1 else os.path.join(
         args.out or "runs", f"biped-{algo}-{preset}-s{seed}") if not args.resume else (args.out or args.resume)
-    if args.resume:
-        meta = trainer.read_meta(os.path.join(args.resume, trainer.CHECKPOINT))
-        tcfg = trainer.TrainConfig(**meta["train_config"])
+    plan = None
+    if args.resume:  # the checkpoint's signature first (one line), and whether anything is left to train
+        from jaxnav.trainer import resume as resume_lib
+        plan = resume_lib.plan(args.resume, "experiments.biped", steps=args.steps, algo=args.algo)
+        if plan.finished:
+            print(plan.message)
+            return dict(plan.previous or {}, _rows=[], _out=out)
+        resume_lib.keep_solved_checkpoint(plan)
+        tcfg = plan.tcfg
         acfg = None
     else:
         tcfg = trainer.TrainConfig(algo=algo, preset=preset, num_envs=num_envs, total_steps=steps,
@@ -391,6 +397,9 @@ def run_seed(args, seed: int) -> dict:
         "train_config": dataclasses.asdict(res.tcfg), "agent_config": dataclasses.asdict(res.acfg),
         "env_config": {k: v for k, v in dataclasses.asdict(test_env.config).items() if k != "cpg"},
     }
+    if plan is not None:  # the earlier results stay: first time to solve, evals, `continuations`
+        from jaxnav.trainer import resume as resume_lib
+        summary = resume_lib.record(summary, plan)
     with open(os.path.join(out, "summary.json"), "w") as f:
         json.dump(_finite(summary), f, indent=1)
     print(f"{title}: {res.env_steps:,d} env steps in {wall:.0f} s; test: survived {ev['survived']}/"
@@ -401,6 +410,8 @@ def run_seed(args, seed: int) -> dict:
 
 
 def main(argv=None):
+    from jaxnav.trainer import resume
+    resume.set_command("experiments.biped")  # recorded in the checkpoint: what a --resume checks first
     args = parse_args(argv)
     results = {seed: run_seed(args, seed) for seed in args.seeds}
     if len(results) > 1:

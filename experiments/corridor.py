@@ -238,7 +238,8 @@ def main(argv=None):
     if "--compare" in argv:
         from experiments import compare
         return compare.main([a for a in argv if a != "--compare"])
-    from jaxnav.trainer import distributed
+    from jaxnav.trainer import distributed, resume
+    resume.set_command("experiments.corridor")  # recorded in the checkpoint: what a --resume checks first
     distributed.prepare_cpu_devices(argv)  # before JAX starts; then jax.distributed from the environment
     distributed.initialize()
     args = parse_args(argv)
@@ -274,9 +275,17 @@ def main(argv=None):
     if args.full and args.chunk_steps is None:
         chunk = 5000
 
-    if args.resume:
-        meta = trainer.read_meta(os.path.join(args.resume, trainer.CHECKPOINT))
-        tcfg = trainer.TrainConfig(**meta["train_config"])
+    plan = None
+    if args.resume:  # the checkpoint's signature first (one line), and whether anything is left to train
+        plan = resume.plan(args.resume, "experiments.corridor", steps=args.steps, algo=args.algo)
+        if plan.finished:
+            print(plan.message)
+            return plan.previous or {}
+        if resume.keep_solved_checkpoint(plan):
+            print(f"{args.resume} was solved: its checkpoint is kept as {resume.SOLVED_CHECKPOINT}; training on "
+                  f"to {plan.tcfg.total_steps:,d} env steps", file=sys.stderr)
+        meta = plan.meta
+        tcfg = plan.tcfg
         env_name = meta.get("env") or args.env
         env_file = _env_file(args.resume)
         env_over = env_file.get("overrides", {}) or env_over
@@ -389,6 +398,8 @@ def main(argv=None):
         "train_config": dataclasses.asdict(res.tcfg), "agent_config": dataclasses.asdict(res.acfg),
         "checkpoint_mb": round(os.path.getsize(os.path.join(out, trainer.CHECKPOINT)) / 2 ** 20, 1),
     }
+    if plan is not None:  # the earlier results stay: first time to solve, evaluations, `continuations`
+        summary = resume.record(summary, plan)
     with open(os.path.join(out, "summary.json"), "w") as f:
         json.dump(_finite(summary), f, indent=1)
     tts = res.time_to_solve

@@ -147,11 +147,11 @@ def check_out_file(path: str, flag: str = "--out", suffix: Optional[str] = None)
 
 def check_resume(path: str, flag: str = "--resume") -> None:
     """A run directory holding a readable checkpoint."""
-    from jaxnav.trainer import checkpoint
+    from jaxnav.trainer import checkpoint, resume
 
     if not os.path.exists(path):
         raise UsageError(f"{flag} {path}: no such directory; give a run directory "
-                         f"(e.g. runs/corridor-td3-parallel-s0) that holds {checkpoint.CHECKPOINT}")
+                         f"(e.g. {resume.example_run_dir()}) that holds {checkpoint.CHECKPOINT}")
     if not os.path.isdir(path):
         raise UsageError(f"{flag} {path}: is a file; give the run directory that holds it")
     ckpt = os.path.join(path, checkpoint.CHECKPOINT)

@@ -97,7 +97,10 @@ def save(path: str, carry, meta: dict, replay: bool = True, compress: bool = Fal
     arrays, recipe = _encode(leaves, paths, shift, replay)
     replay_bytes = sum(v.nbytes for k, v in arrays.items()
                        if paths[int(k[5:10])][:1] == ("replay",))
-    header = {**meta, "checkpoint_format": FORMAT, "replay_saved": bool(replay), "recipe": recipe}
+    # "leaves": every array's shape and dtype, so a resume checks its configuration from the header
+    # alone, before anything compiles (jaxnav.trainer.resume.check_shapes)
+    header = {**meta, "checkpoint_format": FORMAT, "replay_saved": bool(replay), "recipe": recipe,
+              "leaves": [[list(x.shape), str(x.dtype)] for x in leaves]}
     arrays["meta"] = np.frombuffer(json.dumps(header).encode(), dtype=np.uint8)
     tmp = path + ".tmp"
     with open(tmp, "wb") as f:

@@ -89,18 +89,14 @@ def check_signature(run_dir: str, meta: dict, command: Optional[str], env: Optio
 
 def env_signature(env) -> Optional[dict]:
     """The training env's config as JSON values (None for an env without a dataclass config)."""
-    from jaxnav.envs import base as env_base
-
     inner = env
-    for _ in range(16):  # unwrap wrappers down to the env that holds the config
+    for _ in range(16):  # through wrappers (brax's `.env`) to the env that holds the config
         cfg = getattr(inner, "config", None)
-        if dataclasses.is_dataclass(cfg):
+        if dataclasses.is_dataclass(cfg) and not isinstance(cfg, type):
             return json.loads(json.dumps(dataclasses.asdict(cfg), default=str))
-        nxt = getattr(inner, "env", None) or getattr(inner, "_env", None)
-        if nxt is None or nxt is inner:
+        inner = getattr(inner, "env", None)
+        if inner is None:
             break
-        inner = nxt
-    del env_base
     return None
 
 

@@ -24,6 +24,7 @@ import numpy as np
 from jaxnav import agents
 from jaxnav.replay import DemoConfig
 from jaxnav.trainer import checkpoint, logging
+from jaxnav.trainer import resume as resume_lib
 from jaxnav.trainer.config import TrainConfig, check_configs, schedule
 from jaxnav.trainer.loop import Carry, Loop, init, make_chunk, make_loop, pretrain
 
@@ -114,7 +115,7 @@ def train(env, tcfg: Optional[TrainConfig], acfg=None, out_dir: Optional[str] = 
             raise ValueError(f"--resume {resume}: no {checkpoint.CHECKPOINT} there")
         meta = checkpoint.read_meta(ckpt)
         checkpoint_replay = meta.get("replay_saved", True) if checkpoint_replay is None else checkpoint_replay
-        tcfg = TrainConfig(**meta["train_config"])
+        tcfg = resume_lib.train_config(meta, tcfg)  # the checkpoint's, or its continuation (--steps)
         acfg = agent_config_from(meta)
         out_dir = out_dir or resume
         if meta.get("demo_config") is not None:
@@ -137,16 +138,20 @@ def train(env, tcfg: Optional[TrainConfig], acfg=None, out_dir: Optional[str] = 
         env = jaxnav.make(env)
     eval_env = _eval_env(env, eval_env)
     loop = make_loop(env, tcfg, acfg, demos, demo_cfg, wrap_fn)
+    if resume is not None:  # the checkpoint's env and every array's shape, before anything compiles
+        resume_lib.check_env(resume, meta, env)
+        resume_lib.check_shapes(resume, meta, jax.eval_shape(lambda: init(loop, tcfg.seed)))
     n = tcfg.num_envs
     sched = schedule(tcfg, acfg)
     steps_per_chunk, num_chunks = sched.steps_per_chunk, sched.num_chunks
 
-    start_chunk, prev_wall = 0, 0.0
+    start_chunk, prev_wall, solved_before = 0, 0.0, None
     # tcfg.restart_after: evaluations in a row without a goal, and restarts so far (checkpointed)
     stall = {"evals_without_goal": 0, "restarts": 0}
     if resume is not None:
         resume_meta = checkpoint.read_meta(os.path.join(resume, checkpoint.CHECKPOINT))
         start_chunk = resume_meta["chunk"]
+        solved_before = resume_meta.get("time_to_solve")  # kept in every later checkpoint
         stall.update(resume_meta.get("restart_state", {}))
     bar = logging.Progress(num_chunks * steps_per_chunk, loop.outcomes, enabled=progress)
     bar.note(logging.schedule_note(tcfg.total_steps, sched, n) if start_chunk == 0 else None)
@@ -208,9 +213,12 @@ def train(env, tcfg: Optional[TrainConfig], acfg=None, out_dir: Optional[str] = 
     meta_base = {"train_config": dataclasses.asdict(tcfg), "agent_config": dataclasses.asdict(acfg),
                  "algo": tcfg.algo, "env": env_name, "num_chunks": num_chunks,
                  "steps_per_chunk": steps_per_chunk, "outcomes": list(loop.outcomes.names),
-                 "demo_config": dataclasses.asdict(demo_cfg) if demo_cfg is not None else None}
+                 "demo_config": dataclasses.asdict(demo_cfg) if demo_cfg is not None else None,
+                 # the signature a --resume checks first (jaxnav.trainer.resume)
+                 "command": resume_lib.current_command(), "env_config": resume_lib.env_signature(env)}
     ckpt_path = os.path.join(out_dir, checkpoint.CHECKPOINT) if out_dir else None
-    logger = logging.Logger(out_dir, fields, start_chunk, tensorboard)
+    # several processes: process 0 writes the run directory (the others join the checkpoint's gather)
+    logger = logging.Logger(out_dir if jax.process_index() == 0 else None, fields, start_chunk, tensorboard)
     history, train_s = [], 0.0
     ep_window = []  # recent chunks' episode stats for a smoother progress line
     weights = dict(getattr(loop.algo, "INFO_WEIGHTS", {}))
@@ -224,7 +232,8 @@ def train(env, tcfg: Optional[TrainConfig], acfg=None, out_dir: Optional[str] = 
                     return
             sizes = checkpoint.save(ckpt_path, c, {**meta_base, "chunk": chunk_done, "wall_s": wall,
                                                    "env_steps": chunk_done * steps_per_chunk,
-                                                   "restart_state": dict(stall)},
+                                                   "restart_state": dict(stall),
+                                                   "time_to_solve": solved_before or time_to_solve},
                                     replay=checkpoint_replay is not False)
             if not saved:  # the first one: say where and how big (a few runs can fill a disk)
                 bar.note(checkpoint.describe(ckpt_path, sizes))
