@@ -281,7 +281,7 @@ def main(argv=None):
         if plan.finished:
             print(plan.message)
             return plan.previous or {}
-        if resume.keep_solved_checkpoint(plan):
+        if jax.process_index() == 0 and resume.keep_solved_checkpoint(plan):
             print(f"{args.resume} was solved: its checkpoint is kept as {resume.SOLVED_CHECKPOINT}; training on "
                   f"to {plan.tcfg.total_steps:,d} env steps", file=sys.stderr)
         meta = plan.meta
@@ -331,7 +331,8 @@ def main(argv=None):
                   f"{acfg.n_step} set to 1 (--set n_step=... to choose)", file=sys.stderr)
         acfg = dataclasses.replace(acfg, **recipe_over)
     train_env = jaxnav.make(env_name, **env_over, **train_over) if train_over else env
-    if env_over or train_over:
+    writer = jax.process_index() == 0  # several processes (jax.distributed): process 0 writes the run directory
+    if (env_over or train_over) and writer:
         os.makedirs(out, exist_ok=True)
         with open(os.path.join(out, ENV_FILE), "w") as f:
             json.dump({"env": env_name, "overrides": env_over, "train_overrides": train_over}, f)
@@ -339,20 +340,29 @@ def main(argv=None):
     if args.demos:
         from jaxnav.demos import load
         demos = load(args.demos, env)
-        os.makedirs(out, exist_ok=True)
-        with open(os.path.join(out, "demos.json"), "w") as f:
-            json.dump({"paths": [os.path.abspath(p) for p in args.demos], "transitions": demos.count}, f)
+        if writer:
+            os.makedirs(out, exist_ok=True)
+            with open(os.path.join(out, "demos.json"), "w") as f:
+                json.dump({"paths": [os.path.abspath(p) for p in args.demos], "transitions": demos.count}, f)
         print(f"{demos.count} demonstration transitions from {len(args.demos)} file(s)")
+    devices = distributed.command_devices(args.devices)  # several processes: one run over all their devices
     t0 = time.perf_counter()
     res = trainer.train(train_env, tcfg, acfg, out_dir=out, resume=args.resume, progress=not args.no_progress,
-                        env_name=env_name, demos=demos, demo_cfg=demo_cfg, devices=args.devices,
+                        env_name=env_name, demos=demos, demo_cfg=demo_cfg, devices=devices,
                         checkpoint_replay=False if args.checkpoint_no_replay else None, eval_env=env)
     t_train = time.perf_counter() - t0
+    agent, updates = res.carry.agent, res.carry.updates
+    if jax.process_count() > 1:  # every process joins the gather; process 0 evaluates and writes
+        agent, updates = distributed.gather((agent, updates))
+        if not writer:
+            print(f"process {jax.process_index()} of {jax.process_count()}: trained {res.env_steps:,d} env steps; "
+                  f"process 0 writes {out}")
+            return {}
 
     t1 = time.perf_counter()
     print(f"evaluating on {args.eval_missions} missions of up to {args.eval_steps} steps (compiles first) ...",
           file=sys.stderr, flush=True)
-    ev = trainer.evaluate(env, res.tcfg.algo, res.acfg, res.carry.agent,
+    ev = trainer.evaluate(env, res.tcfg.algo, res.acfg, agent,
                           jax.random.PRNGKey(10_000 + res.tcfg.seed), missions=args.eval_missions,
                           episode_length=args.eval_steps)
     t_eval = time.perf_counter() - t1
@@ -370,7 +380,8 @@ def main(argv=None):
     summary = {
         "env": env_name, "algo": res.tcfg.algo, "preset": res.tcfg.preset,
         "num_envs": res.tcfg.num_envs, "seed": res.tcfg.seed, "env_steps": res.env_steps,
-        "updates": int(res.carry.updates), "outcomes": list(names),
+        "devices": devices or 1, "processes": jax.process_count(),
+        "updates": int(updates), "outcomes": list(names),
         "wall_s": {"train_and_compile": round(t_train, 1), "compile": round(res.compile_s, 1),
                    "chunks": round(res.train_s, 1), "in_training_eval": round(res.eval_s, 1),
                    "eval": round(t_eval, 1)},

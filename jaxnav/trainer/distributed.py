@@ -87,10 +87,26 @@ def devices_from_argv(argv: Sequence[str]) -> Optional[int]:
 
 
 def prepare_cpu_devices(argv: Sequence[str]) -> Optional[int]:
-    """`--devices N` in argv -> N CPU devices (only where JAX runs on the CPU); returns N or None."""
+    """`--devices N` in argv -> N CPU devices (only where JAX runs on the CPU); returns N or None.
+
+    N counts the devices of every process: with P processes (JAXNAV_NUM_PROCESSES) each exposes
+    N / P, so the mesh of N devices spans them all and each process steps its own share."""
     n = devices_from_argv(argv)
+    processes = _env(ENV_NUM_PROCESSES, int) or 1
+    if n is not None and processes > 1 and n % processes:
+        raise ValueError(f"--devices {n}: with {processes} processes the devices are split evenly over them; "
+                         f"give a multiple of {processes}")
     if n is not None and os.environ.get("JAX_PLATFORMS", "cpu").split(",")[0] in ("", "cpu"):
-        set_host_device_count(n)
+        set_host_device_count(n // processes)
+    return n
+
+
+def command_devices(n: Optional[int]) -> Any:
+    """What a command's `--devices N` (None: not given) trains on: N devices, or with several processes
+    and no --devices every device of every process (each process its own share of the envs, one
+    run); None: the plain single-device path."""
+    if n is None and jax.process_count() > 1:
+        return jax.device_count()
     return n
 
 
@@ -138,6 +154,11 @@ def make_mesh(devices: Any = None) -> Mesh:
                              f"({jax.process_count()} process(es)); on CPU pass --devices N "
                              f"(or call set_host_device_count(N) before JAX starts)")
         chosen = every[:int(devices)]
+        missing = sorted({d.process_index for d in every} - {d.process_index for d in chosen})
+        if missing:
+            raise ValueError(f"devices={devices}: the first {devices} of the {len(every)} devices leave out "
+                             f"process(es) {missing}; every process must hold a share (with {jax.process_count()} "
+                             f"processes give a multiple of {jax.process_count()} up to {len(every)})")
     else:
         chosen = list(devices)
     return Mesh(np.array(chosen), (AXIS,))
@@ -235,7 +256,8 @@ def place(tree: PyTree, shardings: PyTree) -> PyTree:
     Works across processes: each one fills only its addressable shards from its own full copy."""
     def one(x, s):
         x = np.asarray(jax.device_get(x))
-        return jax.make_array_from_callback(x.shape, s, lambda idx: x[idx])
+        # dtype: a process holding none of the mesh's devices builds no shard to read it from
+        return jax.make_array_from_callback(x.shape, s, lambda idx: x[idx], dtype=x.dtype)
     return jax.tree.map(one, tree, shardings)
 
 
@@ -280,5 +302,5 @@ def gather(tree: PyTree) -> PyTree:
 
 
 __all__ = ["AXIS", "set_host_device_count", "devices_from_argv", "prepare_cpu_devices", "initialize",
-           "make_mesh", "shard_loop", "carry_shardings", "place", "compile_chunk", "gather", "barrier",
+           "command_devices", "make_mesh", "shard_loop", "carry_shardings", "place", "compile_chunk", "gather", "barrier",
            "check_divisible"]
