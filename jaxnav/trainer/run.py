@@ -98,8 +98,10 @@ def train(env, tcfg: Optional[TrainConfig], acfg=None, out_dir: Optional[str] = 
     the task's goal (`TrainResult.time_to_solve`).
 
     resume: a run directory holding checkpoint.npz; its saved configurations are used (the
-    ones passed here are ignored) and output goes to `out_dir` or, if None, back into that
-    directory. stop_after_chunks simulates an interruption (checkpoint, then return) for
+    ones passed here are ignored, except a `tcfg` that only lengthens the schedule:
+    `jaxnav.trainer.resume.continuation`) and output goes to `out_dir` or, if None, back into that
+    directory. Its env and every array's shape are checked against the header before anything
+    compiles (`jaxnav.trainer.resume`: one-line ValueError). stop_after_chunks simulates an interruption (checkpoint, then return) for
     tests. demos: demonstration transitions (`jaxnav.demos.load`'s, or any `Transition`
     batch) learned from with `demo_cfg` (default `DemoConfig()`: 50/50 mixed sampling).
     devices: data-parallel over a device mesh (an int, devices or a Mesh; `jaxnav.trainer.distributed`).
