@@ -127,10 +127,11 @@ def export_agent(env, algo: str, acfg, agent_state, out, *, env_name: str = "", 
     inner, _ = _unwrap(env)
     cfg = inner.config
     collision = float(getattr(cfg, "crash_range", getattr(cfg, "collision_range", 0.0)))
+    arrive = float(getattr(cfg, "arrive_distance", getattr(cfg, "goal_range", 0.0)))
     meta = {"env": env_name or getattr(cfg, "world", "") or "", "env_overrides": dict(env_overrides or {}),
             "robot": getattr(cfg, "robot", "burger"), "algo": algo, "control_dt": float(cfg.control_dt),
             "observation": obs, "network": net, "action": action,
-            "safety": {"collision_distance": collision},
+            "safety": {"collision_distance": collision, "arrive_distance": arrive},
             "agent_config": _jsonable(dataclasses.asdict(acfg)), "source": source or {}}
     arrays["beam_angles"] = angles
     if table is not None:

@@ -15,7 +15,7 @@ an .npz of the network's arrays plus a JSON header (`Policy.meta`) with
   (cos, sin));
 * `action`: "continuous" (angular = a[0] * max_angular_cmd, linear = (a[1] + 1) / 2 *
   max_linear_cmd, then the robot's limits) or "discrete" (a table of (v, w) rows, argmax of Q);
-* `safety`: the collision distance (m) the env ends an episode at.
+* `safety`: the collision distance and the arrival distance (m) the env ends an episode at.
 
 Shipped policies load by name: `load("corridor")` (`names()` lists them, `jaxnav/policies/`).
 """

@@ -144,8 +144,9 @@ def _cmd_of(type_name: str, msg) -> tuple[float, float]:
 
 
 def _pose_of(msg) -> tuple[float, float, float]:
-    p = msg.pose.pose
-    return float(p.position.x), float(p.position.y), rosmsg.yaw_from_quaternion(p.orientation)
+    from .observe import pose_of   # the one Odometry -> pose rule (observe imports this module)
+
+    return pose_of(msg)
 
 
 def _latest(times: np.ndarray, query: np.ndarray) -> np.ndarray:
@@ -178,9 +179,11 @@ def segments(rec: Recording, dt: float, target=None) -> tuple[list[Segment], Sca
     cmds = rec.messages[CMD_TOPIC]
     cmd_t = np.array([t for t, _, _ in cmds], dtype=np.int64)
     cmd_v = np.array([_cmd_of(ty, m) for _, ty, m in cmds], dtype=np.float64)
+    from .observe import goal_of
+
     goals = rec.messages.get(GOAL_TOPIC, [])
     goal_t = np.array([t for t, _, _ in goals], dtype=np.int64)
-    goal_p = np.array([(m.pose.position.x, m.pose.position.y) for _, _, m in goals],
+    goal_p = np.array([goal_of(m) for _, _, m in goals],
                       dtype=np.float64).reshape(-1, 2)
     if len(goals) == 0:
         fixed = np.asarray(target if target is not None else odom_p[-1, :2], dtype=np.float64)

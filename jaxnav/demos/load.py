@@ -15,8 +15,6 @@ from pathlib import Path
 
 import numpy as np
 
-from jaxnav.replay import Transition, concatenate
-
 from .mcap_io import (CMD_TOPIC, EPISODE_TOPIC, GOAL_TOPIC, ODOM_TOPIC, SCAN_TOPIC,
                       DemoFileError, DemoFileNotFoundError, read_recording)
 
@@ -48,9 +46,9 @@ def _expand(paths) -> list[Path]:
 
 def _segment_arrays(seg, idx, range_max: float) -> dict:
     """The raw per-step arrays of one segment, ready to batch with others."""
-    from .convert import clean_ranges
+    from .observe import scan_ranges
 
-    ranges = clean_ranges(seg.scans[:, idx], range_max)
+    ranges = scan_ranges(seg.scans, idx, range_max)
     # the last step is a truncation unless the recording closed the episode
     # saying it was not cut short (one-step episodes converted from .mat rows)
     last = np.zeros(seg.steps, bool)
@@ -65,6 +63,8 @@ def _segment_arrays(seg, idx, range_max: float) -> dict:
 def _relabel(a: dict, spec) -> Transition:
     """Every step at once through the env's functions (one batch: the JAX ops
     compile once instead of once per segment length)."""
+    from jaxnav.replay import Transition
+
     action = spec.action_from_cmd(a["cmd"][:, 0], a["cmd"][:, 1])
     lin, ang, sig = spec.commands(action)
     prev_lin, prev_ang, _ = spec.commands(spec.action_from_cmd(a["cmd_prev"][:, 0],
@@ -94,6 +94,8 @@ def load(paths, env, target=None) -> Transition:
     Raises DemoFileError (a ValueError) naming the file when a file is unreadable
     or cannot fit the env, and when files disagree on their lidar layout.
     """
+    from jaxnav.replay import concatenate
+
     from . import mat
     from .convert import beam_indices, segments
     from .envspec import spec_of

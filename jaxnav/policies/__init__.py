@@ -1,0 +1,1 @@
+"""Pre-trained policy files shipped with jaxnav: `jaxnav.policy.load(name)` (see README.md here)."""
