@@ -27,8 +27,21 @@ from jaxnav.ros2 import cdr
 NS = 1_000_000_000
 
 
+_COMPILED: dict = {}   # id(env) -> (env, batched reset, batched step): one compile per env and batch size
+
+
+def _compiled(env):
+    import jax
+    hit = _COMPILED.get(id(env))
+    if hit is None or hit[0] is not env:
+        hit = _COMPILED[id(env)] = (env, jax.jit(jax.vmap(env.reset)), jax.jit(jax.vmap(env.step)))
+    return hit[1], hit[2]
+
+
 class MessageSim:
-    def __init__(self, env, key, missions: int = 20, steps: int = 1000, start_ns: int = 0):
+    """`select`: keep only these of the `missions` missions (e.g. one at a time for one robot node)."""
+
+    def __init__(self, env, key, missions: int = 20, steps: int = 1000, start_ns: int = 0, select=None):
         import jax
 
         from jaxnav.envs import base as env_base
@@ -43,10 +56,15 @@ class MessageSim:
         angles = np.asarray(self.lidar.angles, np.float64)
         self.angle_min = float(angles[0])
         self.angle_increment = float((angles[-1] - angles[0]) / (len(angles) - 1)) if len(angles) > 1 else 0.0
-        self._step = jax.jit(jax.vmap(env.step))
-        self.state = jax.jit(jax.vmap(env.reset))(jax.random.split(key, self.missions))
+        reset, self._step = _compiled(env)
+        self.state = reset(jax.random.split(key, self.missions))
+        if select is not None:
+            idx = np.asarray(select, np.int64)
+            self.state = jax.tree.map(lambda x: x[idx], self.state)
+            self.missions = len(idx)
         self.alive = np.ones(self.missions, bool)
         self.outcome = [None] * self.missions
+        self.mission_steps = [None] * self.missions
         self.tick = 0
         self._cmd = np.zeros((self.missions, 2), np.float32)
         if self.robotis:
@@ -57,17 +75,18 @@ class MessageSim:
 
     def _read(self):
         import jax
-        s = jax.device_get(self.state)
+        s = self.state   # only what the messages and outcomes need leaves the device (not the MJX data)
         if self.robotis:
-            self._pose = np.asarray(s.info["pose"], np.float64)
-            self._ranges = np.asarray(s.obs[:, :self.lidar.num_beams], np.float32)
-            self._vel = self._cmd.astype(np.float64)
+            pose, ranges = s.info["pose"], s.obs[:, :self.lidar.num_beams]
+            vel = None
         else:
-            self._pose = np.asarray(s.pipeline_state.qpos[:, :3], np.float64)
-            self._ranges = np.asarray(s.info["ranges"], np.float32)
-            self._vel = np.asarray(s.info["velocity"], np.float64)
-        self._metrics = {k: np.asarray(v) for k, v in s.metrics.items()}
-        self._done = np.asarray(s.done)
+            pose, ranges, vel = s.pipeline_state.qpos[:, :3], s.info["ranges"], s.info["velocity"]
+        pose, ranges, vel, metrics, done = jax.device_get((pose, ranges, vel, s.metrics, s.done))
+        self._pose = np.asarray(pose, np.float64)
+        self._ranges = np.asarray(ranges, np.float32)
+        self._vel = self._cmd.astype(np.float64) if vel is None else np.asarray(vel, np.float64)
+        self._metrics = {k: np.asarray(v) for k, v in metrics.items()}
+        self._done = np.asarray(done)
 
     @property
     def running(self) -> list[int]:
@@ -130,24 +149,24 @@ class MessageSim:
             if name is None and self._done[m] > 0:
                 name = self.outcomes.otherwise
             if name is not None:
-                self.outcome[m], self.alive[m] = name, False
+                self.outcome[m], self.alive[m], self.mission_steps[m] = name, False, self.tick
         if self.tick >= self.steps:
             for m in self.running:
-                self.outcome[m], self.alive[m] = self.outcomes.otherwise, False
+                self.outcome[m], self.alive[m], self.mission_steps[m] = self.outcomes.otherwise, False, self.tick
 
     def result(self) -> dict:
         names = list(self.outcomes.names)
         return {"missions": self.missions, **{n: sum(o == n for o in self.outcome) for n in names},
-                "outcomes": list(self.outcome)}
+                "outcomes": list(self.outcome), "mission_steps": list(self.mission_steps)}
 
 
-def closed_loop(env, policy, key, missions: int = 20, steps: int = 1000) -> dict:
-    """Every mission driven by its own Controller through CDR messages both ways."""
+def closed_loop(env, policy, key, missions: int = 20, steps: int = 1000, only=None) -> dict:
+    """Every mission (or those in `only`) driven by its own Controller through CDR messages both ways."""
     from jaxnav.ros2.controller import Controller
 
-    sim = MessageSim(env, key, missions, steps)
+    sim = MessageSim(env, key, missions, steps, select=only)
     ctls = {}
-    for m in range(missions):
+    for m in range(sim.missions):
         ctls[m] = Controller(policy, stop_on_arrival=False)
         ctls[m].goal(cdr.decode(rosmsg.POSE_STAMPED, sim.goal_bytes(m)))
     statuses: dict[str, int] = {}
