@@ -16,7 +16,8 @@ For our trainer::
 For brax's own trainers pass `wrap_env_fn=brax_wrap` (same signature as
 `brax.envs.wrappers.training.wrap`). `DiscreteActions(env, table)` turns a continuous-action
 task into a discrete one (an index picks a row of the table); `ObservationHistory(env, k)`
-shows the agent its last k observations. The info keys are named in
+shows the agent its last k observations; `RobotNoise(env, ...)` adds dropped beams, one step of
+command latency and wheel-speed noise (what a real robot adds). The info keys are named in
 `jaxnav.envs.keys`.
 """
 from __future__ import annotations
@@ -218,6 +219,79 @@ class ObservationHistory(Wrapper):
         old = state.info["obs_history"]
         state = self.env.step(state, action)
         return self._observe(state, jnp.concatenate([state.obs[..., None, :], old[..., :-1, :]], axis=-2))
+
+
+class RobotNoise(Wrapper):
+    """What a real TurtleBot3 adds to the corridor / maze task (`NavEnv`), as training options.
+
+    * `drop_prob`: each beam of each scan is lost with this probability and reads `range_max` in
+      the observation (a real LDS-01 reports a lost return as inf, which the studies' cleaning
+      rule maps to range_max; `jaxnav.demos.observe`). Reward and crash use the true ranges.
+    * `latency_steps` (0 or 1): the robot applies the command chosen one control step earlier
+      (the previous scan's); the first step of an episode applies a stop.
+    * `wheel_noise`: each wheel turns at its commanded speed times (1 + wheel_noise * N(0, 1)),
+      drawn per step (slip, motor control error).
+    * The lidar's Gaussian range noise already exists (`LidarConfig.noise_sigma`, 1 cm in the
+      study's preset: `jaxnav.make("corridor", **{"lidar.noise_sigma": 0.02})`).
+
+    The observation's command terms hold the command the agent chose last, as the ROS 2 node's
+    observation does (`jaxnav.ros2.controller`), not the delayed or noisy one the wheels ran.
+    Apply it to the single env, before `wrap_for_training`.
+    """
+
+    def __init__(self, env: Env, drop_prob: float = 0.0, latency_steps: int = 0, wheel_noise: float = 0.0):
+        super().__init__(env)
+        inner = base.unwrapped(env)
+        if not hasattr(inner, "lidar_config") or not hasattr(inner.config, "max_linear_cmd"):
+            raise ValueError(f"RobotNoise needs a NavEnv (corridor, maze), got {type(inner).__name__}")
+        if not 0.0 <= drop_prob < 1.0:
+            raise ValueError(f"drop_prob must be in [0, 1), got {drop_prob}")
+        if latency_steps not in (0, 1):
+            raise ValueError(f"latency_steps must be 0 or 1, got {latency_steps}")
+        if wheel_noise < 0:
+            raise ValueError(f"wheel_noise must be >= 0, got {wheel_noise}")
+        self.drop_prob, self.latency_steps, self.wheel_noise = float(drop_prob), int(latency_steps), float(wheel_noise)
+        self._nav = inner
+        self._beams = int(inner.lidar_config.num_beams)
+
+    def _commands(self, action):
+        from jaxnav.envs import nav
+        lin, ang, _ = nav.action_to_command(action, self._nav.config)
+        robot = self._nav.robot
+        return jnp.clip(lin, -robot.max_linear, robot.max_linear), jnp.clip(ang, -robot.max_angular, robot.max_angular)
+
+    def _observe(self, state, chosen, key):
+        obs = state.obs
+        if self.drop_prob > 0:
+            drop = jax.random.uniform(key, (self._beams,)) < self.drop_prob
+            obs = obs.at[:self._beams].set(jnp.where(drop, 1.0, obs[:self._beams]))
+        if self.latency_steps or self.wheel_noise:
+            lin, ang = self._commands(chosen)
+            obs = obs.at[self._beams + 2].set(lin).at[self._beams + 3].set(ang)
+        return state.replace(obs=obs)
+
+    def reset(self, rng):
+        state = self.env.reset(rng)
+        key = jax.random.fold_in(rng, 0x5EED)
+        stop = jnp.array([0.0, -1.0], jnp.float32)   # (angular 0, linear 0)
+        k_obs, k_next = jax.random.split(key)
+        state = state.replace(info={**state.info, "noise_rng": k_next, "pending_action": stop})
+        return self._observe(state, stop, k_obs)
+
+    def step(self, state, action):
+        from jaxnav.envs import nav
+        k_obs, k_wheel, k_next = jax.random.split(state.info["noise_rng"], 3)
+        action = jnp.clip(jnp.asarray(action, jnp.float32), -1.0, 1.0)
+        applied = state.info["pending_action"] if self.latency_steps else action
+        if self.wheel_noise:
+            lin, ang = self._commands(applied)
+            half = 0.5 * self._nav.robot.wheel_separation
+            scale = 1.0 + self.wheel_noise * jax.random.normal(k_wheel, (2,))
+            left, right = (lin - half * ang) * scale[0], (lin + half * ang) * scale[1]
+            applied = nav.command_to_action(0.5 * (left + right), (right - left) / (2 * half), self._nav.config)
+        state = self.env.step(state, applied)
+        state = state.replace(info={**state.info, "noise_rng": k_next, "pending_action": action})
+        return self._observe(state, action, k_obs)
 
 
 def _episode_length(env: Env, episode_length: int | None) -> int:
