@@ -225,3 +225,12 @@ def test_shipped_corridor_policy_through_messages(seed):
     pol = policy_lib.load("corridor")
     res = closed_loop(jaxnav.make("corridor"), pol, jax.random.PRNGKey(10_000 + seed), 20, 1000)
     assert res["success"] == 20, res
+
+
+def test_node_logic_imports_no_jax():
+    """What the robot runs (controller, message decoding, the node module) loads neither JAX nor MuJoCo."""
+    code = ("import sys, jaxnav.ros2.controller, jaxnav.ros2.cdr, jaxnav.ros2.node, jaxnav.ros2.replay\n"
+            "print([m for m in sys.modules if m.split('.')[0] in ('jax', 'jaxlib', 'mujoco', 'brax')])\n")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=60)
+    assert out.returncode == 0, out.stderr
+    assert out.stdout.strip() == "[]"

@@ -14,7 +14,6 @@ from jaxnav import policy as policy_lib
 from jaxnav.ros2.node import ros_environment
 from jaxnav.ros2.sim import closed_loop
 
-pytest.importorskip("rclpy", reason="the ros2 extra (jaxnav[ros2]) is part of the test extra")
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 
 
