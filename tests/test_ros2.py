@@ -234,3 +234,12 @@ def test_node_logic_imports_no_jax():
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=60)
     assert out.returncode == 0, out.stderr
     assert out.stdout.strip() == "[]"
+
+
+@pytest.mark.slow
+def test_shipped_robotis_stage4_policy_through_messages():
+    """The shipped ROBOTIS stage 4 DQN on its run's 50 evaluation missions: within one mission of the JAX
+    evaluation recorded in the file (experiments.robotis's evaluator on the same missions)."""
+    pol = policy_lib.load("robotis-stage4")
+    res = closed_loop(jaxnav.make("robotis-stage4"), pol, jax.random.PRNGKey(1000), 50, 500)
+    assert abs(res["success"] - pol.meta["evaluation"]["jax_seed0"]["success"]) <= 1, res
