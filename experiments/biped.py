@@ -92,6 +92,17 @@ def parse_args(argv=None):
     p.add_argument("--chunk-steps", type=int, default=None)
     p.add_argument("--no-progress", action="store_true")
     p.add_argument("--no-filmstrip", action="store_true")
+    p.add_argument("--baselines", action="store_true",
+                   help="no training: the study's test of the zero action and a grid of constant actions at each "
+                        "--magnitudes push; writes OUT/baselines.json (default runs/biped-baselines) and a figure")
+    p.add_argument("--robustness", default=None, metavar="RUN_DIR",
+                   help="no training: survival and study reward against push magnitude for RUN_DIR's policy, the "
+                        "zero action and the best constant action; writes RUN_DIR/robustness.json and .png")
+    p.add_argument("--baselines-from", default=None, metavar="JSON",
+                   help="--robustness: take the zero / constant actions' rows from this baselines.json where its "
+                        "test matches (same magnitudes, episodes, steps, key) instead of recomputing them")
+    p.add_argument("--magnitudes", type=float, nargs="+", default=list(MAGNITUDES),
+                   help="push magnitudes (N) of --baselines and --robustness")
     args = p.parse_args(argv)
     cli.check(args, positive=("num_envs", "steps", "evals", "test_episodes", "test_steps", "chunk_steps", "train_push_period"),
               nonnegative=("push", "train_push_start", "sigma_max"), out_dir="out", resume="resume")
@@ -120,49 +131,122 @@ def test_episodes(env, algo, acfg, agent_state, key, episodes: int = 10, steps: 
     """The study's test: the deterministic policy for `episodes` episodes of up to `steps` steps,
     scored with the env's reward; episode i's first push goes +x for even i, -x for odd i (so
     both directions come first). Returns a dict (rewards, steps, survived, push counts per
-    direction survived) and the traces of episode 0 (per-step metrics)."""
-    import jax
-
+    direction survived, balance metrics) and the traces of episode 0 (per-step metrics)."""
     from jaxnav import agents
-    cache_key = (id(env), algo if isinstance(algo, str) else id(algo), acfg, episodes, steps)
+    agent = agents.get(algo) if isinstance(algo, str) else algo
+    cache_key = ("agent", id(env), algo if isinstance(algo, str) else id(algo), acfg, episodes, steps)
     run = _TEST_FNS.get(cache_key)
     if run is None:
-        run = _TEST_FNS[cache_key] = jax.jit(_test_fn(env, agents.get(algo) if isinstance(algo, str) else algo,
-                                                      acfg, episodes, steps))
-    alive, ret, n, pos, neg, trace = jax.device_get(run(agent_state, key))
-    return _test_result(env, alive, ret, n, pos, neg, trace, episodes, steps)
+        run = _TEST_FNS[cache_key] = _rollout_fn(env, lambda st, obs: agent.policy(acfg, st, obs), 1, episodes,
+                                                  steps)
+    out = run(agent_state, key)
+    return _test_results(env, out, 1, episodes, steps)[0], _trace(out)
 
 
-_TEST_FNS = {}  # compiled test rollouts, one per (env, algo, agent config, episodes, steps)
+def test_constant(env, actions, key, episodes: int = 10, steps: int = TEST_STEPS):
+    """The study's test of constant actions (one row of `actions` [C, 3] per policy), every policy
+    on the same episodes. Returns a list of C result dicts (as `test_episodes`)."""
+    import jax.numpy as jnp
+    actions = jnp.asarray(actions, jnp.float32).reshape(-1, 3)
+    c = actions.shape[0]
+    cache_key = ("constant", id(env), c, episodes, steps)
+    run = _TEST_FNS.get(cache_key)
+    if run is None:
+        run = _TEST_FNS[cache_key] = _rollout_fn(
+            env, lambda acts, obs: jnp.repeat(acts, episodes, axis=0), c, episodes, steps)
+    return _test_results(env, run(actions, key), c, episodes, steps)
 
 
-def _test_fn(env, algo, acfg, episodes, steps):
+def test_policies(env, policy, params, n_policies: int, key, episodes: int = 10, steps: int = TEST_STEPS):
+    """The study's test of `n_policies` policies `policy(params, obs [n_policies * episodes, 16])`
+    -> actions (policy-major rows), every policy on the same episodes. A list of result dicts."""
+    cache_key = ("policies", id(env), policy, n_policies, episodes, steps)
+    run = _TEST_FNS.get(cache_key)
+    if run is None:
+        run = _TEST_FNS[cache_key] = _rollout_fn(env, policy, n_policies, episodes, steps)
+    return _test_results(env, run(params, key), n_policies, episodes, steps)
+
+
+_TEST_FNS = {}  # compiled test rollouts, one per (kind, env, policy, shapes)
+TRACE_KEYS = ("com_z", "push", "freq", "amp", "offset", "force_LF", "force_LB", "force_RF", "force_RB")
+
+
+def _rollout_fn(env, policy, n_policies, episodes, steps):
+    """A jitted rollout of n_policies x episodes envs (policy-major; every policy meets the same
+    `episodes` episodes: the same reset keys, first push +x for even episodes, -x for odd), that
+    stops as soon as every episode has ended. policy(params, obs) -> actions."""
     import jax
     import jax.numpy as jnp
 
-    def run(agent_state, key):
+    from jaxnav.envs import biped as task
+    u = env
+    n = n_policies * episodes
+
+    def run(params, key):
         s = jax.vmap(env.reset)(jax.random.split(key, episodes))
         sign = jnp.where(jnp.arange(episodes) % 2 == 0, 1.0, -1.0)
         s = s.replace(info=dict(s.info, push_sign=sign))
+        s = jax.tree.map(lambda x: jnp.broadcast_to(x, (n_policies,) + x.shape).reshape((n,) + x.shape[1:]), s)
+        x0 = s.pipeline_state.qpos[:, 0]
+        z = jnp.zeros(n)
+        trace = {k: jnp.zeros(steps) for k in TRACE_KEYS + ("alive",)}
 
-        def step(c, _):
-            s, alive, ret, n, pos, neg = c
-            a = algo.policy(acfg, agent_state, s.obs)
-            ns = jax.vmap(env.step)(s, a)
-            live = alive * (1.0 - ns.done)
+        def cond(c):
+            return (c[0] < steps) & jnp.any(c[2] > 0)
+
+        def body(c):
+            t, s, alive, ret, k, pos, neg, m, trace = c
+            ns = jax.vmap(u.step)(s, policy(params, s.obs))
             push = ns.metrics["push"]
-            pos = pos + alive * (push > 0)
-            neg = neg + alive * (push < 0)
-            trace = {k: ns.metrics[k][0] for k in ("com_z", "push", "freq", "amp", "offset", "force_LF",
-                                                    "force_LB", "force_RF", "force_RB")}
-            trace["alive"] = alive[0]
-            return (ns, live, ret + alive * ns.reward, n + alive, pos, neg), trace
+            q, qd = ns.pipeline_state.qpos, ns.pipeline_state.qvel
+            m = task.metrics_update(m, alive, t.astype(jnp.float32), q[:, 2], q[:, 0] - x0, qd[:, 0],
+                                    ns.obs[:, 4], push)
+            trace = {key_: trace[key_].at[t].set(ns.metrics[key_][0]) for key_ in TRACE_KEYS} | \
+                {"alive": trace["alive"].at[t].set(alive[0])}
+            return (t + 1, ns, alive * (1.0 - ns.done), ret + alive * ns.reward, k + alive,
+                    pos + alive * (push > 0), neg + alive * (push < 0), m, trace)
 
-        z = jnp.zeros(episodes)
-        (_, alive, ret, n, pos, neg), trace = jax.lax.scan(step, (s, jnp.ones(episodes), z, z, z, z), None,
-                                                           length=steps)
-        return alive, ret, n, pos, neg, trace
-    return run
+        c = (jnp.zeros((), jnp.int32), s, jnp.ones(n), z, z, z, z, task.metrics_init(n), trace)
+        _, _, alive, ret, k, pos, neg, m, trace = jax.lax.while_loop(cond, body, c)
+        return alive, ret, k, pos, neg, m, trace
+    return jax.jit(run)
+
+
+def _trace(out):
+    import jax
+    import numpy as np
+    return {k: np.asarray(v) for k, v in jax.device_get(out[-1]).items()}
+
+
+def _test_results(env, out, n_policies, episodes, steps):
+    import jax
+    import numpy as np
+
+    from jaxnav.envs import biped as task
+    alive, ret, n, pos, neg, m, _ = jax.device_get(out)
+    res = []
+    for i in range(n_policies):
+        sl = slice(i * episodes, (i + 1) * episodes)
+        r, _ = _test_result(env, alive[sl], ret[sl], n[sl], pos[sl], neg[sl], {}, episodes, steps)
+        r["balance"] = task.metrics_summary({k: v[sl] for k, v in m.items()}, env.dt)
+        r["balance_summary"] = balance_summary(r["balance"])
+        res.append(r)
+    return res
+
+
+def balance_summary(b: dict) -> dict:
+    """Over a test's episodes: the lowest central-body height, its mean, the largest horizontal
+    excursion, pushes recovered of pushes met, and the mean and longest recovery time."""
+    import numpy as np
+    vals = lambda k: [v for v in b[k] if v is not None]  # noqa: E731
+    rec = vals("recover_mean_s")
+    weights = [n for n, v in zip(b["pushes_recovered"], b["recover_mean_s"]) if v is not None]
+    return {"z_min": min(vals("z_min"), default=None),
+            "z_mean": round(float(np.mean(vals("z_mean"))), 4) if vals("z_mean") else None,
+            "x_max": max(vals("x_max"), default=None),
+            "pushes": int(sum(b["pushes"])), "pushes_recovered": int(sum(b["pushes_recovered"])),
+            "recover_mean_s": round(float(np.average(rec, weights=weights)), 3) if rec else None,
+            "recover_max_s": max(vals("recover_max_s"), default=None)}
 
 
 def _test_result(env, alive, ret, n, pos, neg, trace, episodes, steps):
@@ -178,6 +262,123 @@ def _test_result(env, alive, ret, n, pos, neg, trace, episodes, steps):
            "dt": dt, "test_steps": steps}
     res["solved"] = res["solved_episodes"] == episodes
     return res, {k: np.asarray(v) for k, v in trace.items()}
+
+
+# the passive stand's grid: (F Hz, A, O rad) through the "stand" CPG mapping; (3, 0, 0) is the zero action
+CONSTANT_GRID = tuple((f, amp, o) for f in (1.0, 3.0) for amp in (0.0, 0.15) for o in (-0.1, 0.0, 0.1))
+MAGNITUDES = (0.0, 10.0, 20.0, 25.0, 30.0, 40.0, 50.0)   # N: the robustness curve's push magnitudes
+
+
+def cpg_action(freq: float, amp: float, offset: float, cfg=None) -> list:
+    """The action in [-1, 1]^3 whose "stand"-mapping CPG targets are (F, A, O) (jaxnav.sim.cpg)."""
+    from jaxnav.sim import cpg
+    cfg = cfg or cpg.CPGConfig()
+    a0 = (freq - cfg.f_center) / (cfg.f_center if freq < cfg.f_center else cfg.f_max - cfg.f_center)
+    return [float(a0), float(amp), float(offset / cfg.o_max)]
+
+
+def passive_baselines(magnitudes=MAGNITUDES, grid=CONSTANT_GRID, episodes: int = 10, steps: int = TEST_STEPS,
+                      key: int = TEST_KEY, physics: str = "native", progress: bool = True) -> dict:
+    """The study's test of every constant action of `grid` at each push magnitude: the zero action
+    and the best constant action (most episodes survived, then the highest mean study reward)."""
+    import jax
+
+    import jaxnav
+    actions = [cpg_action(*g) for g in grid]
+    out = {"test": {"episodes": episodes, "steps": steps, "key": key, "physics": physics,
+                    "first_push": "+x in even episodes, -x in odd"},
+           "grid": [{"F_hz": f, "A": a, "O_rad": o, "action": act} for (f, a, o), act in zip(grid, actions)],
+           "magnitudes": list(magnitudes), "zero": [], "best_constant": [], "all": []}
+    zero = grid.index((3.0, 0.0, 0.0)) if (3.0, 0.0, 0.0) in grid else None
+    for mag in magnitudes:
+        t0 = time.perf_counter()
+        env = jaxnav.make("biped", physics=physics, reward="study", push_magnitude=float(mag))
+        res = test_constant(env, actions, jax.random.PRNGKey(key), episodes=episodes, steps=steps)
+        best = max(range(len(res)), key=lambda i: (res[i]["survived"], res[i]["mean_reward"]))
+        row = lambda i: {"F_hz": grid[i][0], "A": grid[i][1], "O_rad": grid[i][2], **_short(res[i])}  # noqa: E731
+        out["all"].append([row(i) for i in range(len(res))])
+        out["best_constant"].append(row(best))
+        if zero is not None:
+            out["zero"].append(row(zero))
+        if progress:
+            z = f"zero {res[zero]['survived']}/{episodes} ({res[zero]['mean_reward']:.1f}), " if zero is not None else ""
+            print(f"  push {mag:g} N: {z}best constant F {grid[best][0]:g} Hz A {grid[best][1]:g} O "
+                  f"{grid[best][2]:g} rad {res[best]['survived']}/{episodes} ({res[best]['mean_reward']:.1f}) "
+                  f"[{time.perf_counter() - t0:.0f} s]", flush=True)
+    return out
+
+
+def _short(r: dict) -> dict:
+    return {k: r[k] for k in ("survived", "mean_reward", "rewards", "steps", "solved_episodes", "balance_summary")}
+
+
+def load_policy(run_dir: str, env):
+    """(algo, agent config, agent state, seed) of the checkpoint in run_dir (a run of this command)."""
+    from jaxnav import trainer
+    from jaxnav.trainer import checkpoint
+    from jaxnav.trainer.loop import init, make_loop
+    from jaxnav.trainer.run import agent_config_from
+    path = os.path.join(run_dir, checkpoint.CHECKPOINT)
+    if not os.path.exists(path):
+        raise SystemExit(f"--robustness: no {checkpoint.CHECKPOINT} in {run_dir} (a run dir of python -m experiments.biped)")
+    meta = checkpoint.read_meta(path)
+    tcfg = trainer.TrainConfig(**meta["train_config"])
+    acfg = agent_config_from(meta)
+    carry, _ = checkpoint.load(path, init(make_loop(env, tcfg, acfg), tcfg.seed))
+    return tcfg.algo, acfg, carry.agent, tcfg.seed
+
+
+def robustness(run_dir: str, magnitudes=MAGNITUDES, episodes: int = 10, steps: int = TEST_STEPS,
+               physics: str = "native", baselines: dict | None = None, progress: bool = True) -> dict:
+    """Survival and study reward against push magnitude for the learned policy of run_dir, the zero
+    action and the best constant action of CONSTANT_GRID (per magnitude), all on the learned seed's
+    final-test episodes (key 10000 + seed)."""
+    import jax
+
+    import jaxnav
+    env0 = jaxnav.make("biped", physics=physics, reward="study")
+    algo, acfg, agent, seed = load_policy(run_dir, env0)
+    key = TEST_KEY + seed
+    if baselines is None or baselines["magnitudes"] != list(magnitudes) or baselines["test"]["key"] != key \
+            or baselines["test"]["episodes"] != episodes or baselines["test"]["steps"] != steps:
+        baselines = passive_baselines(magnitudes, episodes=episodes, steps=steps, key=key, physics=physics,
+                                      progress=progress)
+    learned = []
+    for mag in magnitudes:
+        env = jaxnav.make("biped", physics=physics, reward="study", push_magnitude=float(mag))
+        r, _ = test_episodes(env, algo, acfg, agent, jax.random.PRNGKey(key), episodes=episodes, steps=steps)
+        learned.append(_short(r))
+        if progress:
+            print(f"  push {mag:g} N: learned (seed {seed}) {r['survived']}/{episodes} ({r['mean_reward']:.1f})",
+                  flush=True)
+    return {"run_dir": run_dir, "seed": seed, "algo": algo, "magnitudes": list(magnitudes), "test": baselines["test"],
+            "learned": learned, "zero": baselines["zero"], "best_constant": baselines["best_constant"]}
+
+
+def plot_robustness(rob: dict, path: str) -> None:
+    """Survival (episodes of the test) and mean study reward against push magnitude."""
+    from jaxnav.trainer.plots import _agg
+    plt = _agg()
+    mags = rob["magnitudes"]
+    n = rob["test"]["episodes"]
+    fig, ax = plt.subplots(1, 2, figsize=(10, 4))
+    lines = [("learned", f"learned policy (seed {rob['seed']})", "C0", "o")] if "learned" in rob else []
+    lines += [("zero", "zero action (F 3 Hz, A 0, O 0)", "C1", "s"), ("best_constant", "best constant action", "C2", "^")]
+    for k, label, c, mk in lines:
+        ax[0].plot(mags, [r["survived"] for r in rob[k]], color=c, marker=mk, label=label)
+        ax[1].plot(mags, [r["mean_reward"] for r in rob[k]], color=c, marker=mk, label=label)
+    ax[0].set_ylabel(f"episodes survived (of {n}, {rob['test']['steps']} steps)")
+    ax[0].set_ylim(-0.3, n + 0.3)
+    ax[1].set_ylabel("mean study reward per episode")
+    for a in ax:
+        a.set_xlabel("push magnitude (N, 0.2 s every 5 s, alternating)")
+        a.grid(alpha=0.3)
+        a.legend(fontsize=8)
+    who = f"learned policy of seed {rob['seed']}" if "learned" in rob else "passive stand"
+    fig.suptitle(f"biped push robustness: {who} against the passive stand ({rob['test']['physics']} physics)")
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
 
 
 def plot_test_table(ev: dict, path: str, title: str) -> None:
@@ -255,24 +456,28 @@ def plot_seed_curves(runs: dict, path: str, title: str) -> None:
 def filmstrip(env, path: str, frames: int = 6) -> bool:
     """A few rendered frames of the standing robot; False (and nothing written) where offscreen
     OpenGL is not available."""
-    try:
-        import mujoco
-        os.environ.setdefault("MUJOCO_GL", "egl")
-        m = env.mj_model
-        d = mujoco.MjData(m)
-        renderer = mujoco.Renderer(m, 240, 320)
-    except Exception:  # no EGL / OSMesa / GLFW context: skip cleanly
+    import mujoco
+
+    from jaxnav import render
+    m = env.mj_model
+    d = mujoco.MjData(m)
+    renderer = render.offscreen_renderer(m, 240, 320, what="filmstrip.png")
+    if renderer is None:
         return False
     import numpy as np
 
     from jaxnav.trainer.plots import _agg
     plt = _agg()
+    cam = mujoco.MjvCamera()  # a side view (the pushes are along x), the whole robot in frame
+    cam.lookat[:] = (0.0, 0.0, 0.55)
+    cam.distance, cam.azimuth, cam.elevation = 2.4, 90.0, -10.0
     imgs = []
     for _ in range(frames):
         for _ in range(40):
             mujoco.mj_step(m, d)
-        renderer.update_scene(d)
+        renderer.update_scene(d, camera=cam)
         imgs.append(renderer.render())
+    renderer.close()
     fig, ax = plt.subplots(1, frames, figsize=(2 * frames, 2))
     for a, im in zip(ax, imgs):
         a.imshow(np.asarray(im))
@@ -402,6 +607,8 @@ def run_seed(args, seed: int) -> dict:
 
 def main(argv=None):
     args = parse_args(argv)
+    if args.baselines or args.robustness:
+        return _curves(args)
     results = {seed: run_seed(args, seed) for seed in args.seeds}
     if len(results) > 1:
         first = next(iter(results.values()))
@@ -414,6 +621,40 @@ def main(argv=None):
         with open(os.path.join(folder, f"{tag}-seeds.json"), "w") as f:
             json.dump(_finite(agg), f, indent=1)
     return {s: {k: v for k, v in r.items() if not k.startswith("_")} for s, r in results.items()}
+
+
+def _curves(args) -> dict:
+    """--baselines / --robustness (no training)."""
+    if args.robustness:
+        base = None
+        if args.baselines_from:
+            with open(args.baselines_from) as f:
+                base = json.load(f)
+        rob = robustness(args.robustness, args.magnitudes, args.test_episodes, args.test_steps, args.physics, base,
+                         progress=not args.no_progress)
+        folder, name = args.out or args.robustness, "robustness"
+    else:
+        rob = passive_baselines(args.magnitudes, episodes=args.test_episodes, steps=args.test_steps,
+                                physics=args.physics, progress=not args.no_progress)
+        folder, name = args.out or os.path.join("runs", "biped-baselines"), "baselines"
+    os.makedirs(folder, exist_ok=True)
+    rob["command"] = "python -m experiments.biped " + " ".join(_argv_for(args))
+    with open(os.path.join(folder, f"{name}.json"), "w") as f:
+        json.dump(_finite(rob), f, indent=1)
+    plot_robustness(rob, os.path.join(folder, f"{name}.png"))
+    print(f"wrote {os.path.join(folder, name)}.json and .png")
+    return rob
+
+
+def _argv_for(args) -> list:
+    out = ["--robustness", args.robustness] if args.robustness else ["--baselines"]
+    if list(args.magnitudes) != list(MAGNITUDES):
+        out += ["--magnitudes", *[f"{m:g}" for m in args.magnitudes]]
+    if args.test_episodes != 10:
+        out += ["--test-episodes", str(args.test_episodes)]
+    if args.test_steps != TEST_STEPS:
+        out += ["--test-steps", str(args.test_steps)]
+    return out
 
 
 if __name__ == "__main__":

@@ -169,3 +169,56 @@ class TopDown:
 
     def close(self) -> None:
         self.figure.clear()
+
+
+# ---------------------------------------------------------------------- offscreen OpenGL (MuJoCo's renderer)
+_GL_OFF = ("disable", "disabled", "off", "false", "0")
+_skip_said: set = set()
+
+
+def gl_backend() -> str | None:
+    """The OpenGL backend MuJoCo's offscreen renderer can use here, or None: `MUJOCO_GL` where the
+    user set it; else GLFW where there is a display; else EGL, else OSMesa, where the library is
+    installed (a headless machine); else None."""
+    import ctypes.util
+    import os
+    explicit = os.environ.get("MUJOCO_GL", "").lower().strip()
+    if explicit in _GL_OFF:
+        return None
+    if explicit:
+        return explicit
+    if os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY"):
+        return "glfw"
+    for backend, lib in (("egl", "EGL"), ("osmesa", "OSMesa")):
+        if ctypes.util.find_library(lib):
+            return backend
+    return None
+
+
+def offscreen_renderer(model, height: int, width: int, what: str = "render"):
+    """A `mujoco.Renderer` on a backend that works here, or None after one line saying `what` is
+    skipped (no display, no EGL / OSMesa, or the context fails). Never lets GLFW try a missing
+    display: mujoco picks its backend from MUJOCO_GL when it is imported (GLFW when unset), so on a
+    headless machine with MUJOCO_GL unset the EGL / OSMesa context is put in its place here."""
+    import importlib
+    import os
+
+    import mujoco
+    backend = gl_backend()
+    if backend is None:
+        _say_skipped(what, "no display and no EGL / OSMesa library (set MUJOCO_GL to choose a backend)")
+        return None
+    try:
+        if not os.environ.get("MUJOCO_GL") and backend in ("egl", "osmesa"):
+            from mujoco.rendering.classic import gl_context
+            gl_context.GLContext = importlib.import_module(f"mujoco.{backend}").GLContext
+        return mujoco.Renderer(model, height, width)
+    except Exception as e:  # a driver without offscreen support: skip, once, with the reason
+        _say_skipped(what, f"the {backend} OpenGL context failed ({type(e).__name__}: {str(e)[:120]})")
+        return None
+
+
+def _say_skipped(what: str, why: str) -> None:
+    if what not in _skip_said:
+        _skip_said.add(what)
+        print(f"{what} skipped: {why}", flush=True)

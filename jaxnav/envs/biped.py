@@ -313,3 +313,63 @@ class BipedEnv(JaxnavEnv):
         data = mjx.put_data(m, d)
         data = jax.tree.map(lambda a: a.astype(jnp.float32) if a.dtype == jnp.float64 else a, data)
         return data if self._native is None else self._native.attach(data, d)
+
+
+# ---------------------------------------------------------------------- balance metrics
+# Recovered after a push: once the push has ended, the central body's horizontal speed and pitch
+# rate are back under these (the standing robot at rest reads 0 and 0).
+RECOVER_SPEED = 0.05      # m/s, |vx| of the central body
+RECOVER_PITCH_RATE = 0.25  # rad/s, |wy| of the central body (gyro y)
+
+
+def metrics_init(n: int) -> dict:
+    """The running balance metrics of n episodes (see `metrics_update`)."""
+    z = jnp.zeros(n)
+    return {"steps": z, "z_min": jnp.full(n, jnp.inf), "z_sum": z, "x_max": z, "pushes": z,
+            "recovered": z, "recover_sum": z, "recover_max": z, "recover_start": jnp.full(n, -1.0),
+            "push_prev": z}
+
+
+def metrics_update(m: dict, alive, step, z, dx, vx, wy, push) -> dict:
+    """Fold one step (index `step`, 0-based) of n episodes into the running metrics.
+
+    alive: 1 where the episode was alive before this step (the step that falls counts); z: the central body's
+    height (m); dx: its horizontal distance from the start (m); vx: its horizontal speed along the
+    push (m/s); wy: its pitch rate (rad/s); push: the force applied in this step (N). A push starts
+    on a step whose push is non-zero after one without; it is recovered on the first later step
+    where the push is off and |vx| < RECOVER_SPEED and |wy| < RECOVER_PITCH_RATE; the recovery time
+    runs from the push's first step to that step (both counted, in steps). A push still unrecovered
+    when the next one starts or the episode ends counts as not recovered."""
+    a = alive > 0
+    on = jnp.abs(push) > 0
+    start = a & on & (m["push_prev"] == 0)
+    settled = a & ~on & (m["recover_start"] >= 0) & (jnp.abs(vx) < RECOVER_SPEED) \
+        & (jnp.abs(wy) < RECOVER_PITCH_RATE)
+    took = step - m["recover_start"] + 1.0
+    rec_start = jnp.where(settled, -1.0, m["recover_start"])
+    rec_start = jnp.where(start, jnp.asarray(step, jnp.float32), rec_start)
+    return {
+        "steps": m["steps"] + a,
+        "z_min": jnp.where(a, jnp.minimum(m["z_min"], z), m["z_min"]),
+        "z_sum": m["z_sum"] + jnp.where(a, z, 0.0),
+        "x_max": jnp.where(a, jnp.maximum(m["x_max"], jnp.abs(dx)), m["x_max"]),
+        "pushes": m["pushes"] + start,
+        "recovered": m["recovered"] + settled,
+        "recover_sum": m["recover_sum"] + jnp.where(settled, took, 0.0),
+        "recover_max": jnp.where(settled, jnp.maximum(m["recover_max"], took), m["recover_max"]),
+        "recover_start": rec_start,
+        "push_prev": jnp.where(a, on.astype(jnp.float32), m["push_prev"]),
+    }
+
+
+def metrics_summary(m: dict, dt: float) -> dict:
+    """Per-episode lists of the balance metrics in SI units (numpy in, plain floats out)."""
+    m = {k: np.asarray(v, np.float64) for k, v in m.items()}
+    steps = np.maximum(m["steps"], 1.0)
+    rec = m["recovered"]
+    mean_rec = np.where(rec > 0, m["recover_sum"] / np.maximum(rec, 1.0) * dt, np.nan)
+    r = lambda xs, k=4: [round(float(x), k) if np.isfinite(x) else None for x in xs]  # noqa: E731
+    return {"z_min": r(np.where(m["steps"] > 0, m["z_min"], np.nan)), "z_mean": r(m["z_sum"] / steps),
+            "x_max": r(m["x_max"]), "pushes": [int(x) for x in m["pushes"]],
+            "pushes_recovered": [int(x) for x in rec], "recover_mean_s": r(mean_rec, 3),
+            "recover_max_s": r(np.where(rec > 0, m["recover_max"] * dt, np.nan), 3)}

@@ -1,0 +1,83 @@
+"""The biped's balance metrics on a hand-made trajectory, the passive stand at the default push,
+and the --baselines / --robustness commands at a tiny scale."""
+import json
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+from jaxnav.envs import biped
+
+
+def _fold(steps):
+    """Run metrics_update over a list of per-step dicts of one-episode arrays."""
+    m = biped.metrics_init(1)
+    for t, s in enumerate(steps):
+        m = biped.metrics_update(m, jnp.array([s.get("alive", 1.0)]), float(t), jnp.array([s["z"]]),
+                                 jnp.array([s["dx"]]), jnp.array([s["vx"]]), jnp.array([s.get("wy", 0.0)]),
+                                 jnp.array([s["push"]]))
+    return biped.metrics_summary(m, dt=0.05)
+
+
+def test_balance_metrics_on_a_hand_made_trajectory():
+    # steps 0-1 at rest; a push on steps 2-5; the body moves until step 9 (speed 0.2 m/s), at step 10
+    # its speed is 0.04 < 0.05 (but the pitch rate 0.3 > 0.25), at step 11 both are settled:
+    # recovered at step 11, 11 - 2 + 1 = 10 steps = 0.5 s. A second push at steps 14-15 never settles.
+    steps = [dict(z=0.915, dx=0.0, vx=0.0, push=0.0)] * 2
+    steps += [dict(z=0.91 - 0.002 * i, dx=0.02 * i, vx=0.2, push=30.0) for i in range(4)]
+    steps += [dict(z=0.90, dx=0.1, vx=0.2, push=0.0)] * 4
+    steps += [dict(z=0.905, dx=0.1, vx=0.04, wy=0.3, push=0.0), dict(z=0.91, dx=0.1, vx=0.01, wy=0.1, push=0.0)]
+    steps += [dict(z=0.91, dx=0.1, vx=0.0, push=0.0)] * 2
+    steps += [dict(z=0.91, dx=-0.05, vx=-0.3, push=-30.0)] * 2 + [dict(z=0.88, dx=-0.3, vx=-0.5, push=0.0)]
+    steps += [dict(z=0.5, dx=-0.6, vx=-1.0, push=0.0, alive=0.0)] * 3   # fallen: not counted
+    b = _fold(steps)
+    assert b["pushes"] == [2] and b["pushes_recovered"] == [1]
+    assert b["recover_mean_s"] == [pytest.approx(0.5)] and b["recover_max_s"] == [pytest.approx(0.5)]
+    assert b["z_min"] == [pytest.approx(0.88)]
+    assert b["x_max"] == [pytest.approx(0.3)]
+    z = [s["z"] for s in steps if s.get("alive", 1.0)]
+    assert b["z_mean"] == [pytest.approx(np.mean(z), abs=1e-4)]
+
+
+def test_balance_metrics_without_pushes_say_none():
+    b = _fold([dict(z=0.915, dx=0.0, vx=0.0, push=0.0)] * 5)
+    assert b["pushes"] == [0] and b["recover_mean_s"] == [None] and b["recover_max_s"] == [None]
+
+
+def test_cpg_action_inverts_the_stand_mapping():
+    from experiments import biped as exp
+    from jaxnav.sim import cpg
+    for f, a, o in [(3.0, 0.0, 0.0), (1.0, 0.15, -0.1), (5.0, 0.5, 0.3), (0.0, 0.0, 0.1)]:
+        np.testing.assert_allclose(cpg.targets(cpg.CPGConfig(), jnp.array(exp.cpg_action(f, a, o))), [f, a, o],
+                                   atol=1e-6)
+    assert exp.cpg_action(3.0, 0.0, 0.0) == [0.0, 0.0, 0.0]
+
+
+def test_baselines_and_robustness_commands_tiny(tmp_path):
+    """--baselines and --robustness end to end at a tiny scale (a 200-step training run to test)."""
+    from experiments import biped as exp
+    run = tmp_path / "run"
+    exp.main(["--num-envs", "4", "--steps", "200", "--chunk-steps", "50", "--evals", "1", "--test-episodes", "2",
+              "--test-steps", "30", "--out", str(run), "--no-progress", "--no-filmstrip", "--no-until-solved"])
+    summary = json.loads((run / "summary.json").read_text())
+    bal = summary["eval"]["balance"]
+    assert len(bal["z_min"]) == 2 and all(0.0 < z < 1.0 for z in bal["z_min"] if z is not None)
+    assert set(summary["eval"]["balance_summary"]) >= {"z_min", "z_mean", "x_max", "pushes_recovered",
+                                                       "recover_mean_s"}
+    tiny = ["--magnitudes", "0", "40", "--test-episodes", "2", "--test-steps", "30", "--no-progress"]
+    base = exp.main(["--baselines", "--out", str(tmp_path / "base"), *tiny])
+    assert base["magnitudes"] == [0.0, 40.0] and len(base["zero"]) == 2 and len(base["best_constant"]) == 2
+    assert len(base["all"][0]) == len(exp.CONSTANT_GRID)
+    assert (tmp_path / "base" / "baselines.json").exists() and (tmp_path / "base" / "baselines.png").exists()
+    rob = exp.main(["--robustness", str(run), *tiny])
+    saved = json.loads((run / "robustness.json").read_text())
+    assert (run / "robustness.png").exists()
+    assert saved["magnitudes"] == [0.0, 40.0] and saved["seed"] == 0
+    for k in ("learned", "zero", "best_constant"):
+        assert len(saved[k]) == 2 and all(0 <= r["survived"] <= 2 for r in saved[k]), k
+    # 30 steps end before the first push (3 s): nothing falls, every policy earns the same study
+    # reward profile of its F: c + 1e-6 <= 1 + 1e-6 per step while T < 2 s, F rising to 3 Hz (c -> 1)
+    assert saved["zero"][0]["survived"] == 2
+    assert 20 < saved["zero"][0]["mean_reward"] <= 30 * (1 + 1e-6)
+    assert rob["command"].startswith("python -m experiments.biped --robustness")
