@@ -101,6 +101,10 @@ def parse_args(argv=None):
     p.add_argument("--baselines-from", default=None, metavar="JSON",
                    help="--robustness: take the zero / constant actions' rows from this baselines.json where its "
                         "test matches (same magnitudes, episodes, steps, key) instead of recomputing them")
+    p.add_argument("--search", type=float, nargs="+", default=None, metavar="N",
+                   help="no training: the cross-entropy method over constant (open-loop) and feedback policies at "
+                        "each push magnitude N, each result then run on the study's test; writes OUT/search.json")
+    p.add_argument("--search-iterations", type=int, default=12)
     p.add_argument("--magnitudes", type=float, nargs="+", default=list(MAGNITUDES),
                    help="push magnitudes (N) of --baselines and --robustness")
     args = p.parse_args(argv)
@@ -294,10 +298,10 @@ def passive_baselines(magnitudes=MAGNITUDES, grid=CONSTANT_GRID, episodes: int =
         t0 = time.perf_counter()
         env = jaxnav.make("biped", physics=physics, reward="study", push_magnitude=float(mag))
         res = test_constant(env, actions, jax.random.PRNGKey(key), episodes=episodes, steps=steps)
-        best = max(range(len(res)), key=lambda i: (res[i]["survived"], res[i]["mean_reward"]))
         row = lambda i: {"F_hz": grid[i][0], "A": grid[i][1], "O_rad": grid[i][2], **_short(res[i])}  # noqa: E731
         out["all"].append([row(i) for i in range(len(res))])
-        out["best_constant"].append(row(best))
+        best = best_constant(out["all"][-1])
+        out["best_constant"].append(out["all"][-1][best])
         if zero is not None:
             out["zero"].append(row(zero))
         if progress:
@@ -308,8 +312,80 @@ def passive_baselines(magnitudes=MAGNITUDES, grid=CONSTANT_GRID, episodes: int =
     return out
 
 
+def best_constant(rows: list) -> int:
+    """Index of the best row: most episodes survived, then the highest mean study reward (to 0.01),
+    then the smallest change from the zero action (|O|, A, |F - 3 Hz|)."""
+    return max(range(len(rows)), key=lambda i: (rows[i]["survived"], round(rows[i]["mean_reward"], 2),
+                                                -abs(rows[i]["O_rad"]), -rows[i]["A"], -abs(rows[i]["F_hz"] - 3.0)))
+
+
 def _short(r: dict) -> dict:
     return {k: r[k] for k in ("survived", "mean_reward", "rewards", "steps", "solved_episodes", "balance_summary")}
+
+
+# the closed-loop search's features: gyro (3), accelerometer (3), L / R hip pitch (2), against the
+# standing robot's reading, each over a typical size under a push (rad/s, m/s^2, rad)
+FEATURES = (3, 4, 5, 0, 1, 2, 12, 13)
+FEATURE_SCALE = (1.0, 1.0, 1.0, 2.0, 2.0, 2.0, 0.1, 0.1)
+
+
+def feedback_policy(obs_rest):
+    """policy(theta [P, 2, 9], obs [P * E, 16]): F at 3 Hz, A and O from a linear map of the features
+    (through tanh); theta[:, :, 8] are the biases. With zero weights it is a constant action."""
+    import jax.numpy as jnp
+    idx = jnp.asarray(FEATURES)
+    scale = jnp.asarray(FEATURE_SCALE)
+
+    def policy(theta, obs):
+        f = (obs[:, idx] - obs_rest[idx]) / scale
+        th = jnp.repeat(theta, obs.shape[0] // theta.shape[0], axis=0)
+        amp_off = jnp.tanh(jnp.einsum("nkf,nf->nk", th[:, :, :8], f) + th[:, :, 8])
+        return jnp.concatenate([jnp.zeros((obs.shape[0], 1)), amp_off], axis=1)
+    return policy
+
+
+def policy_search(magnitude: float, family: str = "feedback", iterations: int = 12, population: int = 32,
+                  episodes: int = 4, steps: int = 300, seed: int = 0, physics: str = "native",
+                  progress: bool = True) -> dict:
+    """The cross-entropy method over one policy family at push `magnitude`: "constant" (open loop:
+    A and O biases only) or "feedback" (A and O linear in gyro, accelerometer and hip angles). Each
+    iteration scores `population` policies on the same `episodes` episodes of `steps` steps (first
+    push +x in even episodes, -x in odd) by the mean steps survived plus the study reward / 1000,
+    and refits a diagonal Gaussian to the best sixth. Returns the search's history and its mean."""
+    import jax
+    import jax.numpy as jnp
+    import numpy as np
+
+    import jaxnav
+    env = jaxnav.make("biped", physics=physics, reward="study", push_magnitude=float(magnitude))
+    rest = env.reset(jax.random.PRNGKey(0)).obs
+    policy = feedback_policy(rest)
+    rng = np.random.default_rng(seed)
+    mu = np.zeros((2, 9))
+    mu[0, 8] = -1.0  # A's bias: a[1] <= 0 stands
+    sd = np.full((2, 9), 0.6 if family == "feedback" else 0.0)
+    sd[:, 8] = 0.5
+    n_elite = max(2, population // 6)
+    history = []
+    for it in range(iterations):
+        t0 = time.perf_counter()
+        theta = mu + sd * rng.standard_normal((population, 2, 9))
+        theta[0] = mu
+        res = test_policies(env, policy, jnp.asarray(theta, jnp.float32), population,
+                            jax.random.PRNGKey(30_000 + 1000 * seed + it), episodes=episodes, steps=steps)
+        score = np.array([np.mean(r["steps"]) + r["mean_reward"] / 1000 for r in res])
+        elite = np.argsort(-score)[:n_elite]
+        mu, sd = theta[elite].mean(0), theta[elite].std(0) + 0.02 * (sd > 0)
+        history.append({"iteration": it, "mean_policy_survived": res[0]["survived"],
+                        "best_survived": int(max(r["survived"] for r in res)),
+                        "elite_mean_steps": float(np.mean([np.mean(res[i]["steps"]) for i in elite]))})
+        if progress:
+            print(f"  search {family} {magnitude:g} N, iteration {it}: mean policy {res[0]['survived']}/{episodes}, "
+                  f"best {history[-1]['best_survived']}/{episodes}, elite mean steps "
+                  f"{history[-1]['elite_mean_steps']:.0f}/{steps} [{time.perf_counter() - t0:.0f} s]", flush=True)
+    return {"magnitude": magnitude, "family": family, "iterations": iterations, "population": population,
+            "episodes": episodes, "steps": steps, "seed": seed, "history": history, "theta": mu.tolist(),
+            "policy": policy, "env": env}
 
 
 def load_policy(run_dir: str, env):
@@ -607,6 +683,8 @@ def run_seed(args, seed: int) -> dict:
 
 def main(argv=None):
     args = parse_args(argv)
+    if args.search:
+        return _search(args)
     if args.baselines or args.robustness:
         return _curves(args)
     results = {seed: run_seed(args, seed) for seed in args.seeds}
@@ -621,6 +699,34 @@ def main(argv=None):
         with open(os.path.join(folder, f"{tag}-seeds.json"), "w") as f:
             json.dump(_finite(agg), f, indent=1)
     return {s: {k: v for k, v in r.items() if not k.startswith("_")} for s, r in results.items()}
+
+
+def _search(args) -> dict:
+    """--search: for each magnitude and family, CEM, then the study's test of the search's mean."""
+    import jax
+    import jax.numpy as jnp
+    rows = []
+    for mag in args.search:
+        for family in ("constant", "feedback"):
+            found = policy_search(mag, family, iterations=args.search_iterations, physics=args.physics,
+                                  progress=not args.no_progress)
+            test = test_policies(found.pop("env"), found.pop("policy"), jnp.asarray([found["theta"]], jnp.float32), 1,
+                                 jax.random.PRNGKey(TEST_KEY), episodes=args.test_episodes, steps=args.test_steps)[0]
+            found["test"] = _short(test)
+            rows.append(found)
+            if not args.no_progress:
+                print(f"  {family} policy at {mag:g} N, the study's test: {test['survived']}/{test['episodes']}, "
+                      f"mean study reward {test['mean_reward']:.1f}", flush=True)
+    folder = args.out or os.path.join("runs", "biped-search")
+    os.makedirs(folder, exist_ok=True)
+    out = {"command": "python -m experiments.biped --search " + " ".join(f"{m:g}" for m in args.search)
+           + (f" --search-iterations {args.search_iterations}" if args.search_iterations != 12 else ""),
+           "features": {"obs_index": list(FEATURES), "scale": list(FEATURE_SCALE)},
+           "test": {"episodes": args.test_episodes, "steps": args.test_steps, "key": TEST_KEY}, "searches": rows}
+    with open(os.path.join(folder, "search.json"), "w") as f:
+        json.dump(_finite(out), f, indent=1)
+    print(f"wrote {os.path.join(folder, 'search.json')}")
+    return out
 
 
 def _curves(args) -> dict:
