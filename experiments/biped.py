@@ -347,7 +347,8 @@ def feedback_policy(obs_rest):
 def policy_search(magnitude: float, family: str = "feedback", iterations: int = 12, population: int = 32,
                   episodes: int = 4, steps: int = 300, seed: int = 0, physics: str = "native",
                   progress: bool = True) -> dict:
-    """The cross-entropy method over one policy family at push `magnitude`: "constant" (open loop:
+    """The cross-entropy method over one policy family at pushes of exactly `magnitude` N (no
+    randomization; the first at 3 s): "constant" (open loop:
     A and O biases only) or "feedback" (A and O linear in gyro, accelerometer and hip angles). Each
     iteration scores `population` policies on the same `episodes` episodes of `steps` steps (first
     push +x in even episodes, -x in odd) by the mean steps survived plus the study reward / 1000,
@@ -357,7 +358,9 @@ def policy_search(magnitude: float, family: str = "feedback", iterations: int = 
     import numpy as np
 
     import jaxnav
-    env = jaxnav.make("biped", physics=physics, reward="study", push_magnitude=float(magnitude))
+    # every push exactly `magnitude` (no +-25 %): a policy that survives the top of the test's
+    # randomization (1.25 x its magnitude) survives each of its pushes
+    env = jaxnav.make("biped", physics=physics, reward="study", push_magnitude=float(magnitude), push_randomization=0.0)
     rest = env.reset(jax.random.PRNGKey(0)).obs
     policy = feedback_policy(rest)
     rng = np.random.default_rng(seed)

@@ -81,3 +81,15 @@ def test_baselines_and_robustness_commands_tiny(tmp_path):
     assert saved["zero"][0]["survived"] == 2
     assert 20 < saved["zero"][0]["mean_reward"] <= 30 * (1 + 1e-6)
     assert rob["command"].startswith("python -m experiments.biped --robustness")
+
+
+def test_passive_stand_survives_one_25_n_push_and_falls_at_31_n():
+    """The passive stand's limit (docs/biped.md): the zero action rides out a single 25 N push from
+    either side and falls after one of 31.25 N (the top of the 25 N test's +-25 % draw)."""
+    import jaxnav
+    from experiments import biped as exp
+    for mag, survives in ((25.0, True), (31.25, False)):
+        env = jaxnav.make("biped", physics="native", push_magnitude=mag, push_randomization=0.0, push_period=60.0)
+        r = exp.test_constant(env, [[0.0, 0.0, 0.0]], jax.random.PRNGKey(0), episodes=2, steps=140)[0]
+        assert r["survived"] == (2 if survives else 0), (mag, r["steps"])
+        assert r["balance"]["pushes"] == [1, 1]
