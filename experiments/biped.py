@@ -5,6 +5,9 @@
     python -m experiments.biped --full                 # the study's scale: keras-rl DDPG, 1 env, 1M steps
     python -m experiments.biped --physics mjx          # MJX physics (slow to compile and step on a CPU)
     python -m experiments.biped --resume runs/biped-td3-parallel-s0
+    python -m experiments.biped --baselines            # the passive stand against push magnitude (no training)
+    python -m experiments.biped --robustness runs/biped-td3-parallel-s0   # learned vs passive against push magnitude
+    python -m experiments.biped --search 29 30         # CEM over constant and feedback policies at fixed pushes
 
 The task is `jaxnav.make("biped")` (jaxnav/envs/biped.py): 16 observations, 3 CPG actions,
 the study's reward and alive band, alternating pushes. Training runs in `jaxnav.trainer.train`
@@ -21,7 +24,8 @@ test passed too, else null.
 Writes into --out (default runs/biped-<algo>-<preset>-s<seed>): metrics.csv, tb/
 (TensorBoard), checkpoint.npz, reward_curve.png, test_table.png (the study's table 4.2),
 episode.png (one test episode: CoM height, four foot forces, CPG parameters, pushes),
-filmstrip.png where offscreen OpenGL works, summary.json; with several seeds also
+filmstrip.png where offscreen OpenGL works, summary.json (`eval`: the final test with its
+balance metrics, `eval.balance` per episode and `eval.balance_summary`); with several seeds also
 runs/biped-<algo>-<preset>-seeds.json and reward_curve_seeds.png.
 """
 from __future__ import annotations

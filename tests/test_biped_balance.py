@@ -83,13 +83,18 @@ def test_baselines_and_robustness_commands_tiny(tmp_path):
     assert rob["command"].startswith("python -m experiments.biped --robustness")
 
 
-def test_passive_stand_survives_one_25_n_push_and_falls_at_31_n():
+def test_passive_stand_survives_one_25_n_push_and_a_lean_survives_30_n_from_one_side_only():
     """The passive stand's limit (docs/biped.md): the zero action rides out a single 25 N push from
-    either side and falls after one of 31.25 N (the top of the 25 N test's +-25 % draw)."""
+    either side and falls after one of 30 N; a hip lean of 0.1 rad towards a 30 N push survives it,
+    and the same lean falls to the push from the other side."""
     import jaxnav
     from experiments import biped as exp
-    for mag, survives in ((25.0, True), (31.25, False)):
-        env = jaxnav.make("biped", physics="native", push_magnitude=mag, push_randomization=0.0, push_period=60.0)
-        r = exp.test_constant(env, [[0.0, 0.0, 0.0]], jax.random.PRNGKey(0), episodes=2, steps=140)[0]
-        assert r["survived"] == (2 if survives else 0), (mag, r["steps"])
-        assert r["balance"]["pushes"] == [1, 1]
+    zero, lean = [0.0, 0.0, 0.0], exp.cpg_action(3.0, 0.0, 0.1)
+    one_push = dict(physics="native", push_randomization=0.0, push_period=60.0)  # at 3 s: +x in episode 0, -x in 1
+    r = exp.test_constant(jaxnav.make("biped", push_magnitude=25.0, **one_push), [zero], jax.random.PRNGKey(0),
+                          episodes=2, steps=140)[0]
+    assert r["survived"] == 2 and r["balance"]["pushes"] == [1, 1]
+    rz, rl = exp.test_constant(jaxnav.make("biped", push_magnitude=30.0, **one_push), [zero, lean],
+                               jax.random.PRNGKey(0), episodes=2, steps=140)
+    assert rz["survived"] == 0, rz["steps"]
+    assert rl["steps"][0] == 140 and rl["steps"][1] < 140, rl["steps"]

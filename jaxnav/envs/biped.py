@@ -86,7 +86,7 @@ class BipedConfig:
     z_max: float = 1.0
     xy_max: float = 0.5
     # pushes
-    push_magnitude: float = 20.0          # N (0: no pushes); calibrated: standing survives 20 N, not 30 (README)
+    push_magnitude: float = 20.0          # N (0: no pushes); standing still survives 20 N, not 25 (docs/biped.md)
     push_duration: float = 0.2            # s
     push_period: float = 5.0              # s between push starts
     push_start: float = 3.0               # s: the first push (after the study's 2-5 s ramp of the reward)
