@@ -206,7 +206,9 @@ def offscreen_renderer(model, height: int, width: int, what: str = "render"):
     import mujoco
     backend = gl_backend()
     if backend is None:
-        _say_skipped(what, "no display and no EGL / OSMesa library (set MUJOCO_GL to choose a backend)")
+        gl = os.environ.get("MUJOCO_GL", "").strip()
+        _say_skipped(what, f"MUJOCO_GL={gl}" if gl else "no display and no EGL / OSMesa library (set MUJOCO_GL to "
+                     "choose a backend)")
         return None
     try:
         if not os.environ.get("MUJOCO_GL") and backend in ("egl", "osmesa"):

@@ -98,3 +98,35 @@ def test_passive_stand_survives_one_25_n_push_and_a_lean_survives_30_n_from_one_
                                jax.random.PRNGKey(0), episodes=2, steps=140)
     assert rz["survived"] == 0, rz["steps"]
     assert rl["steps"][0] == 140 and rl["steps"][1] < 140, rl["steps"]
+
+
+def _headless(code, **env_vars):
+    import os
+    import subprocess
+    import sys
+    env = {k: v for k, v in os.environ.items() if k not in ("DISPLAY", "WAYLAND_DISPLAY", "MUJOCO_GL")}
+    env.update(env_vars)
+    return subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True, timeout=300)
+
+
+RENDER_TWICE = ("import mujoco; from jaxnav import render; from jaxnav.envs import biped; m = biped.load_model()\n"
+                "for _ in range(2):\n"
+                "    r = render.offscreen_renderer(m, 32, 32, what='frame.png')\n"
+                "    print('renderer', r is not None)\n"
+                "    r is not None and r.close()\n")
+
+
+def test_headless_render_never_asks_glfw_for_a_display():
+    """No display, MUJOCO_GL unset: EGL / OSMesa where installed, else one skip line; never GLFW's
+    'DISPLAY environment variable is missing' warning."""
+    out = _headless(RENDER_TWICE)
+    assert out.returncode == 0, out.stderr[-2000:]
+    assert "GLFW" not in out.stderr and "DISPLAY" not in out.stderr, out.stderr[-2000:]
+    lines = out.stdout.splitlines()
+    assert lines.count("renderer True") == 2 or sum("skipped" in ln for ln in lines) == 1, lines
+
+
+def test_render_switched_off_says_skipped_once():
+    out = _headless(RENDER_TWICE, MUJOCO_GL="off")
+    assert out.returncode == 0, out.stderr[-2000:]
+    assert out.stdout.splitlines() == ["frame.png skipped: MUJOCO_GL=off", "renderer False", "renderer False"], out.stdout
