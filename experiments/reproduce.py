@@ -1,0 +1,649 @@
+"""Reproduce every study with its own default command, beside the paper and a trivial baseline.
+
+    python -m experiments.reproduce --quick                 # one seed per study (see the times below)
+    python -m experiments.reproduce                         # every study on its default seeds
+    python -m experiments.reproduce --only corridor,biped   # some studies
+    python -m experiments.reproduce --seeds 0 1 --out runs/two-seeds
+    python -m experiments.reproduce --docs                  # rewrite the docs' tables (no training)
+    python -m experiments.reproduce --docs --from runs/reproduce   # ... from a new report first
+
+Each study runs as its own command in a subprocess (`python -m experiments.corridor --seed S --out
+DIR/corridor/sS`, `experiments.biped`, `experiments.robotis --stage N`, `experiments.reward_shaping`,
+each with its defaults), then its baselines (`python -m experiments.baselines`: random and scripted
+policies, or the biped's constant actions, on the same test through the same evaluation code). The
+numbers come from each run's summary.json. Resumable: a study whose runs finished is kept, a killed
+run continues with the rest (use another --out for other settings). One progress line per study;
+each command's output goes to its folder's log.txt.
+
+Writes DIR/report.md (per study: what the paper reports, what jaxnav measured as median and range
+over seeds, the baselines, the command, the figures), DIR/results.json (per study and seed the
+headline metrics; the jaxnav commit, jax / mujoco versions, CPU, cores, date) and DIR/figures/.
+
+--docs rewrites every block between `<!-- table: NAME -->` and `<!-- /table -->` in README.md and
+docs/**/*.md from the committed docs/results/results.json and benchmarks/results/*.json; with
+--from DIR it first copies DIR's results.json and figures into docs/results/.
+"""
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import datetime
+import json
+import os
+import platform
+import shutil
+import statistics
+import subprocess
+import sys
+import time
+from typing import Callable, Optional
+
+ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+DOCS_RESULTS = os.path.join("docs", "results")
+
+
+def human_data() -> str:
+    """The study's human tele-operation data: $JAXNAV_HUMAN_DATA, else $JAXNAV_SHARED's, else ../shared's."""
+    shared = os.environ.get("JAXNAV_SHARED") or os.path.join(ROOT, "..", "shared")
+    return os.path.normpath(os.environ.get("JAXNAV_HUMAN_DATA",
+                                           os.path.join(shared, "data", "hrse", "human_data_1000.mat")))
+
+
+# ----------------------------------------------------------------------------- the studies
+@dataclasses.dataclass(frozen=True)
+class Study:
+    key: str
+    title: str
+    paper: str                    # what the paper reports, one sentence
+    page: str                     # the docs page
+    seeds: tuple[int, ...]        # the study's default seeds
+    expected_s: float             # about how long one seed takes (per_seed) or the whole run, on a quiet 2-core CPU
+    args: Callable                # (seeds, quick) -> the study command's arguments after `python -m`
+    per_seed: bool = True         # one command per seed (--seed S) or one for all seeds (--seeds ...)
+    baseline: Optional[str] = None  # experiments.baselines --study NAME
+    figures: tuple[str, ...] = ()   # files of the (first seed's) run folder to show
+    pair: Optional[str] = None      # the plain study this one is compared with (human data vs plain)
+
+
+def _corridor(env: str, demos: bool):
+    def args(seed, quick):
+        a = ["experiments.corridor", "--seed", str(seed)]
+        if env != "corridor":
+            a += ["--env", env]
+        if demos:
+            a += ["--demos", human_data()]
+        return a + ["--no-progress"]
+    return args
+
+
+STUDIES = (
+    Study("corridor", "hrse corridor",
+          "DDPG learns the corridor; with human data it reaches plain DDPG's reward in 20 % of the steps and has "
+          "no collision on 20 random missions after 2.5 h of training",
+          "docs/corridor.md", (0, 1, 2, 3, 4), 30, _corridor("corridor", False), baseline="corridor",
+          figures=("reward_curve.png", "trajectories.png")),
+    Study("corridor-human", "hrse corridor + human data", "(as above: 20 % of plain DDPG's steps)",
+          "docs/corridor.md", (0, 1, 2, 3, 4), 30, _corridor("corridor", True), baseline="corridor",
+          figures=("reward_curve.png", "trajectories.png"), pair="corridor"),
+    Study("maze", "hrse maze",
+          "with human data DDPG reaches plain DDPG's reward in 16 % of the steps; no collision on 20 random "
+          "missions after under 2 h of training",
+          "docs/corridor.md", (0, 1, 2, 3, 4), 45, _corridor("maze", False), baseline="maze",
+          figures=("reward_curve.png", "trajectories.png")),
+    Study("maze-human", "hrse maze + human data", "(as above: 16 % of plain DDPG's steps)",
+          "docs/corridor.md", (0, 1, 2, 3, 4), 35, _corridor("maze", True), baseline="maze",
+          figures=("reward_curve.png", "trajectories.png"), pair="maze"),
+    Study("biped", "SARAH-like biped balance",
+          "no test episode passes the bar (survive 3000 steps with reward > 30): best test reward 25.4, one of 5 "
+          "episodes fell at 386 steps",
+          "docs/biped.md", (0, 1, 2), 100,
+          lambda seed, quick: ["experiments.biped", "--seeds", str(seed), "--no-progress", "--no-filmstrip"],
+          baseline="biped", figures=("test_table.png", "episode.png", "reward_curve.png")),
+    *(Study(f"robotis-stage{n}", f"ROBOTIS stage {n}, DQN",
+            "per-episode reward and max-Q curves only (no success rate published); jaxnav's goal: "
+            f"{95 if n < 3 else 90} % of missions reached",
+            "docs/robotis.md", (0, 1, 2), {1: 300, 2: 400, 3: 250, 4: 200}[n],
+            (lambda n: lambda seeds, quick: ["experiments.robotis", "--stage", str(n), "--seeds",
+                                             *map(str, seeds), "--no-progress"])(n),
+            per_seed=False, baseline=f"robotis-stage{n}", figures=("reward_curve.png", "q_curve.png", "trajectories.png"))
+      for n in (1, 2, 3, 4)),
+    Study("reward-shaping", "reward shaping, DQN / QR-DQN",
+          "best positioning accuracy 87.3 % without and 74.5 % with the obstacle",
+          "docs/reward-shaping.md", (0, 1, 2), 600,
+          lambda seeds, quick: ["experiments.reward_shaping", "--seeds", *map(str, seeds), "--no-progress"],
+          per_seed=False, baseline="reward-shaping", figures=("curves.png",)),
+)
+BY_KEY = {s.key: s for s in STUDIES}
+
+
+# ----------------------------------------------------------------------------- headline metrics per seed
+def seed_metrics(study: Study, summary: dict) -> dict:
+    """summary.json -> {seed: headline metrics} (one summary holds one seed, or all of them)."""
+    if study.key.startswith(("corridor", "maze")):
+        ev, tts = summary["eval"], summary.get("time_to_solve")
+        wall = summary.get("wall_s", {})
+        return {str(summary["seed"]): {
+            "solved": tts is not None, "env_steps_to_solve": tts and tts["env_steps"],
+            "wall_s_to_solve": tts and tts["wall_s"], "eval_success": ev.get("success"),
+            "eval_collision": ev.get("collision"), "eval_missions": ev["missions"], "eval_steps": summary.get("eval_steps"),
+            "env_steps": summary["env_steps"],
+            "wall_s": round((wall.get("train_and_compile") or 0) + (wall.get("eval") or 0), 1)}}
+    if study.key == "biped":
+        ev, wall = summary["eval"], summary.get("wall_s", {})
+        return {str(summary["seed"]): {
+            "survived": ev["survived"], "episodes": ev["episodes"], "mean_reward": round(ev["mean_reward"], 2),
+            "solved": bool(ev["solved"]), "time_to_solve_s": summary.get("time_to_solve"),
+            "env_steps": summary["env_steps"], "push_n": summary.get("push"), "wall_s": wall.get("total")}}
+    if study.key.startswith("robotis"):
+        n = max(len(summary["per_seed"]), 1)
+        return {str(p["seed"]): {"success_rate": p["success_rate"], "missions": p["missions"],
+                                 "goals_per_episode": round(p["goals_per_episode"], 2),
+                                 "collision_free": p["collision_free"],
+                                 "env_steps": summary["env_steps_per_seed"],
+                                 "wall_s": round(summary["wall_s"] / n, 1), "wall_s_all_seeds": round(summary["wall_s"], 1)}
+                for p in summary["per_seed"]}
+    if study.key == "reward-shaping":
+        out = {}
+        for algo, by_reward in summary["results"].items():
+            for reward, by_scen in by_reward.items():
+                for scen, r in by_scen.items():
+                    for i, seed in enumerate(summary["seeds"]):
+                        out.setdefault(str(seed), {})[f"{algo}/{reward}/{scen}"] = {
+                            "accuracy": round(r["accuracy_per_seed"][i], 4),
+                            "final_distance": round(r["final_distance"][i], 3)}
+        n = max(len(summary["seeds"]), 1)
+        for seed in out:
+            out[seed]["wall_s"] = round(summary["wall_s"] / n, 1)
+        return out
+    raise KeyError(study.key)
+
+
+# ----------------------------------------------------------------------------- running
+def _fmt_s(s) -> str:
+    return f"{s / 60:.1f} min" if s >= 90 else f"{s:.0f} s"
+
+
+def _run(argv: list[str], folder: str, log_name: str = "log.txt") -> tuple[int, float]:
+    """`python -m argv...` with its output in folder/log_name; (exit code, seconds)."""
+    os.makedirs(folder, exist_ok=True)
+    t0 = time.perf_counter()
+    with open(os.path.join(folder, log_name), "w") as log:
+        log.write("$ python -m " + " ".join(argv) + "\n")
+        log.flush()
+        rc = subprocess.call([sys.executable, "-m", *argv], stdout=log, stderr=subprocess.STDOUT, cwd=ROOT,
+                             env=dict(os.environ, PYTHONUNBUFFERED="1"))
+    return rc, time.perf_counter() - t0
+
+
+def _command(argv: list[str], out: str) -> str:
+    text = "python -m " + " ".join(argv) + f" --out {out}"
+    return text.replace(human_data(), "../shared/data/hrse/human_data_1000.mat")
+
+
+def short_command(command: str) -> str:
+    """A study's command as a user types it: without the output folder and the log-only flags."""
+    words = command.split()
+    if "--out" in words:
+        k = words.index("--out")
+        words = words[:k] + words[k + 2:]
+    return " ".join(w for w in words if w not in ("--no-progress", "--no-filmstrip"))
+
+
+def run_study(study: Study, seeds, quick: bool, out: str, log=print) -> dict:
+    """Run (or keep) every seed of `study`, then its baselines; the study's entry of results.json."""
+    folder = os.path.join(out, study.key)
+    entry = {"title": study.title, "paper": study.paper, "page": study.page, "seeds": list(seeds), "runs": {},
+             "commands": [], "failed": []}
+    jobs = ([(seed, os.path.join(folder, f"s{seed}"), study.args(seed, quick)) for seed in seeds] if study.per_seed
+            else [(tuple(seeds), folder, study.args(list(seeds), quick))])
+    todo = [j for j in jobs if not os.path.exists(os.path.join(j[1], "summary.json"))]
+    # vmapped seeds share one compile: a run of fewer seeds takes a little less
+    expected = study.expected_s * (len(todo) if study.per_seed else (0.5 + len(seeds) / 6) * bool(todo))
+    log(f"{study.key}: seeds {list(seeds)}, {len(jobs) - len(todo)} of {len(jobs)} run(s) kept; expected about "
+        f"{_fmt_s(expected)} ...")
+    t0 = time.perf_counter()
+    for seed, run_dir, argv in jobs:
+        entry["commands"].append(_command(argv, run_dir))
+        summary = os.path.join(run_dir, "summary.json")
+        if not os.path.exists(summary):
+            if os.path.isdir(run_dir):
+                shutil.rmtree(run_dir)   # a killed run: start it afresh (a study's --out must be new)
+            rc, _ = _run(argv + ["--out", run_dir], run_dir)
+            if rc != 0 or not os.path.exists(summary):
+                entry["failed"].append({"seed": seed, "exit_code": rc, "log": os.path.join(run_dir, "log.txt")})
+                log(f"  {study.key} seed {seed}: exit code {rc}, see {os.path.join(run_dir, 'log.txt')}")
+                continue
+        with open(summary) as f:
+            entry["runs"].update(seed_metrics(study, json.load(f)))
+    entry["wall_s"] = round(time.perf_counter() - t0, 1)
+    if study.baseline:
+        entry["baselines"] = run_baselines(study, seeds, out, entry, log)
+    entry["figures"] = copy_figures(study, jobs, out)
+    log(f"{study.key}: {headline(study.key, entry)} ({_fmt_s(entry['wall_s'])})")
+    return entry
+
+
+def run_baselines(study: Study, seeds, out: str, entry: dict, log=print) -> Optional[dict]:
+    """The study's baselines on the same test (experiments.baselines), kept across studies that share it."""
+    path = os.path.join(out, "baselines", f"{study.baseline}-s{'-'.join(map(str, seeds))}.json")
+    if not os.path.exists(path):
+        argv = ["experiments.baselines", "--study", study.baseline, "--seeds", *map(str, seeds), "--out", path]
+        runs = list(entry["runs"].values())
+        if study.key.startswith(("corridor", "maze")) and runs:
+            argv += ["--missions", str(runs[0]["eval_missions"]), "--eval-steps", str(runs[0]["eval_steps"])]
+        if study.key == "biped" and runs and runs[0].get("push_n") is not None:
+            argv += ["--push", str(runs[0]["push_n"])]
+        rc, dt = _run(argv, os.path.dirname(path), f"{study.baseline}-log.txt")
+        if rc != 0:
+            log(f"  {study.key} baselines: exit code {rc}, see {os.path.join(os.path.dirname(path), study.baseline + '-log.txt')}")
+            return None
+    with open(path) as f:
+        return json.load(f)["baselines"]
+
+
+def copy_figures(study: Study, jobs, out: str) -> list[str]:
+    """The first run's figures as DIR/figures/<study>-<name> (paths relative to DIR)."""
+    os.makedirs(os.path.join(out, "figures"), exist_ok=True)
+    copied = []
+    run_dir = jobs[0][1]
+    for name in study.figures:
+        src = os.path.join(run_dir, name)
+        if os.path.exists(src):
+            rel = os.path.join("figures", f"{study.key}-{name}")
+            shutil.copyfile(src, os.path.join(out, rel))
+            copied.append(rel)
+    return copied
+
+
+def environment() -> dict:
+    """What a result depends on besides the seed: the code, the libraries, the machine."""
+    import importlib.metadata as md
+
+    def version(pkg):
+        try:
+            return md.version(pkg)
+        except md.PackageNotFoundError:
+            return None
+    try:
+        commit = subprocess.run(["git", "rev-parse", "HEAD"], cwd=ROOT, capture_output=True, text=True).stdout.strip()
+        dirty = bool(subprocess.run(["git", "status", "--porcelain", "--untracked-files=no"], cwd=ROOT,
+                                    capture_output=True, text=True).stdout.strip())
+    except OSError:
+        commit, dirty = None, None
+    cpu = platform.processor() or None
+    try:
+        with open("/proc/cpuinfo") as f:
+            cpu = next((ln.split(":", 1)[1].strip() for ln in f if ln.startswith("model name")), cpu)
+    except OSError:
+        pass
+    return {"jaxnav_commit": commit or None, "uncommitted_changes": dirty, "jax": version("jax"),
+            "jaxlib": version("jaxlib"), "mujoco": version("mujoco"), "python": platform.python_version(),
+            "cpu": cpu, "cores": os.cpu_count(), "platform": platform.platform(),
+            "date": datetime.datetime.now(datetime.timezone.utc).strftime("%Y-%m-%dT%H:%M:%SZ"),
+            "load_average_start": [round(x, 2) for x in os.getloadavg()]}
+
+
+# ----------------------------------------------------------------------------- summaries
+def med_range(values, fmt="{:g}") -> str:
+    """'median (min-max)' of the values that are not None; '-' if none."""
+    v = [x for x in values if x is not None]
+    if not v:
+        return "-"
+    m = statistics.median(v)
+    return fmt.format(m) if min(v) == max(v) else f"{fmt.format(m)} ({fmt.format(min(v))}-{fmt.format(max(v))})"
+
+
+def _pct(x):
+    return f"{100 * x:.0f} %"
+
+
+def _k(x):
+    return f"{x / 1e6:.2f}M"
+
+
+def headline(key: str, entry: dict) -> str:
+    """jaxnav's result in one line: median (range) over seeds."""
+    runs = list(entry.get("runs", {}).values())
+    if not runs:
+        return "no finished run"
+    if key.startswith(("corridor", "maze")):
+        solved = [r for r in runs if r["solved"]]
+        text = (f"{len(solved)}/{len(runs)} seeds reach {runs[0]['eval_missions']}/{runs[0]['eval_missions']} "
+                f"missions; env steps to that {med_range([r['env_steps_to_solve'] for r in solved], '{:,.0f}')}, "
+                f"{med_range([r['wall_s_to_solve'] for r in solved], '{:.0f}')} s; final evaluation "
+                f"{med_range([r['eval_success'] for r in runs], '{:.0f}')}/{runs[0]['eval_missions']} missions")
+        return text
+    if key == "biped":
+        return (f"{sum(r['solved'] for r in runs)}/{len(runs)} seeds pass the study's test; survived "
+                f"{med_range([r['survived'] for r in runs], '{:.0f}')}/{runs[0]['episodes']} episodes, test reward "
+                f"{med_range([r['mean_reward'] for r in runs], '{:.1f}')}")
+    if key.startswith("robotis"):
+        return f"missions reached {med_range([r['success_rate'] for r in runs], '{:.0%}')} over seeds"
+    if key == "reward-shaping":
+        cfgs = [k for k in runs[0] if "/" in k]
+        best = max(cfgs, key=lambda c: statistics.median(r[c]["accuracy"] for r in runs))
+        return (f"best configuration {best}: accuracy {med_range([r[best]['accuracy'] for r in runs], '{:.1%}')}")
+    return ""
+
+
+def ratio_line(entry: dict, plain: dict) -> Optional[str]:
+    """Human data against plain: per seed, env steps to solve with / without."""
+    ratios = []
+    for seed, r in entry.get("runs", {}).items():
+        p = plain.get("runs", {}).get(seed)
+        if p and r["solved"] and p["solved"] and p["env_steps_to_solve"]:
+            ratios.append(r["env_steps_to_solve"] / p["env_steps_to_solve"])
+    if not ratios:
+        return None
+    return f"env steps to solve with / without human data: {med_range(ratios, '{:.2f}')}x over {len(ratios)} seed(s)"
+
+
+def baseline_lines(key: str, baselines: Optional[dict]) -> list[str]:
+    """The baselines' results on the same test, one line each."""
+    if not baselines:
+        return ["(baselines not run)"]
+    lines = []
+    for name, per_seed in baselines.items():
+        if name == "grid":
+            continue
+        if key.startswith(("corridor", "maze", "robotis")):
+            vals = list(per_seed.values())
+            lines.append(f"{name}: {med_range([v['success_rate'] for v in vals], '{:.0%}')} of missions reached "
+                         f"(collisions {med_range([v.get('collision') for v in vals], '{:.0f}')} of {vals[0]['missions']})")
+        elif key == "biped":
+            vals = list(per_seed.values())
+            lines.append(f"{name}: survived {med_range([v['survived'] for v in vals], '{:.0f}')}/{vals[0]['episodes']}, "
+                         f"test reward {med_range([v['mean_reward'] for v in vals], '{:.1f}')}, "
+                         f"passes the test on {sum(v['solved'] for v in vals)}/{len(vals)} seeds")
+        elif key == "reward-shaping":
+            parts = [f"{cfg} {med_range([v['accuracy'] for v in by_seed.values()], '{:.1%}')}"
+                     for cfg, by_seed in per_seed.items()]
+            lines.append(f"{name}: accuracy " + "; ".join(parts))
+    return lines
+
+
+def baseline_short(key: str, baselines: Optional[dict]) -> str:
+    """The best baseline in a few words (for the README's table)."""
+    if not baselines:
+        return "-"
+    items = [(n, v) for n, v in baselines.items() if n != "grid"]
+    if key.startswith(("corridor", "maze", "robotis")):
+        parts = [f"{n} {med_range([x['success_rate'] for x in v.values()], '{:.0%}')}" for n, v in items]
+        return "; ".join(parts)
+    if key == "biped":
+        parts = [f"{n.split(' [')[0]} {med_range([x['survived'] for x in v.values()], '{:.0f}')}/"
+                 f"{next(iter(v.values()))['episodes']} survive, reward {med_range([x['mean_reward'] for x in v.values()], '{:.1f}')}"
+                 for n, v in items]
+        return "; ".join(parts)
+    if key == "reward-shaping":
+        parts = []
+        for n, v in items:
+            best = max(statistics.median(x["accuracy"] for x in by.values()) for by in v.values())
+            parts.append(f"{n} up to {best:.1%}")
+        return "; ".join(parts)
+    return "-"
+
+
+def write_report(results: dict, out: str) -> str:
+    lines = ["# jaxnav: the studies reproduced", "",
+             "Every number below is a median (range) over the seeds named, from each run's summary.json; the "
+             "baselines run on the same test through the same evaluation code. A seed fixes a run on one machine "
+             "with one set of library versions (see results.json); on another CPU or version expect the same "
+             "medians within the ranges, not the same bits.", ""]
+    env = results.get("environment", {})
+    lines += [f"Machine: {env.get('cpu')}, {env.get('cores')} cores; jax {env.get('jax')}, mujoco {env.get('mujoco')}; "
+              f"jaxnav {str(env.get('jaxnav_commit'))[:10]}; quick: {results.get('quick')}.", ""]
+    for key, entry in results["studies"].items():
+        lines += [f"## {entry['title']}", "", f"- Paper: {entry['paper']}.",
+                  f"- jaxnav (seeds {entry['seeds']}): {headline(key, entry)}."]
+        study = BY_KEY.get(key)
+        if study and study.pair and study.pair in results["studies"]:
+            r = ratio_line(entry, results["studies"][study.pair])
+            if r:
+                lines.append(f"- {r}.")
+        lines += [f"- Baseline, {b}." for b in baseline_lines(key, entry.get("baselines"))]
+        if entry.get("failed"):
+            lines.append(f"- Failed runs: {entry['failed']}.")
+        lines += ["- Command" + ("s" if len(entry["commands"]) > 1 else "") + ":", "", "```bash",
+                  *entry["commands"], "```", ""]
+        lines += [f"![{key} {os.path.basename(f)}]({f})" for f in entry.get("figures", [])]
+        lines.append("")
+    text = "\n".join(lines)
+    with open(os.path.join(out, "report.md"), "w") as f:
+        f.write(text)
+    return text
+
+
+# ----------------------------------------------------------------------------- docs
+def _load(path: str) -> Optional[dict]:
+    full = os.path.join(ROOT, path)
+    if not os.path.exists(full):
+        return None
+    with open(full) as f:
+        return json.load(f)
+
+
+def _table(header: list[str], rows: list[list[str]]) -> str:
+    out = ["| " + " | ".join(header) + " |", "|" + "|".join("---" for _ in header) + "|"]
+    out += ["| " + " | ".join(str(c).replace("|", "/") for c in row) + " |" for row in rows]
+    return "\n".join(out)
+
+
+def table_studies(results: dict) -> str:
+    """README: one row per study."""
+    rows = []
+    for key, entry in results["studies"].items():
+        runs = list(entry.get("runs", {}).values())
+        t = med_range([r.get("wall_s") for r in runs], "{:.0f}")
+        study = BY_KEY.get(key)
+        result = headline(key, entry)
+        if study and study.pair and study.pair in results["studies"]:
+            r = ratio_line(entry, results["studies"][study.pair])
+            result += f"; {r}" if r else ""
+        rows.append([entry["title"], entry["paper"], result, baseline_short(key, entry.get("baselines")),
+                     f"{t} s per seed" if t != "-" else "-", f"`{short_command(entry['commands'][0])}`" if entry["commands"] else "-",
+                     f"[page]({entry['page']})"])
+    return _table(["study", "paper", "jaxnav (median, range over seeds)", "baselines, same test", "time",
+                   "command", "more"], rows)
+
+
+def table_study_rows(keys):
+    def make(results: dict) -> str:
+        rows = []
+        for key in keys:
+            entry = results["studies"].get(key)
+            if not entry:
+                continue
+            result = headline(key, entry)
+            study = BY_KEY.get(key)
+            if study and study.pair and study.pair in results["studies"]:
+                r = ratio_line(entry, results["studies"][study.pair])
+                result += f"; {r}" if r else ""
+            rows.append([entry["title"], entry["paper"], result, "<br>".join(baseline_lines(key, entry.get("baselines")))])
+        return _table(["study", "paper", "jaxnav (median, range over seeds)", "baselines on the same missions"], rows)
+    return make
+
+
+def table_seeds(keys):
+    """Per seed: the corridor / maze headline numbers."""
+    def make(results: dict) -> str:
+        rows = []
+        for key in keys:
+            entry = results["studies"].get(key)
+            for seed, r in (entry or {}).get("runs", {}).items():
+                rows.append([entry["title"], seed, f"{r['env_steps_to_solve']:,}" if r["solved"] else "not solved",
+                             f"{r['wall_s_to_solve']:.0f}" if r["solved"] else "-",
+                             f"{r['eval_success']}/{r['eval_missions']}", r["eval_collision"]])
+        return _table(["study", "seed", "env steps to 20/20", "s to 20/20", "final evaluation", "collisions"], rows)
+    return make
+
+
+def table_environment(results: dict) -> str:
+    env = results.get("environment", {})
+    rows = [["seeds", ", ".join(sorted({str(s) for e in results["studies"].values() for s in e["seeds"]}))],
+            ["quick", str(results.get("quick"))], ["CPU", f"{env.get('cpu')}, {env.get('cores')} cores"],
+            ["jax / mujoco", f"{env.get('jax')} / {env.get('mujoco')}"], ["python", env.get("python")],
+            ["jaxnav commit", str(env.get("jaxnav_commit"))[:10]],
+            ["whole run", f"{results.get('wall_s', 0) / 60:.0f} min"]]
+    return _table(["", "results behind these tables"], rows)
+
+
+def _bench(name: str) -> Optional[dict]:
+    return _load(os.path.join("benchmarks", "results", name))
+
+
+def table_throughput(_results: dict) -> str:
+    d = _bench("cpu-2core.json")
+    if not d:
+        return "(benchmarks/results/cpu-2core.json missing: run python -m benchmarks.throughput)"
+    rows = []
+    for r in d.get("rows", d.get("results", [])):
+        if not isinstance(r, dict):
+            continue
+        rows.append([r.get("name") or r.get("kind") or r.get("mode", ""), r.get("num_envs", r.get("envs", "")),
+                     f"{r['steps_per_s']:,.0f}" if isinstance(r.get("steps_per_s"), (int, float)) else r.get("steps_per_s", "")])
+    return _table(["case", "envs", "env steps/s"], rows)
+
+
+TABLES: dict[str, Callable[[dict], str]] = {
+    "studies": table_studies,
+    "corridor": table_study_rows(("corridor", "corridor-human", "maze", "maze-human")),
+    "corridor-seeds": table_seeds(("corridor", "corridor-human", "maze", "maze-human")),
+    "biped": table_study_rows(("biped",)),
+    "robotis": table_study_rows(("robotis-stage1", "robotis-stage2", "robotis-stage3", "robotis-stage4")),
+    "reward-shaping": table_study_rows(("reward-shaping",)),
+    "results-environment": table_environment,
+}
+
+
+def doc_files() -> list[str]:
+    files = [os.path.join(ROOT, "README.md")]
+    for base, _, names in os.walk(os.path.join(ROOT, "docs")):
+        files += [os.path.join(base, n) for n in sorted(names) if n.endswith(".md")]
+    return sorted(files)
+
+
+START, END = "<!-- table: ", "<!-- /table -->"
+
+
+def render(text: str, results: dict, tables=None) -> str:
+    """Every `<!-- table: NAME -->` ... `<!-- /table -->` block of `text` regenerated; unknown names kept."""
+    tables = tables or TABLES
+    lines, out, i = text.split("\n"), [], 0
+    while i < len(lines):
+        line = lines[i]
+        out.append(line)
+        if line.startswith(START) and line.rstrip().endswith("-->"):
+            name = line[len(START):].rstrip()[:-3].strip()
+            j = next((k for k in range(i + 1, len(lines)) if lines[k].strip() == END), None)
+            if j is None:
+                raise ValueError(f"table {name!r} has no closing {END} line")
+            if name in tables:
+                out += tables[name](results).split("\n")
+            else:
+                out += lines[i + 1:j]
+            out.append(lines[j])
+            i = j
+        i += 1
+    return "\n".join(out)
+
+
+def build_docs(source: Optional[str] = None, log=print) -> list[str]:
+    """Copy a report into docs/results (when `source`), then rewrite every table; the files changed."""
+    dest = os.path.join(ROOT, DOCS_RESULTS)
+    if source:
+        os.makedirs(os.path.join(dest, "figures"), exist_ok=True)
+        with open(os.path.join(source, "results.json")) as f:
+            results = json.load(f)
+        for entry in results["studies"].values():
+            for fig in entry.get("figures", []):
+                shutil.copyfile(os.path.join(source, fig), os.path.join(dest, fig))
+        with open(os.path.join(dest, "results.json"), "w") as f:
+            json.dump(results, f, indent=1)
+            f.write("\n")
+    results = _load(os.path.join(DOCS_RESULTS, "results.json"))
+    if results is None:
+        raise FileNotFoundError(f"{DOCS_RESULTS}/results.json: run python -m experiments.reproduce, then --docs --from DIR")
+    changed = []
+    for path in doc_files():
+        with open(path) as f:
+            text = f.read()
+        new = render(text, results)
+        if new != text:
+            with open(path, "w") as f:
+                f.write(new)
+            changed.append(os.path.relpath(path, ROOT))
+    log(f"rewrote the tables of {len(changed)} file(s)" + (": " + ", ".join(changed) if changed else ""))
+    return changed
+
+
+# ----------------------------------------------------------------------------- command line
+def parse_args(argv=None):
+    from jaxnav import cli
+    p = cli.ArgumentParser(prog="python -m experiments.reproduce", description=__doc__.split("\n\n")[0] + "\n\n" +
+                           __doc__.split("\n\n")[1], formatter_class=argparse.RawDescriptionHelpFormatter,
+                           epilog="studies: " + ", ".join(BY_KEY) + ". Expected times: a quiet 2-core CPU.")
+    p.add_argument("--only", default=None, help="comma-separated studies (default: all)")
+    p.add_argument("--seeds", type=int, nargs="+", default=None, help="seeds for every study (default: each study's)")
+    p.add_argument("--quick", action="store_true", help="one seed per study (seed 0)")
+    p.add_argument("--out", default=os.path.join("runs", "reproduce"), help="default runs/reproduce")
+    p.add_argument("--docs", action="store_true", help="rewrite the docs' tables from committed JSON (no training)")
+    p.add_argument("--from", dest="source", default=None, help="with --docs: copy this report into docs/results first")
+    a = p.parse_args(argv)
+    if a.only:
+        unknown = [k for k in a.only.split(",") if k not in BY_KEY]
+        if unknown:
+            raise cli.UsageError(f"--only {','.join(unknown)}: unknown; use some of {','.join(BY_KEY)}")
+    if a.source and not a.docs:
+        raise cli.UsageError("--from goes with --docs")
+    if a.source and not os.path.exists(os.path.join(a.source, "results.json")):
+        raise cli.UsageError(f"--from {a.source}: no results.json there")
+    if not a.docs:
+        cli.check_out_dir(a.out)
+    return a
+
+
+def main(argv=None):
+    a = parse_args(argv)
+    if a.docs:
+        return build_docs(a.source)
+    keys = a.only.split(",") if a.only else list(BY_KEY)
+    out = a.out
+    os.makedirs(out, exist_ok=True)
+    settings = {"quick": a.quick, "seeds": a.seeds}
+    spath = os.path.join(out, "settings.json")
+    if os.path.exists(spath):
+        with open(spath) as f:
+            old = json.load(f)
+        if old != settings:
+            from jaxnav import cli
+            raise cli.UsageError(f"--out {out} holds a run with {old}, not {settings}: give another --out")
+    with open(spath, "w") as f:
+        json.dump(settings, f)
+    rpath = os.path.join(out, "results.json")
+    results = {"studies": {}}
+    if os.path.exists(rpath):
+        with open(rpath) as f:
+            results = json.load(f)
+    results.update(quick=a.quick, environment=environment())
+    t0 = time.perf_counter()
+    for i, key in enumerate(keys):
+        study = BY_KEY[key]
+        seeds = tuple(a.seeds) if a.seeds else (study.seeds[:1] if a.quick else study.seeds)
+        print(f"[{i + 1}/{len(keys)}] ", end="", flush=True)
+        results["studies"][key] = run_study(study, seeds, a.quick, out,
+                                            log=lambda s: print(s, flush=True))
+        results["studies"] = {k: results["studies"][k] for k in BY_KEY if k in results["studies"]}
+        results["wall_s"] = round(sum(e.get("wall_s", 0) for e in results["studies"].values()), 1)
+        results["environment"]["load_average_end"] = [round(x, 2) for x in os.getloadavg()]
+        with open(rpath, "w") as f:
+            json.dump(results, f, indent=1)
+        write_report(results, out)
+    print(f"wrote {os.path.join(out, 'report.md')} and results.json ({_fmt_s(time.perf_counter() - t0)}); "
+          f"python -m experiments.reproduce --docs --from {out} puts them into the docs")
+    return results
+
+
+if __name__ == "__main__":
+    from jaxnav import cli
+    cli.run(main)
