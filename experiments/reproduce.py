@@ -189,13 +189,14 @@ def short_command(command: str) -> str:
     return " ".join(w for w in words if w not in ("--no-progress", "--no-filmstrip"))
 
 
-def run_study(study: Study, seeds, quick: bool, out: str, log=print) -> dict:
-    """Run (or keep) every seed of `study`, then its baselines; the study's entry of results.json."""
+def run_study(study: Study, seeds, quick: bool, out: str, log=print, extra: tuple[str, ...] = ()) -> dict:
+    """Run (or keep) every seed of `study`, then its baselines; the study's entry of results.json.
+    `extra`: arguments appended to the study's command (--args)."""
     folder = os.path.join(out, study.key)
     entry = {"title": study.title, "paper": study.paper, "page": study.page, "seeds": list(seeds), "runs": {},
              "commands": [], "failed": []}
-    jobs = ([(seed, os.path.join(folder, f"s{seed}"), study.args(seed, quick)) for seed in seeds] if study.per_seed
-            else [(tuple(seeds), folder, study.args(list(seeds), quick))])
+    jobs = ([(seed, os.path.join(folder, f"s{seed}"), study.args(seed, quick) + list(extra)) for seed in seeds]
+            if study.per_seed else [(tuple(seeds), folder, study.args(list(seeds), quick) + list(extra))])
     todo = [j for j in jobs if not os.path.exists(os.path.join(j[1], "summary.json"))]
     # vmapped seeds share one compile: a run of fewer seeds takes a little less
     expected = study.expected_s * (len(todo) if study.per_seed else (0.5 + len(seeds) / 6) * bool(todo))
@@ -231,6 +232,8 @@ def run_baselines(study: Study, seeds, out: str, entry: dict, log=print) -> Opti
         runs = list(entry["runs"].values())
         if study.key.startswith(("corridor", "maze")) and runs:
             argv += ["--missions", str(runs[0]["eval_missions"]), "--eval-steps", str(runs[0]["eval_steps"])]
+        if study.key.startswith("robotis") and runs:
+            argv += ["--missions", str(runs[0]["missions"])]
         if study.key == "biped" and runs and runs[0].get("push_n") is not None:
             argv += ["--push", str(runs[0]["push_n"])]
         rc, dt = _run(argv, os.path.dirname(path), f"{study.baseline}-log.txt")
@@ -478,6 +481,19 @@ def table_seeds(keys):
     return make
 
 
+def figures(keys):
+    """The studies' figures (committed under docs/results/figures), linked from a page in docs/."""
+    def make(results: dict) -> str:
+        lines = []
+        for key in keys:
+            entry = results["studies"].get(key)
+            for fig in (entry or {}).get("figures", []):
+                name = os.path.splitext(os.path.basename(fig))[0].replace(f"{key}-", "").replace("_", " ")
+                lines.append(f"![{entry['title']}: {name}, seed {entry['seeds'][0]}](results/{fig})")
+        return "\n".join(lines) or "(no figures in results.json yet: run python -m experiments.reproduce)"
+    return make
+
+
 def table_environment(results: dict) -> str:
     env = results.get("environment", {})
     rows = [["seeds", ", ".join(sorted({str(s) for e in results["studies"].values() for s in e["seeds"]}))],
@@ -492,17 +508,40 @@ def _bench(name: str) -> Optional[dict]:
     return _load(os.path.join("benchmarks", "results", name))
 
 
-def table_throughput(_results: dict) -> str:
-    d = _bench("cpu-2core.json")
-    if not d:
-        return "(benchmarks/results/cpu-2core.json missing: run python -m benchmarks.throughput)"
-    rows = []
-    for r in d.get("rows", d.get("results", [])):
-        if not isinstance(r, dict):
-            continue
-        rows.append([r.get("name") or r.get("kind") or r.get("mode", ""), r.get("num_envs", r.get("envs", "")),
-                     f"{r['steps_per_s']:,.0f}" if isinstance(r.get("steps_per_s"), (int, float)) else r.get("steps_per_s", "")])
-    return _table(["case", "envs", "env steps/s"], rows)
+def _get(row: dict, key):
+    """A column of a benchmark row: a key, a dotted path, a callable; a {median, ...} dict -> its median."""
+    if callable(key):
+        return key(row)
+    v = row
+    for part in key.split("."):
+        v = v.get(part) if isinstance(v, dict) else None
+    if isinstance(v, dict) and "median" in v:
+        v = v["median"]
+    return v
+
+
+def _cell(v) -> str:
+    if v is None:
+        return "-"
+    if isinstance(v, float):
+        return f"{v:,.0f}" if abs(v) >= 100 else f"{v:.3g}"
+    if isinstance(v, int) and not isinstance(v, bool):
+        return f"{v:,}"
+    return str(v)
+
+
+def bench_table(name: str, rows_key: str, columns: list[tuple[str, object]], keep=None):
+    """A table of one committed benchmark JSON: one row per result row (optionally filtered)."""
+    def make(_results: dict) -> str:
+        d = _bench(name)
+        if d is None:
+            return f"(benchmarks/results/{name} is missing)"
+        rows = [r for r in d.get(rows_key, []) if isinstance(r, dict) and (keep is None or keep(r))]
+        body = _table([h for h, _ in columns], [[_cell(_get(r, k)) for _, k in columns] for r in rows])
+        cmd = d.get("command")
+        return body + (f"\n\n`{cmd if isinstance(cmd, str) else ' '.join(cmd)}` (`benchmarks/results/{name}`)" if cmd
+                       else f"\n\n(`benchmarks/results/{name}`)")
+    return make
 
 
 TABLES: dict[str, Callable[[dict], str]] = {
@@ -513,6 +552,35 @@ TABLES: dict[str, Callable[[dict], str]] = {
     "robotis": table_study_rows(("robotis-stage1", "robotis-stage2", "robotis-stage3", "robotis-stage4")),
     "reward-shaping": table_study_rows(("reward-shaping",)),
     "results-environment": table_environment,
+    "corridor-figures": figures(("corridor", "corridor-human", "maze", "maze-human")),
+    "biped-figures": figures(("biped",)),
+    "robotis-figures": figures(("robotis-stage1", "robotis-stage2", "robotis-stage3", "robotis-stage4")),
+    "reward-shaping-figures": figures(("reward-shaping",)),
+    "bench-throughput": bench_table("cpu-2core.json", "results", [
+        ("stepped by", "kind"), ("world", "world"), ("mode", "mode"), ("envs", "n"), ("env steps/s", "steps_per_s")],
+        keep=lambda r: r.get("steps_per_s") is not None),
+    "bench-dynamic": bench_table("dynamic-cpu-2core.json", "rows", [
+        ("physics", "physics"), ("envs", "envs"), ("env steps/s", "steps_per_s"), ("first call s", "first_call_s")]),
+    "bench-training": bench_table("training-cpu-2core.json", "results", [
+        ("trainer", "kind"), ("algo", "algo"), ("preset", "preset"), ("envs", "n"), ("env steps/s", "steps_per_s"),
+        ("updates per vector step", "updates_per_vector_step"), ("batch", "batch_size")],
+        keep=lambda r: r.get("algo") is not None),
+    "bench-boundary": bench_table("training-cpu-2core.json", "results", [
+        ("stepped as", "row"), ("envs", "n"), ("env steps/s", "steps_per_s")],
+        keep=lambda r: r.get("kind") == "boundary"),
+    "bench-study-scale": bench_table("study-scale-cpu-2core.json", "rows", [
+        ("runs at once", "runs"), ("s per update", "s_per_update"), ("GFLOP/s", "gflop_per_s"),
+        ("minutes per run", "runs_min"), ("minutes for the comparison", "comparison_min")]),
+    "bench-scaling": bench_table("scaling-cpu-2core-cores.json", "rows", [
+        ("kind", "kind"), ("noise draw", "noise_draw"), ("devices", "devices"), ("partition", "partition"),
+        ("cores", "cores"), ("envs", "num_envs"), ("env steps/s", "env_steps_per_s"), ("cores busy", "cpu_per_wall")]),
+    "bench-biped": bench_table("biped-exact-cpu-2core-4096-quiet-r5.json", "rows", [
+        ("round", "round"), ("backend", "backend"), ("envs", "envs"), ("env steps/s", "env_steps_per_s"),
+        ("CPU us per env step", "cpu_us_per_env_step")]),
+    "bench-discrete": bench_table("discrete-cpu-2core.json", "results", [
+        ("kind", "kind"), ("task", "task"), ("algo", "algo"), ("preset", "preset"), ("envs", "num_envs"),
+        ("env steps", "env_steps"), ("env steps/s", "steps_per_s"), ("accuracy", "accuracy"),
+        ("missions reached", "success_rate")]),
 }
 
 
@@ -587,6 +655,8 @@ def parse_args(argv=None):
     p.add_argument("--seeds", type=int, nargs="+", default=None, help="seeds for every study (default: each study's)")
     p.add_argument("--quick", action="store_true", help="one seed per study (seed 0)")
     p.add_argument("--out", default=os.path.join("runs", "reproduce"), help="default runs/reproduce")
+    p.add_argument("--args", action="append", default=[], metavar="STUDY=ARGS",
+                   help="extra arguments for one study's command, e.g. --args 'corridor=--steps 20000' (repeatable)")
     p.add_argument("--docs", action="store_true", help="rewrite the docs' tables from committed JSON (no training)")
     p.add_argument("--from", dest="source", default=None, help="with --docs: copy this report into docs/results first")
     a = p.parse_args(argv)
@@ -594,6 +664,12 @@ def parse_args(argv=None):
         unknown = [k for k in a.only.split(",") if k not in BY_KEY]
         if unknown:
             raise cli.UsageError(f"--only {','.join(unknown)}: unknown; use some of {','.join(BY_KEY)}")
+    a.extra = {}
+    for item in a.args:
+        key, sep, rest = item.partition("=")
+        if not sep or key not in BY_KEY:
+            raise cli.UsageError(f"--args {item!r}: give STUDY=ARGS with STUDY one of {','.join(BY_KEY)}")
+        a.extra[key] = tuple(rest.split())
     if a.source and not a.docs:
         raise cli.UsageError("--from goes with --docs")
     if a.source and not os.path.exists(os.path.join(a.source, "results.json")):
@@ -610,11 +686,12 @@ def main(argv=None):
     keys = a.only.split(",") if a.only else list(BY_KEY)
     out = a.out
     os.makedirs(out, exist_ok=True)
-    settings = {"quick": a.quick, "seeds": a.seeds}
+    settings = {"quick": a.quick, "seeds": a.seeds, "args": {k: list(v) for k, v in sorted(a.extra.items())}}
     spath = os.path.join(out, "settings.json")
     if os.path.exists(spath):
         with open(spath) as f:
             old = json.load(f)
+        old.setdefault("args", {})
         if old != settings:
             from jaxnav import cli
             raise cli.UsageError(f"--out {out} holds a run with {old}, not {settings}: give another --out")
@@ -631,8 +708,8 @@ def main(argv=None):
         study = BY_KEY[key]
         seeds = tuple(a.seeds) if a.seeds else (study.seeds[:1] if a.quick else study.seeds)
         print(f"[{i + 1}/{len(keys)}] ", end="", flush=True)
-        results["studies"][key] = run_study(study, seeds, a.quick, out,
-                                            log=lambda s: print(s, flush=True))
+        results["studies"][key] = run_study(study, seeds, a.quick, out, log=lambda s: print(s, flush=True),
+                                            extra=a.extra.get(key, ()))
         results["studies"] = {k: results["studies"][k] for k in BY_KEY if k in results["studies"]}
         results["wall_s"] = round(sum(e.get("wall_s", 0) for e in results["studies"].values()), 1)
         results["environment"]["load_average_end"] = [round(x, 2) for x in os.getloadavg()]

@@ -1,4 +1,4 @@
-"""The README's "Extending jaxnav" example, run as written: a toy task with a discrete action
+"""The "Extending jaxnav" example (docs/extending.md), run as written: a toy task with a discrete action
 space and a toy agent, each one file plus one register line, trained through the real trainer."""
 import pathlib
 import re
@@ -10,19 +10,16 @@ import pytest
 import jaxnav
 from jaxnav import agents, trainer
 
-README = pathlib.Path(__file__).resolve().parents[1] / "README.md"
+PAGE = pathlib.Path(__file__).resolve().parents[1] / "docs" / "extending.md"
 
 
 def _blocks() -> list[str]:
-    text = README.read_text()
-    section = text[text.index("## Extending jaxnav"):]
-    section = section[:section.index("\n## ", 1)]
-    return re.findall(r"```python\n(.*?)```", section, re.S)
+    return re.findall(r"```python\n(.*?)```", PAGE.read_text(), re.S)
 
 
 @pytest.fixture(scope="module")
 def example(tmp_path_factory):
-    """The README's files written out as modules, its usage block run; unregistered afterwards."""
+    """The page's files written out as modules, its usage block run; unregistered afterwards."""
     blocks = _blocks()
     files = {b.splitlines()[0].lstrip("# ").strip(): b for b in blocks if b.startswith("# toy_")}
     assert set(files) == {"toy_line.py", "toy_q.py"}
@@ -34,7 +31,7 @@ def example(tmp_path_factory):
         import toy_line  # noqa: F401  (its register line adds "toy-line")
         usage = next(b for b in blocks if not b.startswith("# toy_"))
         scope = {}
-        exec(compile(usage, "README.md (Extending jaxnav)", "exec"), scope)
+        exec(compile(usage, "docs/extending.md", "exec"), scope)
         yield scope
     finally:
         jaxnav.envs.unregister("toy-line")

@@ -24,16 +24,15 @@ SHORT = dict(episode_length=12, crash_range=1.45)
 
 
 def _toy_line_source() -> str:
-    text = README.read_text()
-    section = text[text.index("## Extending jaxnav"):]
-    return next(b for b in re.findall(r"```python\n(.*?)```", section, re.S) if b.startswith("# toy_line.py"))
+    text = (README.parent / "docs" / "extending.md").read_text()   # the toy task of "Extending jaxnav"
+    return next(b for b in re.findall(r"```python\n(.*?)```", text, re.S) if b.startswith("# toy_line.py"))
 
 
 @pytest.fixture(scope="module")
 def toy():
-    """The README's discrete toy task (Extending jaxnav), registered for this module only."""
+    """The discrete toy task of docs/extending.md, registered for this module only."""
     scope = {"__name__": "toy_line_for_gym"}
-    exec(compile(_toy_line_source(), "README.md (toy_line.py)", "exec"), scope)
+    exec(compile(_toy_line_source(), "docs/extending.md (toy_line.py)", "exec"), scope)
     try:
         yield "toy-line"
     finally:

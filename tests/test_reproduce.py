@@ -1,0 +1,102 @@
+"""The baselines (jaxnav.baselines, experiments.baselines) and the reproduce command on tiny settings."""
+import json
+import os
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+import jaxnav
+from jaxnav import agents, baselines, spaces
+from experiments import baselines as score
+from experiments import reproduce
+
+
+def test_random_policy_draws_fresh_in_space_actions_every_step():
+    box = baselines.random_policy(spaces.Box(-1.0, 1.0, (2,)), seed=3)
+    disc = baselines.random_policy(spaces.Discrete(5), seed=3)
+
+    @jax.jit
+    def roll(obs):
+        def step(c, _):
+            return c, (box.policy(None, box.state, obs), disc.policy(None, disc.state, obs))
+        return jax.lax.scan(step, 0, None, length=50)[1]
+    a, d = jax.device_get(roll(jnp.zeros((4, 3))))   # the same observation every step
+    assert a.shape == (50, 4, 2) and np.all(np.abs(a) <= 1) and len(np.unique(a)) > 300
+    assert d.shape == (50, 4) and set(np.unique(d)) == set(range(5))
+    again = baselines.random_policy(spaces.Box(-1.0, 1.0, (2,)), seed=3)
+    np.testing.assert_array_equal(jax.device_get(again.policy(None, again.state, jnp.zeros((4, 3)))), a[0])
+
+
+def test_constant_policy_is_its_state():
+    c = baselines.constant_policy(np.zeros(3))
+    out = c.policy(None, jnp.asarray([0.5, -1.0, 0.0]), jnp.ones((6, 16)))
+    assert out.shape == (6, 3) and np.allclose(out, [0.5, -1.0, 0.0])
+    assert baselines.constant_grid().shape == (27, 3)
+
+
+def test_turn_then_drive_reaches_the_reward_shaping_target_and_random_does_not():
+    res = score.reward_shaping([0], rewards=("positive",), scenarios=("no_obstacle",))
+    scripted = res["scripted turn-then-drive"]["positive/no_obstacle"]["0"]
+    rnd = res["random"]["positive/no_obstacle"]["0"]
+    assert scripted["final_distance"] < 0.31 and scripted["accuracy"] > 0.95
+    assert rnd["accuracy"] < 0.5
+    with pytest.raises(ValueError, match="observe_heading"):
+        baselines.turn_then_drive(jaxnav.make("reward-shaping"))
+
+
+def test_greedy_episode_scores_like_the_study():
+    """experiments.baselines.greedy_episode equals experiments.reward_shaping.greedy_episode on one agent."""
+    from experiments import reward_shaping as study
+    env = jaxnav.make("reward-shaping", reward="positive")
+    acfg = agents.make_config("dqn", "reward-shaping-fast")
+    st = agents.get("dqn").init(acfg, jax.random.PRNGKey(1), env.observation_space, env.action_space, 1)
+    final, d0, _, _ = study.greedy_episode(env, "dqn", acfg, st)
+    wrapped = baselines.Baseline("dqn", lambda s, obs: agents.get("dqn").policy(acfg, s, obs), st)
+    assert score.greedy_episode(env, wrapped) == pytest.approx((final, d0), abs=1e-6)
+
+
+def test_heading_controller_turns_toward_the_goal():
+    env = jaxnav.make("robotis-stage1")
+    b = baselines.heading_controller(env)
+    obs = jnp.zeros((3, 26)).at[:, 24].set(jnp.asarray([1.0, 0.0, -1.0]))
+    # actions 0..4 turn at +1.5 .. -1.5 rad/s: goal to the left -> 0, ahead -> 2, right -> 4
+    assert list(np.asarray(b.policy(None, b.state, obs))) == [0, 2, 4]
+
+
+def test_med_range_and_render():
+    assert reproduce.med_range([3, 1, 2]) == "2 (1-3)" and reproduce.med_range([None]) == "-"
+    text = "a\n<!-- table: t -->\nold\n<!-- /table -->\n<!-- table: other -->\nkept\n<!-- /table -->\nz"
+    new = reproduce.render(text, {}, {"t": lambda r: "| x |"})
+    assert new == "a\n<!-- table: t -->\n| x |\n<!-- /table -->\n<!-- table: other -->\nkept\n<!-- /table -->\nz"
+    assert reproduce.render(new, {}, {"t": lambda r: "| x |"}) == new
+    with pytest.raises(ValueError, match="closing"):
+        reproduce.render("<!-- table: t -->\nno end", {}, {"t": lambda r: ""})
+
+
+def test_reproduce_smoke(tmp_path, capsys):
+    """Two studies on tiny settings: results.json, report.md, baselines; a second call keeps the runs."""
+    out = str(tmp_path / "rep")
+    argv = ["--only", "corridor,reward-shaping", "--seeds", "0", "--out", out,
+            "--args", "corridor=--num-envs 16 --steps 1024 --chunk-steps 32 --eval-missions 2 --eval-steps 40",
+            "--args", "reward-shaping=--algos dqn --rewards positive --scenarios no_obstacle --steps 300"]
+    res = reproduce.main(argv)
+    for key in ("corridor", "reward-shaping"):
+        entry = res["studies"][key]
+        assert entry["failed"] == [] and list(entry["runs"]) == ["0"], entry
+        assert entry["baselines"], entry
+    corridor = res["studies"]["corridor"]
+    assert corridor["runs"]["0"]["eval_missions"] == 2
+    assert corridor["baselines"]["random"]["0"]["missions"] == 2     # the learner's own test
+    assert "dqn/positive/no_obstacle" in res["studies"]["reward-shaping"]["runs"]["0"]
+    with open(os.path.join(out, "results.json")) as f:
+        saved = json.load(f)
+    assert saved["environment"]["cores"] == os.cpu_count() and saved["environment"]["jax"] == jax.__version__
+    report = open(os.path.join(out, "report.md")).read()
+    assert "## hrse corridor" in report and "Baseline, random" in report and "python -m experiments.corridor" in report
+    capsys.readouterr()
+    reproduce.main(argv)                                            # resumed: nothing runs again
+    assert "1 of 1 run(s) kept" in capsys.readouterr().out
+    with pytest.raises(ValueError, match="another --out"):
+        reproduce.main(argv[:-4])                                   # other settings, same --out: refused
