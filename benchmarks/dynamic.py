@@ -9,6 +9,7 @@ measure what it changed and what `physics="native"` gives.
 """
 from __future__ import annotations
 
+import argparse
 import datetime
 import json
 import os
@@ -57,7 +58,12 @@ def markdown(doc: dict) -> str:
 
 
 def main(argv=None):
-    p = common.ArgumentParser(prog="python -m benchmarks.dynamic", description=__doc__.split("\n")[0])
+    p = common.ArgumentParser(prog="python -m benchmarks.dynamic", description=__doc__.split("\n")[0] + """
+
+    python -m benchmarks.dynamic                             # MJX and native physics (dynamic-cpu-2core.json)
+    python -m benchmarks.dynamic --physics native --envs 1,256   # some rows
+    python -m benchmarks.dynamic --quick                     # a smoke run into benchmarks/results/quick""",
+                              formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--physics", default="mjx,native", help="comma-separated: mjx, native")
     p.add_argument("--envs", default="1,64,256,1024", help="comma-separated batch sizes")
     p.add_argument("--name", default=None, help="results name (default dynamic-cpu-2core; dynamic-quick with --quick)")

@@ -358,7 +358,12 @@ def markdown(doc: dict) -> str:
 
 
 def main(argv=None) -> int:
-    ap = common.ArgumentParser(prog="python -m benchmarks.scaling", description=__doc__.split("\n")[0])
+    ap = common.ArgumentParser(prog="python -m benchmarks.scaling", description=__doc__.split("\n")[0] + """
+
+    python -m benchmarks.scaling                                   # 1 and 2 devices, env and TD3 loop
+    python -m benchmarks.scaling --kinds env,update --one-core     # + the learner alone, + one pinned core
+    python -m benchmarks.scaling --devices 1,2 --processes 2       # + 2-process rows over loopback""",
+                               formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--devices", default="1,2", help="comma-separated device counts (default 1,2)")
     ap.add_argument("--num-envs", type=int, default=4096)
     ap.add_argument("--draws", default="exact,table", help="lidar noise draws for the env rows (jaxnav.sim.noise)")

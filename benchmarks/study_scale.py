@@ -1,4 +1,4 @@
-"""What the collision-avoidance study's own comparison costs on this machine (issue 9, goal 4).
+"""What the collision-avoidance study's own comparison costs on this machine.
 
     python -m benchmarks.study_scale                 # the study's DDPG: 500-wide nets, batch 512
     python -m benchmarks.study_scale --quick         # tiny nets, a few updates (smoke test)

@@ -673,7 +673,12 @@ def plot(doc: dict, path: pathlib.Path) -> None:
 
 
 def main(argv=None) -> int:
-    ap = common.ArgumentParser(prog="python -m benchmarks.throughput", description=__doc__.split("\n")[0])
+    ap = common.ArgumentParser(prog="python -m benchmarks.throughput", description=__doc__.split("\n")[0] + """
+
+    python -m benchmarks.throughput                 # the full table (cpu-2core.json / .md / .png)
+    python -m benchmarks.throughput --quick         # a tiny sweep, under a minute (CI's smoke test)
+    python -m benchmarks.throughput --only jax      # only some kinds of rows""",
+                               formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--quick", action="store_true", help="tiny sweep (< 1 min), for CI smoke tests")
     ap.add_argument("--name", default=None, help="results name (default cpu-2core, or quick with --quick)")
     ap.add_argument("--out", default=None, help="output directory (default benchmarks/results; with --quick "

@@ -300,7 +300,13 @@ def plot(doc: dict, path: pathlib.Path) -> None:
 
 
 def main(argv=None) -> int:
-    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    ap = argparse.ArgumentParser(prog="python -m benchmarks.training", description=__doc__.split("\n")[0] + """
+
+    python -m benchmarks.training                   # DDPG and TD3 against num_envs (training-cpu-2core.json)
+    python -m benchmarks.training --boundary-only   # the cost of stepping from Python (jaxnav.gym)
+    python -m benchmarks.training --sb3             # + stable-baselines3 rows (pip install -e '.[bench]')
+    python -m benchmarks.training --quick           # a smoke run into benchmarks/results/quick""",
+                                 formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--quick", action="store_true")
     ap.add_argument("--name", default=None, help="results name (default training-cpu-2core)")
     ap.add_argument("--out", default=None, help="output directory (default benchmarks/results; --quick: "
