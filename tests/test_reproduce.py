@@ -76,20 +76,19 @@ def test_med_range_and_render():
 
 
 def test_reproduce_smoke(tmp_path, capsys):
-    """Two studies on tiny settings: results.json, report.md, baselines; a second call keeps the runs."""
+    """One study on tiny settings: results.json, report.md, baselines; a second call keeps the run.
+    (The other studies' summaries are read by the same code; their baselines have tests above.)"""
     out = str(tmp_path / "rep")
-    argv = ["--only", "corridor,reward-shaping", "--seeds", "0", "--out", out,
-            "--args", "corridor=--num-envs 16 --steps 1024 --chunk-steps 32 --eval-missions 2 --eval-steps 40",
-            "--args", "reward-shaping=--algos dqn --rewards positive --scenarios no_obstacle --steps 300"]
+    argv = ["--only", "corridor", "--seeds", "0", "--out", out,
+            "--args", "corridor=--num-envs 16 --steps 1024 --chunk-steps 32 --eval-missions 2 --eval-steps 40"]
     res = reproduce.main(argv)
-    for key in ("corridor", "reward-shaping"):
+    for key in ("corridor",):
         entry = res["studies"][key]
         assert entry["failed"] == [] and list(entry["runs"]) == ["0"], entry
         assert entry["baselines"], entry
     corridor = res["studies"]["corridor"]
     assert corridor["runs"]["0"]["eval_missions"] == 2
     assert corridor["baselines"]["random"]["0"]["missions"] == 2     # the learner's own test
-    assert "dqn/positive/no_obstacle" in res["studies"]["reward-shaping"]["runs"]["0"]
     with open(os.path.join(out, "results.json")) as f:
         saved = json.load(f)
     assert saved["environment"]["cores"] == os.cpu_count() and saved["environment"]["jax"] == jax.__version__
@@ -99,4 +98,31 @@ def test_reproduce_smoke(tmp_path, capsys):
     reproduce.main(argv)                                            # resumed: nothing runs again
     assert "1 of 1 run(s) kept" in capsys.readouterr().out
     with pytest.raises(ValueError, match="another --out"):
-        reproduce.main(argv[:-4])                                   # other settings, same --out: refused
+        reproduce.main(argv[:-2])                                   # other settings, same --out: refused
+
+
+def test_seed_metrics_read_each_study_summary():
+    """The summary.json fields each study command writes -> per-seed headline metrics and one line."""
+    robotis = {"env_steps_per_seed": 60000, "wall_s": 30.0, "per_seed": [
+        {"seed": s, "success_rate": r, "missions": 50, "goals_per_episode": 6.5, "collision_free": 1.0}
+        for s, r in ((0, 1.0), (1, 0.9), (2, 0.8))]}
+    m = reproduce.seed_metrics(reproduce.BY_KEY["robotis-stage1"], robotis)
+    assert list(m) == ["0", "1", "2"] and m["1"]["success_rate"] == 0.9 and m["0"]["wall_s"] == 10.0
+    assert reproduce.headline("robotis-stage1", {"runs": m}) == "missions reached 90% (80%-100%) over seeds"
+    shaping = {"seeds": [0, 1], "wall_s": 20.0, "results": {"dqn": {"positive": {"no_obstacle": {
+        "accuracy_per_seed": [0.9, 0.7], "final_distance": [0.7, 2.1]}}}}}
+    m = reproduce.seed_metrics(reproduce.BY_KEY["reward-shaping"], shaping)
+    assert m["1"]["dqn/positive/no_obstacle"] == {"accuracy": 0.7, "final_distance": 2.1}
+    assert "80.0% (70.0%-90.0%)" in reproduce.headline("reward-shaping", {"runs": m})
+    biped = {"seed": 2, "env_steps": 40000, "push": 20.0, "time_to_solve": 50.0, "wall_s": {"total": 70.0},
+             "eval": {"survived": 10, "episodes": 10, "mean_reward": 78.5, "solved": True}}
+    m = reproduce.seed_metrics(reproduce.BY_KEY["biped"], biped)
+    assert m["2"]["survived"] == 10 and m["2"]["solved"] is True
+    corridor = {"seed": 0, "env_steps": 200000, "eval_steps": 1000, "wall_s": {"train_and_compile": 20.0, "eval": 2.0},
+                "time_to_solve": {"env_steps": 150000, "wall_s": 18.0},
+                "eval": {"success": 20, "collision": 0, "missions": 20}}
+    plain = {"runs": reproduce.seed_metrics(reproduce.BY_KEY["corridor"], corridor)}
+    human = {"runs": reproduce.seed_metrics(reproduce.BY_KEY["corridor-human"],
+                                            dict(corridor, time_to_solve={"env_steps": 75000, "wall_s": 9.0}))}
+    assert plain["runs"]["0"]["wall_s"] == 22.0
+    assert reproduce.ratio_line(human, plain).startswith("env steps to solve with / without human data: 0.50x")
