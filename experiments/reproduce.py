@@ -258,6 +258,20 @@ def copy_figures(study: Study, jobs, out: str) -> list[str]:
     return copied
 
 
+def place_imports(study: Study, paths: list[str], out: str) -> tuple[int, ...]:
+    """Put earlier summary.json files where `run_study` keeps finished runs; the seeds they hold."""
+    seeds = []
+    for k, path in enumerate(paths):
+        with open(path) as f:
+            summary = json.load(f)
+        held = [int(x) for x in seed_metrics(study, summary)]
+        run_dir = os.path.join(out, study.key, f"s{held[0]}") if study.per_seed else os.path.join(out, study.key)
+        os.makedirs(run_dir, exist_ok=True)
+        shutil.copyfile(path, os.path.join(run_dir, "summary.json"))
+        seeds += held
+    return tuple(seeds)
+
+
 def environment() -> dict:
     """What a result depends on besides the seed: the code, the libraries, the machine."""
     import importlib.metadata as md
@@ -398,7 +412,7 @@ def write_report(results: dict, out: str) -> str:
               f"jaxnav {str(env.get('jaxnav_commit'))[:10]}; quick: {results.get('quick')}.", ""]
     for key, entry in results["studies"].items():
         lines += [f"## {entry['title']}", "", f"- Paper: {entry['paper']}.",
-                  f"- jaxnav (seeds {entry['seeds']}): {headline(key, entry)}."]
+                  f"- jaxnav (seeds {entry['seeds']}): {headline(key, entry)}{_source(entry)}."]
         study = BY_KEY.get(key)
         if study and study.pair and study.pair in results["studies"]:
             r = ratio_line(entry, results["studies"][study.pair])
@@ -432,6 +446,11 @@ def _table(header: list[str], rows: list[list[str]]) -> str:
     return "\n".join(out)
 
 
+def _source(entry: dict) -> str:
+    """Where a study's numbers come from, when not from a run of this report."""
+    return f" ({entry['source']})" if entry.get("source") else ""
+
+
 def table_studies(results: dict) -> str:
     """README: one row per study."""
     rows = []
@@ -439,7 +458,7 @@ def table_studies(results: dict) -> str:
         runs = list(entry.get("runs", {}).values())
         t = med_range([r.get("wall_s") for r in runs], "{:.0f}")
         study = BY_KEY.get(key)
-        result = headline(key, entry)
+        result = f"seeds {', '.join(map(str, entry['seeds']))}: " + headline(key, entry) + _source(entry)
         if study and study.pair and study.pair in results["studies"]:
             r = ratio_line(entry, results["studies"][study.pair])
             result += f"; {r}" if r else ""
@@ -457,7 +476,7 @@ def table_study_rows(keys):
             entry = results["studies"].get(key)
             if not entry:
                 continue
-            result = headline(key, entry)
+            result = f"seeds {', '.join(map(str, entry['seeds']))}: " + headline(key, entry) + _source(entry)
             study = BY_KEY.get(key)
             if study and study.pair and study.pair in results["studies"]:
                 r = ratio_line(entry, results["studies"][study.pair])
@@ -496,8 +515,13 @@ def figures(keys):
 
 def table_environment(results: dict) -> str:
     env = results.get("environment", {})
-    rows = [["seeds", ", ".join(sorted({str(s) for e in results["studies"].values() for s in e["seeds"]}))],
-            ["quick", str(results.get("quick"))], ["CPU", f"{env.get('cpu')}, {env.get('cores')} cores"],
+    studies = results["studies"]
+    quick = [k for k, e in studies.items() if e.get("quick", results.get("quick")) and not e.get("source")]
+    earlier = [k for k, e in studies.items() if e.get("source")]
+    rows = [["one seed each (`--quick`)", ", ".join(quick) or "-"],
+            ["the studies' default seeds", ", ".join(k for k in studies if k not in quick and k not in earlier) or "-"],
+            ["from earlier runs of the same command (summary.json)", ", ".join(earlier) or "-"],
+            ["CPU", f"{env.get('cpu')}, {env.get('cores')} cores"],
             ["jax / mujoco", f"{env.get('jax')} / {env.get('mujoco')}"], ["python", env.get("python")],
             ["jaxnav commit", str(env.get("jaxnav_commit"))[:10]],
             ["whole run", f"{results.get('wall_s', 0) / 60:.0f} min"]]
@@ -616,16 +640,29 @@ def render(text: str, results: dict, tables=None) -> str:
     return "\n".join(out)
 
 
-def build_docs(source: Optional[str] = None, log=print) -> list[str]:
-    """Copy a report into docs/results (when `source`), then rewrite every table; the files changed."""
+def build_docs(sources=None, log=print) -> list[str]:
+    """Copy reports into docs/results (when `sources`: their studies merged, later ones win; each study
+    keeps its report's environment), then rewrite every table; the files changed."""
     dest = os.path.join(ROOT, DOCS_RESULTS)
-    if source:
+    if isinstance(sources, str):
+        sources = [sources]
+    if sources:
+        if os.path.isdir(os.path.join(dest, "figures")):
+            shutil.rmtree(os.path.join(dest, "figures"))   # only the figures the new results name
         os.makedirs(os.path.join(dest, "figures"), exist_ok=True)
-        with open(os.path.join(source, "results.json")) as f:
-            results = json.load(f)
-        for entry in results["studies"].values():
-            for fig in entry.get("figures", []):
-                shutil.copyfile(os.path.join(source, fig), os.path.join(dest, fig))
+        results = {"studies": {}}
+        for source in sources:
+            with open(os.path.join(source, "results.json")) as f:
+                part = json.load(f)
+            for key, entry in part["studies"].items():
+                entry.setdefault("quick", part.get("quick"))
+                entry.setdefault("environment", part.get("environment"))
+                for fig in entry.get("figures", []):
+                    shutil.copyfile(os.path.join(source, fig), os.path.join(dest, fig))
+                results["studies"][key] = entry
+            results.setdefault("environment", part.get("environment"))
+        results["studies"] = {k: results["studies"][k] for k in BY_KEY if k in results["studies"]}
+        results["wall_s"] = round(sum(e.get("wall_s", 0) for e in results["studies"].values()), 1)
         with open(os.path.join(dest, "results.json"), "w") as f:
             json.dump(results, f, indent=1)
             f.write("\n")
@@ -657,8 +694,12 @@ def parse_args(argv=None):
     p.add_argument("--out", default=os.path.join("runs", "reproduce"), help="default runs/reproduce")
     p.add_argument("--args", action="append", default=[], metavar="STUDY=ARGS",
                    help="extra arguments for one study's command, e.g. --args 'corridor=--steps 20000' (repeatable)")
+    p.add_argument("--import", dest="imports", action="append", default=[], metavar="STUDY=SUMMARY[,SUMMARY]",
+                   help="take a study's results from summary.json files its command wrote earlier (one per seed, "
+                        "in seed order, for per-seed studies) instead of running it; its baselines still run")
     p.add_argument("--docs", action="store_true", help="rewrite the docs' tables from committed JSON (no training)")
-    p.add_argument("--from", dest="source", default=None, help="with --docs: copy this report into docs/results first")
+    p.add_argument("--from", dest="source", nargs="+", default=None, metavar="DIR",
+                   help="with --docs: copy these reports (their studies merged, later ones win) into docs/results first")
     a = p.parse_args(argv)
     if a.only:
         unknown = [k for k in a.only.split(",") if k not in BY_KEY]
@@ -670,10 +711,21 @@ def parse_args(argv=None):
         if not sep or key not in BY_KEY:
             raise cli.UsageError(f"--args {item!r}: give STUDY=ARGS with STUDY one of {','.join(BY_KEY)}")
         a.extra[key] = tuple(rest.split())
+    a.imported = {}
+    for item in a.imports:
+        key, sep, rest = item.partition("=")
+        paths = [x for x in rest.split(",") if x]
+        if not sep or key not in BY_KEY or not paths:
+            raise cli.UsageError(f"--import {item!r}: give STUDY=SUMMARY[,SUMMARY] with STUDY one of {','.join(BY_KEY)}")
+        for path in paths:
+            if not os.path.isfile(path):
+                raise cli.UsageError(f"--import {key}: {path} is not a file")
+        a.imported[key] = paths
     if a.source and not a.docs:
         raise cli.UsageError("--from goes with --docs")
-    if a.source and not os.path.exists(os.path.join(a.source, "results.json")):
-        raise cli.UsageError(f"--from {a.source}: no results.json there")
+    for src in a.source or ():
+        if not os.path.exists(os.path.join(src, "results.json")):
+            raise cli.UsageError(f"--from {src}: no results.json there")
     if not a.docs:
         cli.check_out_dir(a.out)
     return a
@@ -707,9 +759,13 @@ def main(argv=None):
     for i, key in enumerate(keys):
         study = BY_KEY[key]
         seeds = tuple(a.seeds) if a.seeds else (study.seeds[:1] if a.quick else study.seeds)
+        if key in a.imported:
+            seeds = place_imports(study, a.imported[key], out)
         print(f"[{i + 1}/{len(keys)}] ", end="", flush=True)
         results["studies"][key] = run_study(study, seeds, a.quick, out, log=lambda s: print(s, flush=True),
                                             extra=a.extra.get(key, ()))
+        if key in a.imported:
+            results["studies"][key]["source"] = "imported: " + ", ".join(a.imported[key])
         results["studies"] = {k: results["studies"][k] for k in BY_KEY if k in results["studies"]}
         results["wall_s"] = round(sum(e.get("wall_s", 0) for e in results["studies"].values()), 1)
         results["environment"]["load_average_end"] = [round(x, 2) for x in os.getloadavg()]

@@ -126,3 +126,17 @@ def test_seed_metrics_read_each_study_summary():
                                             dict(corridor, time_to_solve={"env_steps": 75000, "wall_s": 9.0}))}
     assert plain["runs"]["0"]["wall_s"] == 22.0
     assert reproduce.ratio_line(human, plain).startswith("env steps to solve with / without human data: 0.50x")
+
+
+def test_imported_summaries_are_kept_as_finished_runs(tmp_path):
+    """--import: earlier summary.json files sit where run_study keeps finished runs, by the seeds they hold."""
+    one = tmp_path / "a.json"
+    one.write_text(json.dumps({"seed": 4, "env_steps": 1, "eval": {"survived": 1, "episodes": 1, "mean_reward": 1.0,
+                                                                  "solved": True}}))
+    assert reproduce.place_imports(reproduce.BY_KEY["biped"], [str(one)], str(tmp_path / "out")) == (4,)
+    assert (tmp_path / "out" / "biped" / "s4" / "summary.json").exists()
+    many = tmp_path / "b.json"
+    many.write_text(json.dumps({"env_steps_per_seed": 1, "wall_s": 1.0, "per_seed": [
+        {"seed": s, "success_rate": 1.0, "missions": 5, "goals_per_episode": 1.0, "collision_free": 1.0} for s in (0, 2)]}))
+    assert reproduce.place_imports(reproduce.BY_KEY["robotis-stage2"], [str(many)], str(tmp_path / "out")) == (0, 2)
+    assert (tmp_path / "out" / "robotis-stage2" / "summary.json").exists()
