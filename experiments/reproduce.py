@@ -1,6 +1,6 @@
 """Reproduce every study with its own default command, beside the paper and a trivial baseline.
 
-    python -m experiments.reproduce --quick                 # one seed per study (see the times below)
+    python -m experiments.reproduce --quick                 # one seed per study (times: see the end)
     python -m experiments.reproduce                         # every study on its default seeds
     python -m experiments.reproduce --only corridor,biped   # some studies
     python -m experiments.reproduce --seeds 0 1 --out runs/two-seeds
@@ -199,7 +199,7 @@ def run_study(study: Study, seeds, quick: bool, out: str, log=print, extra: tupl
             if study.per_seed else [(tuple(seeds), folder, study.args(list(seeds), quick) + list(extra))])
     todo = [j for j in jobs if not os.path.exists(os.path.join(j[1], "summary.json"))]
     # vmapped seeds share one compile: a run of fewer seeds takes a little less
-    expected = study.expected_s * (len(todo) if study.per_seed else (0.5 + len(seeds) / 6) * bool(todo))
+    expected = expected_s(study, len(todo)) if study.per_seed else expected_s(study, len(seeds)) * bool(todo)
     log(f"{study.key}: seeds {list(seeds)}, {len(jobs) - len(todo)} of {len(jobs)} run(s) kept; expected about "
         f"{_fmt_s(expected)} ...")
     t0 = time.perf_counter()
@@ -683,11 +683,24 @@ def build_docs(sources=None, log=print) -> list[str]:
 
 
 # ----------------------------------------------------------------------------- command line
+def expected_s(study: Study, n_seeds: int) -> float:
+    """About how long a study's runs take on a quiet 2-core CPU (vmapped seeds share one compile)."""
+    return study.expected_s * (n_seeds if study.per_seed else 0.5 + n_seeds / 6)
+
+
+def _epilog() -> str:
+    quick = sum(expected_s(s, 1) for s in STUDIES)
+    full = sum(expected_s(s, len(s.seeds)) for s in STUDIES)
+    per = ", ".join(f"{s.key} {_fmt_s(expected_s(s, len(s.seeds)))}" for s in STUDIES)
+    return (f"studies and about how long their default seeds take on a quiet 2-core CPU, without baselines: {per}; "
+            f"--quick about {_fmt_s(quick)}, all about {_fmt_s(full)} (a loaded machine takes longer).")
+
+
 def parse_args(argv=None):
     from jaxnav import cli
     p = cli.ArgumentParser(prog="python -m experiments.reproduce", description=__doc__.split("\n\n")[0] + "\n\n" +
                            __doc__.split("\n\n")[1], formatter_class=argparse.RawDescriptionHelpFormatter,
-                           epilog="studies: " + ", ".join(BY_KEY) + ". Expected times: a quiet 2-core CPU.")
+                           epilog=_epilog())
     p.add_argument("--only", default=None, help="comma-separated studies (default: all)")
     p.add_argument("--seeds", type=int, nargs="+", default=None, help="seeds for every study (default: each study's)")
     p.add_argument("--quick", action="store_true", help="one seed per study (seed 0)")
