@@ -409,7 +409,7 @@ def write_report(results: dict, out: str) -> str:
              "medians within the ranges, not the same bits.", ""]
     env = results.get("environment", {})
     lines += [f"Machine: {env.get('cpu')}, {env.get('cores')} cores; jax {env.get('jax')}, mujoco {env.get('mujoco')}; "
-              f"jaxnav {str(env.get('jaxnav_commit'))[:10]}; quick: {results.get('quick')}.", ""]
+              f"jaxnav {str(env.get('jaxnav_commit'))[:10]}. Each study's seeds are named in its section.", ""]
     for key, entry in results["studies"].items():
         lines += [f"## {entry['title']}", "", f"- Paper: {entry['paper']}.",
                   f"- jaxnav (seeds {entry['seeds']}): {headline(key, entry)}{_source(entry)}."]
@@ -524,7 +524,7 @@ def table_environment(results: dict) -> str:
             ["CPU", f"{env.get('cpu')}, {env.get('cores')} cores"],
             ["jax / mujoco", f"{env.get('jax')} / {env.get('mujoco')}"], ["python", env.get("python")],
             ["jaxnav commit", str(env.get("jaxnav_commit"))[:10]],
-            ["whole run", f"{results.get('wall_s', 0) / 60:.0f} min"]]
+            ["wall time of the runs and baselines behind the tables", f"{results.get('wall_s', 0) / 60:.0f} min"]]
     return _table(["", "results behind these tables"], rows)
 
 
@@ -670,6 +670,10 @@ def build_docs(sources=None, log=print) -> list[str]:
     if results is None:
         raise FileNotFoundError(f"{DOCS_RESULTS}/results.json: run python -m experiments.reproduce, then --docs --from DIR")
     changed = []
+    report = os.path.join(dest, "report.md")
+    old = open(report).read() if os.path.exists(report) else None
+    if write_report(results, dest) != old:
+        changed.append(os.path.relpath(report, ROOT))
     for path in doc_files():
         with open(path) as f:
             text = f.read()

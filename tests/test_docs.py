@@ -17,10 +17,12 @@ PAGES = [ROOT / "README.md", *sorted((ROOT / "docs").rglob("*.md"))]
 LOG_WORDS = re.compile(r"this session|last session|previous session|the lead|UTC|load [0-9]|issue [0-9]")
 
 
-def test_committed_tables_equal_what_reproduce_docs_generates():
+def test_committed_tables_equal_what_reproduce_docs_generates(tmp_path):
     """`python -m experiments.reproduce --docs` would change nothing: every table is its JSON's."""
     results = json.loads((ROOT / "docs" / "results" / "results.json").read_text())
     stale = [str(p.relative_to(ROOT)) for p in PAGES if reproduce.render(p.read_text(), results) != p.read_text()]
+    if reproduce.write_report(results, str(tmp_path)) != (ROOT / "docs" / "results" / "report.md").read_text():
+        stale.append("docs/results/report.md")
     assert not stale, f"run python -m experiments.reproduce --docs: tables out of date in {stale}"
 
 
