@@ -20,7 +20,8 @@ over seeds, the baselines, the command, the figures), DIR/results.json (per stud
 headline metrics; the jaxnav commit, jax / mujoco versions, CPU, cores, date) and DIR/figures/.
 
 --docs rewrites every block between `<!-- table: NAME -->` and `<!-- /table -->` in README.md and
-docs/**/*.md from the committed docs/results/results.json and benchmarks/results/*.json; with
+docs/**/*.md from the committed docs/results/results.json, benchmarks/results/*.json and the study
+pages' JSON (docs/biped/, docs/deploy/, docs/discrete/: experiments/docs_tables.py); with
 --from DIR it first copies DIR's results.json and figures into docs/results/.
 """
 from __future__ import annotations
@@ -37,6 +38,8 @@ import subprocess
 import sys
 import time
 from typing import Callable, Optional
+
+from experiments.docs_tables import PAGE_TABLES, load as _load, table as _table
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 DOCS_RESULTS = os.path.join("docs", "results")
@@ -432,20 +435,6 @@ def write_report(results: dict, out: str) -> str:
 
 
 # ----------------------------------------------------------------------------- docs
-def _load(path: str) -> Optional[dict]:
-    full = os.path.join(ROOT, path)
-    if not os.path.exists(full):
-        return None
-    with open(full) as f:
-        return json.load(f)
-
-
-def _table(header: list[str], rows: list[list[str]]) -> str:
-    out = ["| " + " | ".join(header) + " |", "|" + "|".join("---" for _ in header) + "|"]
-    out += ["| " + " | ".join(str(c).replace("|", "/") for c in row) + " |" for row in rows]
-    return "\n".join(out)
-
-
 def _source(entry: dict) -> str:
     """Where a study's numbers come from, when not from a run of this report."""
     return f" ({entry['source']})" if entry.get("source") else ""
@@ -573,8 +562,6 @@ TABLES: dict[str, Callable[[dict], str]] = {
     "corridor": table_study_rows(("corridor", "corridor-human", "maze", "maze-human")),
     "corridor-seeds": table_seeds(("corridor", "corridor-human", "maze", "maze-human")),
     "biped": table_study_rows(("biped",)),
-    "robotis": table_study_rows(("robotis-stage1", "robotis-stage2", "robotis-stage3", "robotis-stage4")),
-    "reward-shaping": table_study_rows(("reward-shaping",)),
     "results-environment": table_environment,
     "corridor-figures": figures(("corridor", "corridor-human", "maze", "maze-human")),
     "biped-figures": figures(("biped",)),
@@ -605,6 +592,7 @@ TABLES: dict[str, Callable[[dict], str]] = {
         ("kind", "kind"), ("task", "task"), ("algo", "algo"), ("preset", "preset"), ("envs", "num_envs"),
         ("env steps", "env_steps"), ("env steps/s", "steps_per_s"), ("accuracy", "accuracy"),
         ("missions reached", "success_rate")]),
+    **PAGE_TABLES,   # the study pages' own tables (experiments/docs_tables.py)
 }
 
 

@@ -34,13 +34,22 @@ def test_every_table_marker_is_known_and_closed():
         assert not unknown, f"{page.relative_to(ROOT)}: no generator for tables {unknown}"
 
 
+def test_page_tables_say_which_json_is_missing(monkeypatch, tmp_path):
+    """A study page's generator without its JSON gives a one-line note naming the file, not a traceback."""
+    from experiments import docs_tables
+    monkeypatch.setattr(docs_tables, "ROOT", str(tmp_path))
+    for name, make in docs_tables.PAGE_TABLES.items():
+        text = make({})
+        assert text.startswith("(") and "\n" not in text and ".json" in text, (name, text)
+
+
 def test_docs_hold_no_run_logs():
     hits = [f"{p.relative_to(ROOT)}: {m.group(0)!r}" for p in PAGES for m in LOG_WORDS.finditer(p.read_text())]
     assert not hits, hits
 
 
 # the study pages written on their owners' branches; once merged they are checked like every other
-PENDING_PAGES = {"docs/biped.md", "docs/robotis.md", "docs/reward-shaping.md", "docs/deploy.md"}
+PENDING_PAGES = {"docs/robotis.md", "docs/reward-shaping.md"}
 
 
 def test_relative_links_resolve():

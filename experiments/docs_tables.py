@@ -1,0 +1,362 @@
+"""The study pages' tables, each generated from the JSON its page names (`python -m experiments.reproduce
+--docs` rewrites them; tests/test_docs.py checks the committed pages equal what these give).
+
+A generator takes the reproduce report's results (unused here: these tables read their own committed JSON)
+and returns the table's markdown. PAGE_TABLES maps a page's `<!-- table: NAME -->` to its generator.
+Facts a paper reports (not in any JSON) are named constants below, with where they come from.
+"""
+from __future__ import annotations
+
+import glob
+import json
+import os
+import statistics
+from typing import Callable, Optional
+
+ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+
+
+# ----------------------------------------------------------------------------- helpers
+def load(path: str) -> Optional[dict]:
+    """A committed JSON file (path relative to the checkout), or None if it is missing."""
+    full = os.path.join(ROOT, path)
+    if not os.path.exists(full):
+        return None
+    with open(full) as f:
+        return json.load(f)
+
+
+def table(header: list[str], rows: list[list[str]], align: str = "") -> str:
+    """A markdown table; `align` holds one letter per column, "r" right-aligns it (default left)."""
+    rule = ["---:" if a == "r" else "---" for a in align.ljust(len(header), "l")]
+    out = ["| " + " | ".join(header) + " |", "|" + "|".join(rule) + "|"]
+    out += ["|" + "|".join(f" {c} " if c != "" else " " for c in (str(c).replace("|", "/") for c in row)) + "|"
+            for row in rows]
+    return "\n".join(out)
+
+
+def _missing(*paths: str) -> Optional[str]:
+    gone = [p for p in paths if not os.path.exists(os.path.join(ROOT, p))]
+    return f"({', '.join(gone)} missing)" if gone else None
+
+
+def _mr(values, fmt="{:.1f}", centre=None) -> str:
+    """'median (min-max)' (or `centre`, e.g. the mean, in place of the median), the range shown even when
+    it is one value."""
+    centre = statistics.median(values) if centre is None else centre
+    return f"{fmt.format(centre)} ({fmt.format(min(values))}-{fmt.format(max(values))})"
+
+
+def _pct_span(median, lo, hi) -> str:
+    """'median% [min%, max%]'."""
+    return f"{median:.0%} [{lo:.0%}, {hi:.0%}]"
+
+
+def _seeds(seeds) -> str:
+    """0, 1, 2 -> '0-2'; others comma-separated."""
+    seeds = sorted(seeds)
+    if len(seeds) > 2 and seeds == list(range(seeds[0], seeds[-1] + 1)):
+        return f"{seeds[0]}-{seeds[-1]}"
+    return ", ".join(map(str, seeds))
+
+
+def _of(counts: dict, key: str = "success") -> str:
+    """{'success': 47, 'collision': 3, ...} -> '47/50 (3 collisions)'."""
+    n = counts.get("missions") or sum(counts.get(k, 0) for k in ("success", "reached", "collision", "timeout"))
+    text = f"{counts[key]}/{n}"
+    extra = [f"{counts[k]} {k}{'s' if counts[k] > 1 else ''}" for k in ("collision", "timeout") if counts.get(k)]
+    return text + (f" ({', '.join(extra)})" if extra else "")
+
+
+def _arg(command: str, flag: str) -> Optional[str]:
+    """The value after `flag` in a command line."""
+    words = command.replace(";", " ").split()
+    return words[words.index(flag) + 1] if flag in words else None
+
+
+# ----------------------------------------------------------------------------- docs/biped.md
+BIPED = "docs/biped"
+# shared/spec/sarah_biped.md, "Reported results": keras-rl DDPG trained 1,000,000 steps; the final test's
+# rewards (table 4.2); about half of the test episodes fell
+STUDY_BIPED = {"env_steps": 1_000_000, "survived": "about half", "rewards": (18.8, 25.4, 4.8, 25.4, 18.8)}
+
+
+def _survived(r: dict, episodes: int) -> str:
+    return f"{r['survived']}/{episodes}"
+
+
+def _balance(b: dict) -> str:
+    mean = "-" if b["recover_mean_s"] is None else f"{b['recover_mean_s']:.2f}"
+    return f"{b['z_min']:.3f} / {b['x_max']:.3f} / {b['pushes_recovered']} of {b['pushes']} / {mean}"
+
+
+def _action(r: dict) -> str:
+    return f"({r['F_hz']:g}, {r['A']:g}, {r['O_rad']:g})"
+
+
+def biped_baselines(_results: dict) -> str:
+    """The passive stand (zero action, best constant action of the grid) against push magnitude."""
+    path = f"{BIPED}/baselines.json"
+    d = load(path)
+    if d is None:
+        return _missing(path)
+    n = d["test"]["episodes"]
+    rows = [[f"{m:g}", _survived(z, n), f"{z['mean_reward']:.1f}", _action(b), _survived(b, n),
+             f"{b['mean_reward']:.1f}", _balance(z["balance_summary"])]
+            for m, z, b in zip(d["magnitudes"], d["zero"], d["best_constant"])]
+    return table(["push (N)", "zero action: survived", "its study reward", "best constant (F Hz, A, O rad)",
+                  "survived", "its study reward", "zero action: lowest height (m) / largest excursion (m) / "
+                  "pushes recovered / mean recovery (s)"], rows)
+
+
+def biped_search(_results: dict) -> str:
+    """CEM over constant and feedback policies at fixed pushes, then the study's test."""
+    path = f"{BIPED}/search.json"
+    d = load(path)
+    if d is None:
+        return _missing(path)
+    rows = []
+    for s in d["searches"]:
+        t = s["test"]
+        rows.append([f"{s['magnitude']:g} N", s["family"], ", ".join(str(h["best_survived"]) for h in s["history"]),
+                     f"{t['survived']}/{d['test']['episodes']}", f"{min(t['steps'])}-{max(t['steps'])}",
+                     f"{t['mean_reward']:.1f}"])
+    return table(["push (exactly)", "family", f"search episodes survived (best policy per iteration, of "
+                  f"{d['searches'][0]['episodes']})", "study's test: survived", "steps survived per episode",
+                  "study reward"], rows)
+
+
+def _test_row(label: str, env_steps: str, ev: dict, episodes: int) -> list[str]:
+    b = ev["balance_summary"]
+    return [label, env_steps, f"{ev['survived']}/{episodes}", _mr(ev["rewards"], centre=ev["mean_reward"]), f"{b['z_min']:.3f}",
+            f"{b['x_max']:.3f}", f"{b['pushes_recovered']} of {b['pushes']}",
+            f"{b['recover_mean_s']:.2f} / {b['recover_max_s']:.2f}"]
+
+
+def biped_results(_results: dict) -> str:
+    """Per seed the learned policy's final test; the median over seeds; the passive stand; the study."""
+    paths = sorted(glob.glob(os.path.join(ROOT, BIPED, "summary-s*.json")))
+    summaries = sorted((load(os.path.relpath(p, ROOT)) for p in paths), key=lambda s: s["seed"])
+    robust = load(f"{BIPED}/robustness-s0.json")
+    if not summaries or robust is None:
+        return _missing(f"{BIPED}/summary-s0.json", f"{BIPED}/robustness-s0.json") or "(no summaries)"
+    rows = [_test_row(str(s["seed"]), f"{s['env_steps']:,}", s["eval"], s["eval"]["episodes"]) for s in summaries]
+    n = summaries[0]["eval"]["episodes"]
+    survived = [s["eval"]["survived"] for s in summaries]
+    rows.append([f"jaxnav, median (range) over seeds {_seeds(s['seed'] for s in summaries)}",
+                 _mr([s["env_steps"] for s in summaries], "{:,}"),
+                 f"{statistics.median(survived):g}/{n} ({min(survived)}-{max(survived)})",
+                 _mr([s["eval"]["mean_reward"] for s in summaries]), "", "", "", ""])
+    # the passive stand on the robustness run's test episodes, at the push the seeds were tested with
+    k = robust["magnitudes"].index(summaries[0]["push"])
+    zero, best = robust["zero"][k], robust["best_constant"][k]
+    same = _action(zero) == _action(best)
+    stands = [("zero action = best constant action", zero)] if same else [("zero action", zero),
+                                                                           (f"best constant action {_action(best)}", best)]
+    rows += [_test_row(f"{label} (seed {robust['seed']}'s test episodes)", "-", r, robust["test"]["episodes"])
+             for label, r in stands]
+    paper = STUDY_BIPED["rewards"]
+    rows.append(["the study (table 4.2)", f"{STUDY_BIPED['env_steps']:,}", STUDY_BIPED["survived"],
+                 f"best {max(paper):.1f} ({min(paper):.1f}-{max(paper):.1f})", "-", "-", "-", "-"])
+    return table(["seed", "env steps trained", "test survived", "study reward, mean (range)", "lowest height (m)",
+                  "largest excursion (m)", "pushes recovered", "mean / longest recovery (s)"], rows)
+
+
+def biped_robustness(_results: dict) -> str:
+    """The learned policy, the zero action and the best constant action against push magnitude."""
+    path = f"{BIPED}/robustness-s0.json"
+    d = load(path)
+    if d is None:
+        return _missing(path)
+    n, kinds = d["test"]["episodes"], ("learned", "zero", "best_constant")
+    rows = [[f"{m:g}", *(c for kind in kinds for c in (_survived(d[kind][i], n), f"{d[kind][i]['mean_reward']:.1f}"))]
+            for i, m in enumerate(d["magnitudes"])]
+    return table(["push (N)", f"learned (seed {d['seed']}): survived", "study reward", "zero action: survived",
+                  "study reward", "best constant: survived", "study reward"], rows)
+
+
+# ----------------------------------------------------------------------------- docs/deploy.md
+DEPLOY = "docs/deploy/results.json"
+SHIPPED_CORRIDOR_SEED = 0   # jaxnav/policies/README.md: the shipped `corridor` policy is seed 0's
+
+
+def _deploy(key: str):
+    def wrap(make):
+        def gen(_results: dict) -> str:
+            d = load(DEPLOY)
+            if d is None or key not in d:
+                return f"({DEPLOY}: no {key!r})"
+            return make(d)
+        gen.__doc__ = make.__doc__
+        return gen
+    return wrap
+
+
+@_deploy("closed_loop")
+def deploy_closed_loop(d: dict) -> str:
+    """Corridor policies on the simulator's missions: the JAX policy and the same through ROS messages."""
+    rows = []
+    for r in d["closed_loop"]["rows"]:
+        p = r["policy_seed"]
+        if r["jax"] is None:   # another seed's missions: the shipped policy only
+            policy = "`corridor`" + (f" (seed {p}'s)" if p == SHIPPED_CORRIDOR_SEED else f" (seed {p})")
+        else:
+            policy = f"`experiments.corridor --seed {p}`" + (" (shipped as `corridor`)" if p == SHIPPED_CORRIDOR_SEED else "")
+        rows.append([policy, f"seed {r['missions_seed']}", "" if r["jax"] is None else _of(r["jax"]), _of(r["messages"])])
+    return table(["policy", "missions", "JAX policy (`trainer.evaluate`)", "through ROS messages"], rows)
+
+
+@_deploy("robotis_stage4")
+def deploy_closed_loop_robotis(d: dict) -> str:
+    """The ROBOTIS stage 4 DQN on its evaluation's missions."""
+    r = d["robotis_stage4"]
+    key = _arg(r["command"], "--key")
+    return table(["policy", "missions", "JAX policy (the experiment's evaluator)", "through ROS messages"],
+                 [["`robotis-stage4`", f"{r['jax']['missions']} of `PRNGKey({key})`", _of(r["jax"], "reached"),
+                   _of(r["messages"])]])
+
+
+@_deploy("ros2_node")
+def deploy_ros2_node(d: dict) -> str:
+    """The rclpy node driven over ROS 2 by the simulated robot."""
+    r = d["ros2_node"]
+    res, commands = r["result"], sum(r["result"]["commands"].values())
+    return table(["policy", "missions", "JAX policy", "rclpy node driven by the simulated robot over ROS 2"],
+                 [[f"`{_arg(r['command'], '--policy')}`", f"seed {_arg(r['command'], '--seed')}", _of(r["jax"]),
+                   f"{res['success']}/{res['missions']} ({commands:,} commands)"]])
+
+
+def _each(evals: list[dict]) -> str:
+    texts = {f"{e['success']}/{e['missions']}" for e in evals}
+    return f"{texts.pop()} each" if len(texts) == 1 else ", ".join(f"{e['success']}/{e['missions']}" for e in evals)
+
+
+@_deploy("noise")
+def deploy_noise(d: dict) -> str:
+    """Clean training against training with robot noise, both judged on the clean task."""
+    noise, clean = d["noise"], d["clean_training"]
+    runs = noise["runs"]
+    # clean training stops at its first 20/20 on the clean evaluation, which is its result
+    clean_eval = [r["jax"] for r in d.get("closed_loop", {}).get("rows", []) if r["jax"] is not None
+                  and r["policy_seed"] == r["missions_seed"]]
+    clean_eval = [dict(e, missions=sum(e.values())) for e in clean_eval]
+    rows = [["clean (`experiments.corridor`)", _seeds(range(len(clean["env_steps_to_solve"]))),
+             _mr(clean["env_steps_to_solve"], "{:,}"), _each(clean_eval) if clean_eval else "-"],
+            ["with robot noise (`experiments.deploy_noise`)", _seeds(r["seed"] for r in runs),
+             _mr([r["time_to_solve"]["env_steps"] for r in runs], "{:,}"), _each([r["eval_clean"] for r in runs])]]
+    return table(["training", "seeds", "env steps to 20/20 on the clean task (median, range)", "clean evaluation"], rows)
+
+
+# ----------------------------------------------------------------------------- docs/robotis.md
+DISCRETE = "docs/discrete"
+ALGOS = {"dqn": "DQN", "qrdqn": "QR-DQN"}
+ROBOTIS_PAPER = "learns the stage (no rate published)"   # the e-manual shows reward / max-Q curves only
+
+
+def _robotis(stage: int) -> tuple[Optional[dict], dict]:
+    """A stage's summary and its baselines (their own file, else the summary's)."""
+    s = load(f"{DISCRETE}/robotis-stage{stage}-summary.json")
+    b = load(f"{DISCRETE}/robotis-stage{stage}-baselines.json")
+    return s, (b or {}).get("baselines") or (s or {}).get("baselines") or {}
+
+
+def _rate(r: Optional[dict]) -> str:
+    return "-" if not r else _pct_span(r["success_rate"], *r["success_rate_range"])
+
+
+def robotis_stages(_results: dict) -> str:
+    """One row per ROBOTIS stage: the default learner's success over seeds, the baselines, the goal."""
+    rows, label = [], None
+    for stage in (1, 2, 3, 4):
+        s, base = _robotis(stage)
+        if s is None:
+            continue
+        e = s["eval"]
+        label = label or f"jaxnav {ALGOS.get(s['algo'], s['algo'])} `{s['preset']}`"
+        goal = f"{e['goal']:.0%}: " + ("reached" if e["goal_reached"] else
+                                       f"not reached ({e['success_rate_range'][0]:.0%} min)")
+        rows.append([str(stage), ROBOTIS_PAPER, _rate(e), ", ".join(f"{p['reached']}/{p['missions']}" for p in s["per_seed"]),
+                     _rate(base.get("random")), _rate(base.get("scripted")), goal])
+    if not rows:
+        return f"({DISCRETE}/robotis-stage*-summary.json missing)"
+    return table(["stage", "paper", f"{label}: success, median [range]", "missions reached per seed", "random",
+                  "scripted", "goal"], rows)
+
+
+def _reachable(per_seed: list[dict]) -> str:
+    v = [p["success_rate_reachable"] for p in per_seed]
+    return _pct_span(statistics.median(v), min(v), max(v))
+
+
+def robotis_stage3(_results: dict) -> str:
+    """Stage 3 against the ceiling of the reachability search: all missions and the reachable ones."""
+    s, base = _robotis(3)
+    if s is None:
+        return f"({DISCRETE}/robotis-stage3-summary.json missing)"
+    e = s["eval"]
+    goal = (f">= {100 * e['goal_reachable']:.0f} % of the reachable and >= {e['goal_of_ceiling']:g} x the share")
+    reached = e["goal_reachable_reached"]   # both parts: on the reachable missions and against the share
+    rows = [[f"jaxnav {ALGOS.get(s['algo'], s['algo'])} `{s['preset']}`, {s['env_steps_per_seed'] // 1000}k steps",
+             _rate(e), _pct_span(e["success_rate_reachable"], *e["success_rate_reachable_range"]),
+             _pct_span(e["reachable_share"], *e["reachable_share_range"]),
+             ("reached" if reached else "not reached") + f" ({goal})"]]
+    rows += [[name, _rate(b), _reachable(b["per_seed"]), "the same missions", ""] for name, b in base.items()]
+    rows.append(["any policy (the search)", f"{e['reachable_share']:.0%}", "100 %",
+                 f"{e['ceiling_all_goals']:.0%} of all {e['reachability']['goals']} goals", ""])
+    return table(["policy", "all missions, median [range]", "reachable missions, median [range]",
+                  "reachable share of the missions (the ceiling)", "goal"], rows)
+
+
+def discrete_sample_efficiency(_results: dict) -> str:
+    """Env steps to stage 1's 20/20 at one env, per learner and seed."""
+    path = "benchmarks/results/discrete-sample-efficiency.json"
+    d = load(path)
+    if d is None:
+        return _missing(path)
+    n = d["missions"]
+    rows = [[r["learner"], r["preset"], ", ".join("not reached" if x is None else f"{x:,}" for x in r[f"env_steps_to_{n}_of_{n}"]),
+             f"{r['median']:,.0f}"] for r in d["results"]]
+    return table(["learner", "preset", f"env steps to {n}/{n} (seeds {', '.join(map(str, d['seeds']))})", "median"],
+                 rows, align="lllr")
+
+
+# ----------------------------------------------------------------------------- docs/reward-shaping.md
+def reward_shaping(name: str):
+    """Every configuration of one experiments.reward_shaping summary (results[algo][reward][scenario])."""
+    path = f"{DISCRETE}/{name}-summary.json"
+
+    def gen(_results: dict) -> str:
+        d = load(path)
+        if d is None:
+            return _missing(path)
+        rows, goal = [], None
+        for algo, by_reward in d["results"].items():
+            for reward, by_scenario in by_reward.items():
+                for scenario, r in by_scenario.items():
+                    goal = r["goal"]
+                    rows.append([algo, reward, scenario, f"{r['accuracy']:.1%}",
+                                 f"{r['accuracy_median']:.1%} [{r['accuracy_range'][0]:.1%}, {r['accuracy_range'][1]:.1%}]",
+                                 f"{r['within_0.3m']:.0%}", ", ".join(f"{x:.2f}" for x in r["final_distance"]),
+                                 "reached" if r["goal_reached"] else "not reached",
+                                 f"{r['study_accuracy']:.1%}: " + ("reached" if r["study_reached"] else "not reached")])
+        return table(["algo", "reward", "scenario", "accuracy (mean 1 - d/d0)", "median [min, max] over seeds",
+                      "within 0.3 m", "final distance per seed (m)", f"goal: >= {100 * goal:.0f} %, every seed within 0.3 m",
+                      "the study's best (median)"], rows, align="lllrlr")
+    return gen
+
+
+PAGE_TABLES: dict[str, Callable[[dict], str]] = {
+    "biped-baselines": biped_baselines,
+    "biped-search": biped_search,
+    "biped-results": biped_results,
+    "biped-robustness": biped_robustness,
+    "deploy-closed-loop": deploy_closed_loop,
+    "deploy-closed-loop-robotis": deploy_closed_loop_robotis,
+    "deploy-ros2-node": deploy_ros2_node,
+    "deploy-noise": deploy_noise,
+    "robotis": robotis_stages,
+    "robotis-stage3": robotis_stage3,
+    "discrete-sample-efficiency": discrete_sample_efficiency,
+    "reward-shaping": reward_shaping("reward-shaping"),
+    "reward-shaping-history1": reward_shaping("reward-shaping-history1"),
+}
