@@ -17,7 +17,9 @@ each command's output goes to its folder's log.txt.
 
 Writes DIR/report.md (per study: what the paper reports, what jaxnav measured as median and range
 over seeds, the baselines, the command, the figures), DIR/results.json (per study and seed the
-headline metrics; the jaxnav commit, jax / mujoco versions, CPU, cores, date) and DIR/figures/.
+headline metrics; the jaxnav commit, jax / mujoco versions, CPU, cores, date), DIR/figures/ and
+DIR/policies/: each solved navigation seed's policy (`python -m jaxnav.export`) for `jaxnav.policy.load`
+and the ROS 2 node (docs/deploy.md).
 
 --docs rewrites every block between `<!-- table: NAME -->` and `<!-- /table -->` in README.md and
 docs/**/*.md from the committed docs/results/results.json, benchmarks/results/*.json and the study
@@ -220,11 +222,50 @@ def run_study(study: Study, seeds, quick: bool, out: str, log=print, extra: tupl
         with open(summary) as f:
             entry["runs"].update(seed_metrics(study, json.load(f)))
     entry["wall_s"] = round(time.perf_counter() - t0, 1)
+    entry["policies"] = export_policies(study, jobs, entry, out, log)
     if study.baseline:
         entry["baselines"] = run_baselines(study, seeds, out, entry, log)
     entry["figures"] = copy_figures(study, jobs, out)
     log(f"{study.key}: {headline(study.key, entry)} ({_fmt_s(entry['wall_s'])})")
     return entry
+
+
+# the share of missions a ROBOTIS stage's policy must reach to count as solved (its goal in STUDIES)
+ROBOTIS_GOAL = {1: 0.95, 2: 0.95, 3: 0.9, 4: 0.9}
+
+
+def solved(study: Study, metrics: dict) -> bool:
+    """Whether one seed's run reached its study's goal (a navigation policy worth deploying)."""
+    if study.key.startswith(("corridor", "maze")):
+        return bool(metrics.get("solved")) and metrics.get("eval_success") == metrics.get("eval_missions")
+    if study.key.startswith("robotis"):
+        return metrics.get("success_rate", 0.0) >= ROBOTIS_GOAL[int(study.key[-1])]
+    return False
+
+
+def export_policies(study: Study, jobs, entry: dict, out: str, log=print) -> dict:
+    """Each solved navigation seed's policy as DIR/policies/<study>-s<seed>.npz (`python -m jaxnav.export`),
+    for `jaxnav.policy.load` and the ROS 2 node (docs/deploy.md); {seed: path relative to DIR}."""
+    if not study.key.startswith(("corridor", "maze", "robotis")):
+        return {}
+    run_dirs = ({str(seed): run_dir for seed, run_dir, _ in jobs} if study.per_seed else
+                {str(seed): os.path.join(jobs[0][1], f"seed{seed}") for seed in jobs[0][0]})
+    exported = {}
+    for seed, metrics in sorted(entry["runs"].items()):
+        run_dir = run_dirs.get(seed)
+        if not solved(study, metrics) or run_dir is None:
+            continue
+        rel = os.path.join("policies", f"{study.key}-s{seed}.npz")
+        if not os.path.exists(os.path.join(out, rel)):
+            os.makedirs(os.path.join(out, "policies"), exist_ok=True)
+            rc, _ = _run(["jaxnav.export", run_dir, "--out", os.path.join(out, rel)], os.path.join(out, "policies"),
+                         f"{study.key}-s{seed}-log.txt")
+            if rc != 0:
+                log(f"  {study.key} seed {seed}: export failed (exit code {rc}), see "
+                    f"{os.path.join(out, 'policies', f'{study.key}-s{seed}-log.txt')}")
+                continue
+        exported[seed] = rel
+    return exported
 
 
 def run_baselines(study: Study, seeds, out: str, entry: dict, log=print) -> Optional[dict]:
@@ -422,6 +463,9 @@ def write_report(results: dict, out: str) -> str:
             if r:
                 lines.append(f"- {r}.")
         lines += [f"- Baseline, {b}." for b in baseline_lines(key, entry.get("baselines"))]
+        if entry.get("policies"):
+            lines.append("- Policies for the robot (`jaxnav.policy.load`, docs/deploy.md): "
+                         + ", ".join(f"seed {k}: {v}" for k, v in entry["policies"].items()) + ".")
         if entry.get("failed"):
             lines.append(f"- Failed runs: {entry['failed']}.")
         lines += ["- Command" + ("s" if len(entry["commands"]) > 1 else "") + ":", "", "```bash",

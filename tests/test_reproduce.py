@@ -100,6 +100,20 @@ def test_reproduce_smoke(tmp_path, capsys):
     with pytest.raises(ValueError, match="another --out"):
         reproduce.main(argv[:-2])                                   # other settings, same --out: refused
 
+    # a solved seed's policy is exported for the robot (the tiny run stands in for a solved one)
+    study, run_dir = reproduce.BY_KEY["corridor"], os.path.join(out, "corridor", "s0")
+    solved = {"0": {"solved": True, "eval_success": 2, "eval_missions": 2}}
+    exported = reproduce.export_policies(study, [(0, run_dir, [])], {"runs": solved}, out)
+    assert exported == {"0": os.path.join("policies", "corridor-s0.npz")}
+    from jaxnav import policy
+    robot = policy.load(os.path.join(out, exported["0"]))
+    v, w = robot(np.zeros(robot.obs_size, np.float32))
+    assert abs(v) <= robot.max_linear + 1e-6 and abs(w) <= robot.max_angular + 1e-6
+    unsolved = {"0": {"solved": True, "eval_success": 1, "eval_missions": 2}}
+    assert reproduce.export_policies(study, [(0, run_dir, [])], {"runs": unsolved}, out) == {}
+    assert not reproduce.solved(reproduce.BY_KEY["robotis-stage3"], {"success_rate": 0.89})
+    assert reproduce.solved(reproduce.BY_KEY["robotis-stage3"], {"success_rate": 0.9})
+
 
 def test_seed_metrics_read_each_study_summary():
     """The summary.json fields each study command writes -> per-seed headline metrics and one line."""

@@ -15,7 +15,7 @@ import pytest
 
 from jaxnav import agents, cli, trainer
 from jaxnav.trainer import checkpoint, resume
-from test_agents import PointEnv, wrap  # the stand-in env and contract wrapper
+from helpers import PointEnv, wrap  # the stand-in env and contract wrapper
 
 ROOT = pathlib.Path(__file__).resolve().parents[1]
 NET = dict(actor_hidden=(64, 64), critic_hidden=(64, 64), batch_size=256, buffer_size=50_000,
