@@ -16,6 +16,16 @@ reward-shaping (jaxnav's `sb3` presets with 16 envs), the ROBOTIS preset (jaxnav
 env) against SB3 with the ROBOTIS net, gamma, batch and lr on robotis-stage1.
 
 Writes benchmarks/results/discrete-cpu-2core.{json,md}.
+
+    python -m benchmarks.discrete --sample-efficiency       # env steps to 20/20 on robotis-stage1, 1 env
+
+`--sample-efficiency` counts env steps instead of seconds: each learner trains on robotis-stage1 at
+one env with the same exploration (epsilon 1 -> 0.05 over the first `--exploration-steps`), the
+greedy policy runs the same 20 missions every `--eval-every` env steps, and the row is the first
+count at which all 20 are reached (or "not reached" by `--max-steps`). Learners: SB3's DQN with the
+ROBOTIS net / batch / lr and a target copied every 500 steps, and jaxnav's DQN with the presets of
+`--presets` (default robotis-sb3like, SB3's optimisation on the ROBOTIS net, and robotis-fast, the
+experiments' default). Seeds `--seeds`. Writes benchmarks/results/discrete-sample-efficiency.{json,md}.
 """
 from __future__ import annotations
 
@@ -180,6 +190,80 @@ def markdown(doc):
     return "\n".join(lines) + "\n"
 
 
+MISSIONS_KEY = 123   # evaluate_policy's missions: the same for every learner
+
+
+def jaxnav_to_solve(preset, seed, exploration_steps, eval_every, max_steps):
+    """Env steps until the greedy policy reaches all 20 missions (None if not by max_steps)."""
+    env = make_env("robotis-stage1")
+    acfg = agents.make_config("dqn", preset, exploration_steps=exploration_steps,
+                              buffer_size=max(max_steps, 64)).validate()
+    tcfg = trainer.TrainConfig(algo="dqn", preset=preset, num_envs=1, total_steps=max_steps, chunk_steps=eval_every,
+                               eval_every=1, eval_missions=20, eval_seed=MISSIONS_KEY, until_solved=True)
+    res = trainer.run_seeds(env, tcfg, acfg, [seed])
+    t = res.time_to_solve[0] if res.time_to_solve is not None else None
+    return None if t is None else int(t["env_steps"])
+
+
+def sb3_to_solve(seed, exploration_steps, eval_every, max_steps):
+    import torch
+    import jaxnav.gym
+    from stable_baselines3 import DQN
+    from stable_baselines3.common.callbacks import BaseCallback
+    torch.set_num_threads(1)
+    genv = jaxnav.gym.make("robotis-stage1")
+    env = make_env("robotis-stage1")
+    model = DQN("MlpPolicy", genv, seed=seed, verbose=0, device="cpu", learning_rate=2.5e-4, batch_size=64,
+                gamma=0.99, learning_starts=64, train_freq=1, target_update_interval=500,
+                exploration_fraction=exploration_steps / max_steps, exploration_final_eps=0.05,
+                policy_kwargs=dict(net_arch=[64, 64]))
+    found = {}
+
+    class Check(BaseCallback):
+        def _on_step(self):
+            if self.num_timesteps % eval_every == 0:
+                ev = evaluate_policy("robotis-stage1", env, lambda o: model.predict(o, deterministic=True)[0])
+                if ev["success_rate"] >= 1.0:
+                    found["steps"] = int(self.num_timesteps)
+                    return False
+            return True
+
+    model.learn(total_timesteps=max_steps, callback=Check())
+    return found.get("steps")
+
+
+def sample_efficiency(args, out):
+    rows = []
+    learners = [("sb3", None)] * (not args.no_sb3) + [("jaxnav", p) for p in args.presets]
+    for kind, preset in learners:
+        steps = []
+        for seed in args.seeds:
+            t0 = time.perf_counter()
+            n = (sb3_to_solve(seed, args.exploration_steps, args.eval_every, args.max_steps) if kind == "sb3" else
+                 jaxnav_to_solve(preset, seed, args.exploration_steps, args.eval_every, args.max_steps))
+            steps.append(n)
+            print(f"{kind} {preset or 'robotis-like'} seed {seed}: {n if n is not None else 'not reached'} env steps "
+                  f"({time.perf_counter() - t0:.0f} s)", flush=True)
+        done = [s for s in steps if s is not None]
+        rows.append({"learner": "SB3 DQN" if kind == "sb3" else "jaxnav DQN", "preset": preset or "robotis-like",
+                     "env_steps_to_20_of_20": steps, "median": float(np.median([s if s is not None else np.inf
+                                                                                for s in steps])) if done else None,
+                     "solved_seeds": len(done)})
+    doc = {"task": "robotis-stage1", "num_envs": 1, "missions": 20, "missions_key": MISSIONS_KEY,
+           "eval_every": args.eval_every, "max_steps": args.max_steps, "exploration_steps": args.exploration_steps,
+           "seeds": args.seeds, "results": rows}
+    md = ["| learner | preset | env steps to 20/20 (per seed) | median |", "|---|---|---|---:|"]
+    for r in rows:
+        per = ", ".join("not reached" if s is None else f"{s:,}" for s in r["env_steps_to_20_of_20"])
+        med = "not reached" if r["median"] is None or not np.isfinite(r["median"]) else f"{r['median']:,.0f}"
+        md.append(f"| {r['learner']} | {r['preset']} | {per} | {med} |")
+    doc["median_note"] = "a seed that never reaches 20/20 counts as infinitely many steps"
+    (out / f"{args.name}.json").write_text(json.dumps(doc, indent=1, default=lambda x: None))
+    (out / f"{args.name}.md").write_text("\n".join(md) + "\n")
+    print("\n".join(md))
+    return 0
+
+
 def main(argv=None):
     ap = common.ArgumentParser(prog="python -m benchmarks.discrete", description=__doc__,
                                formatter_class=argparse.RawDescriptionHelpFormatter)
@@ -187,12 +271,22 @@ def main(argv=None):
     ap.add_argument("--tasks", nargs="+", default=list(TASKS), choices=TASKS)
     ap.add_argument("--algos", nargs="+", default=["dqn", "qrdqn"], choices=["dqn", "qrdqn"])
     ap.add_argument("--no-sb3", action="store_true")
-    ap.add_argument("--name", default="discrete-cpu-2core")
+    ap.add_argument("--sample-efficiency", action="store_true",
+                    help="env steps to 20/20 missions on robotis-stage1 at one env (see above) instead of throughput")
+    ap.add_argument("--presets", nargs="+", default=["robotis-sb3like", "robotis-fast"])
+    ap.add_argument("--seeds", type=int, nargs="+", default=[0, 1, 2])
+    ap.add_argument("--eval-every", type=int, default=50)
+    ap.add_argument("--max-steps", type=int, default=3000)
+    ap.add_argument("--exploration-steps", type=int, default=1350)
+    ap.add_argument("--name", default=None, help="output name (default discrete-cpu-2core / discrete-sample-efficiency)")
     ap.add_argument("--out", default=None, help="output directory (default benchmarks/results)")
     args = ap.parse_args(argv)
-    common.check_positive(args, "budget")
+    common.check_positive(args, "budget", "eval_every", "max_steps", "exploration_steps")
+    args.name = args.name or ("discrete-sample-efficiency" if args.sample_efficiency else "discrete-cpu-2core")
     common.check_name(args.name)
     out = common.out_dir(args.out)
+    if args.sample_efficiency:
+        return sample_efficiency(args, out)
     doc = {"budget_s": args.budget, "machine": f"{platform.machine()}, {os.cpu_count()} cores",
            "load_before": round(os.getloadavg()[0], 1), "results": []}
     for task in args.tasks:

@@ -21,7 +21,8 @@ Accuracy (the study does not define it; both are reported):
 * `accuracy`: the mean over seeds of 1 - final distance / initial distance (1 at the target,
   0 where it started, negative farther away);
 * `within_0.3m`: the share of episodes ending within 0.3 m of the target.
-Goal: accuracy >= 95 % without and >= 90 % with the obstacle (the study: 87.3 % / 74.5 %).
+Goal: accuracy >= 90 % in every configuration with every seed ending within 0.3 m; the study's best
+accuracy, 87.3 % without and 74.5 % with the obstacle, as the median over seeds.
 
 Output (`--out`, default runs/reward-shaping): summary.json (`results[algo][reward][scenario]`
 with `accuracy`, `within_0.3m`, per-seed final distances, wall time), results.md (the table),
@@ -34,7 +35,6 @@ import argparse
 import dataclasses
 import json
 import os
-import sys
 import time
 
 import jax
@@ -42,12 +42,14 @@ import numpy as np
 
 import jaxnav
 from jaxnav import agents, cli, trainer
-from jaxnav.envs.reward_shaping import accuracy
+from jaxnav.envs.reward_shaping import StayValueShaping, accuracy
 from jaxnav.envs.wrappers import ObservationHistory
 from jaxnav.trainer import logging
 
+from experiments.robotis import ChunkStatus
+
 ALGOS, REWARDS, SCENARIOS = ("dqn", "qrdqn"), ("negative", "positive"), ("no_obstacle", "obstacle")
-GOALS = {"no_obstacle": 0.95, "obstacle": 0.90}
+GOAL_ACCURACY = 0.90   # every cell, with every seed ending within 0.3 m of the target
 STUDY = {"no_obstacle": 0.873, "obstacle": 0.745}
 PRESETS = ("reward-shaping-fast", "sb3")
 DEFAULT_STEPS = {"reward-shaping-fast": 6000, "sb3": 15_000}
@@ -68,6 +70,10 @@ def parse_args(argv=None):
     p.add_argument("--history", type=int, default=DEFAULT_HISTORY, metavar="K",
                    help="the agent sees the last K observations: the newest and the K-1 moves between them x10 "
                         f"(jaxnav.envs.wrappers.ObservationHistory; default {DEFAULT_HISTORY}; 1: the study's memoryless agent)")
+    p.add_argument("--shaping", default="stay-value", choices=SHAPINGS,
+                   help="the learner's treatment of the negative reward: stay-value (default) trains on it plus the "
+                        "potential-based term gamma Phi(s') - Phi(s), Phi = -d^2 / (1 - gamma), which keeps every "
+                        "policy's rank (Ng et al. 1999); none: the raw reward with value rescaling")
     p.add_argument("--steps", type=int, default=None,
                    help="vector env steps per seed (default 6000 for reward-shaping-fast, 15000 for sb3)")
     p.add_argument("--num-envs", type=int, default=16)
@@ -118,21 +124,80 @@ def greedy_episode(env, algo, acfg, agent_state):
     return float(final), float(d0), int(n), np.asarray(path)[:int(n)]
 
 
+def baseline_episode(env, kind: str, seed: int = 0):
+    """One episode from the start under a trivial policy: `random` (uniform over the 9 wheel actions,
+    key `seed`) or `scripted` (privileged: it reads the true pose, which the agent does not see; turn
+    toward the target with one wheel stopped while the bearing is off by more than 0.3 rad, else both
+    wheels forward). Returns (final distance, initial distance, steps)."""
+    import jax.numpy as jnp
+    from jaxnav.envs.nav import wrap_angle
+    target = jnp.asarray(env.config.target, jnp.float32)
+
+    @jax.jit
+    def run(key):
+        s0 = env.reset(jax.random.PRNGKey(0))
+
+        def step(c, k):
+            s, alive, final, n = c
+            if kind == "random":
+                a = jax.random.randint(k, (), 0, 9)
+            else:
+                pose = s.info["pose"]
+                err = wrap_angle(jnp.arctan2(target[1] - pose[1], target[0] - pose[0]) - pose[2])
+                a = jnp.where(err > 0.3, 3, jnp.where(err < -0.3, 1, 0))   # (0, +1) left, (+1, 0) right, (+1, +1)
+            ns = env.step(s, a)
+            final = jnp.where(alive, ns.info["distance"], final)
+            return (ns, alive & (ns.done == 0), final, n + alive.astype(jnp.int32)), None
+
+        (_, _, final, n), _ = jax.lax.scan(step, (s0, jnp.asarray(True), s0.info["distance"], jnp.int32(0)),
+                                           jax.random.split(key, env.episode_length))
+        return final, s0.info["distance"], n
+
+    final, d0, n = jax.device_get(run(jax.random.PRNGKey(seed)))
+    return float(final), float(d0), int(n)
+
+
+def baselines(scenarios, seeds) -> dict:
+    """The random and the scripted policy on each scenario's test (the greedy episode's start)."""
+    out = {}
+    for scen in scenarios:
+        env = jaxnav.make("reward-shaping", obstacle=scen == "obstacle")
+        for kind, ks in (("random", seeds), ("scripted", [0])):
+            eps = [baseline_episode(env, kind, k) for k in ks]
+            acc = accuracy([e[0] for e in eps], [e[1] for e in eps])
+            out.setdefault(kind, {})[scen] = {
+                "accuracy": acc["accuracy"], "within_0.3m": acc["within_radius"],
+                "accuracy_median": float(np.median(acc["per_episode"])),
+                "accuracy_range": [min(acc["per_episode"]), max(acc["per_episode"])],
+                "final_distance": [e[0] for e in eps], "steps": [e[2] for e in eps], "seeds": list(ks)}
+    return out
+
+
 # A step moves the robot at most 0.07 m: x10 makes a move an input of order one, like the position.
 MOVE_SCALE = 10.0
 
 
-def make_env(reward, scenario, observe_heading=False, history=1):
+SHAPINGS = ("stay-value", "none")
+SHAPED_N_STEP = 3
+
+
+def make_env(reward, scenario, observe_heading=False, history=1, shaping_gamma=None):
     """The study's task; with history K > 1 the agent sees the newest observation and the K - 1 moves
-    before it (the env still observes the position only, unless observe_heading)."""
+    before it (the env still observes the position only, unless observe_heading). `shaping_gamma`:
+    the learner's potential-based shaping of the negative reward (`StayValueShaping`, that discount);
+    training only: the evaluation drives the env without it."""
     env = jaxnav.make("reward-shaping", reward=reward, obstacle=scenario == "obstacle", observe_heading=observe_heading)
+    if shaping_gamma is not None:
+        env = StayValueShaping(env, shaping_gamma)
     if history > 1:
         env = ObservationHistory(env, history, delta_scale=MOVE_SCALE)
     return env
 
 
-def agent_config(algo, budget, preset="reward-shaping-fast"):
+def agent_config(algo, budget, preset="reward-shaping-fast", shaped=False):
     cfg = agents.make_config(algo, preset)
+    if shaped:   # 3-step returns carry the shaped progress to the arrival faster (docs/reward-shaping.md)
+        cfg = dataclasses.replace(cfg, n_step=SHAPED_N_STEP)
     if preset == "reward-shaping-fast":   # explore over 20 %, anneal lr over the whole run
         return dataclasses.replace(cfg, exploration_steps=max(1, int(budget * 0.2)), lr_decay_steps=max(1, budget))
     frac = 0.1 if algo == "dqn" else 0.005   # SB3 DQN / sb3-contrib QR-DQN exploration_fraction
@@ -160,16 +225,18 @@ def plot(curves, out):
 
 def table(results) -> str:
     lines = ["| algo | reward | scenario | accuracy (mean 1 - d/d0) | median [min, max] over seeds | within 0.3 m "
-             "| final distance per seed (m) | goal |",
-             "|---|---|---|---:|---|---:|---|---|"]
+             "| final distance per seed (m) | goal: >= 90 %, every seed within 0.3 m | the study's best (median) |",
+             "|---|---|---|---:|---|---:|---|---|---|"]
     for algo, by_r in results.items():
         for reward, by_s in by_r.items():
             for scen, r in by_s.items():
                 met = "reached" if r["goal_reached"] else "not reached"
+                study = "reached" if r["study_reached"] else "not reached"
                 lo, hi = r["accuracy_range"]
                 lines.append(f"| {algo} | {reward} | {scen} | {r['accuracy']:.1%} | "
                              f"{r['accuracy_median']:.1%} [{lo:.1%}, {hi:.1%}] | {r['within_0.3m']:.0%} | "
-                             f"{', '.join(f'{d:.2f}' for d in r['final_distance'])} | {r['goal']:.0%}: {met} |")
+                             f"{', '.join(f'{d:.2f}' for d in r['final_distance'])} | {met} | "
+                             f"{r['study_accuracy']:.1%}: {study} |")
     return "\n".join(lines) + "\n"
 
 
@@ -182,21 +249,23 @@ def main(argv=None):
         for reward in args.rewards:
             for scen in args.scenarios:
                 label = f"{algo}/{reward}/{scen}"
-                env = make_env(reward, scen, args.observe_heading, args.history)
+                shaped = reward == "negative" and args.shaping == "stay-value"
                 budget = args.steps * args.num_envs
-                acfg = agent_config(algo, budget, args.preset)
+                acfg = agent_config(algo, budget, args.preset, shaped)
+                env = make_env(reward, scen, args.observe_heading, args.history)   # the study's, for evaluation
+                train_env = make_env(reward, scen, args.observe_heading, args.history, acfg.gamma) if shaped else env
                 stop = dict(eval_every=1, eval_missions=1, until_solved=True) if args.until_solved else {}
                 tcfg = trainer.TrainConfig(algo=algo, preset=args.preset, num_envs=args.num_envs, total_steps=budget,
                                            chunk_steps=args.chunk_steps, **stop)
 
-                def on_chunk(ci, n, rows, wall, label=label):
-                    if not args.no_progress:
-                        sys.stdout.write(f"\r[{label}] chunk {ci + 1}/{n} {wall:5.0f}s success "
-                                         + " ".join(f"{r['success_rate']:.2f}" for r in rows) + "   ")
-                        sys.stdout.flush()
+                status = ChunkStatus(enabled=not args.no_progress)
+
+                def on_chunk(ci, n, rows, wall, label=label, status=status):
+                    status.update(f"[{label}] chunk {ci + 1}/{n} {wall:5.0f}s success "
+                                  + " ".join(f"{r['success_rate']:.2f}" for r in rows), last=ci + 1 == n)
 
                 t1 = time.perf_counter()
-                res = trainer.run_seeds(env, tcfg, acfg, args.seeds, label=label, on_chunk=on_chunk)
+                res = trainer.run_seeds(train_env, tcfg, acfg, args.seeds, label=label, on_chunk=on_chunk, eval_env=env)
                 finals, d0s = [], []
                 kept = res.solved_agents or [None] * len(args.seeds)
                 for i, seed in enumerate(args.seeds):
@@ -216,8 +285,9 @@ def main(argv=None):
                     "accuracy": acc["accuracy"], "within_0.3m": acc["within_radius"],
                     "accuracy_per_seed": per_seed, "accuracy_median": float(np.median(per_seed)),
                     "accuracy_range": [float(np.min(per_seed)), float(np.max(per_seed))],
-                    "final_distance": finals, "initial_distance": d0s[0], "goal": GOALS[scen],
-                    "goal_reached": bool(acc["accuracy"] >= GOALS[scen] and acc["within_radius"] >= GOALS[scen]), "study_accuracy": STUDY[scen],
+                    "final_distance": finals, "initial_distance": d0s[0], "goal": GOAL_ACCURACY,
+                    "goal_reached": bool(acc["accuracy"] >= GOAL_ACCURACY and acc["within_radius"] == 1.0),
+                    "study_accuracy": STUDY[scen], "study_reached": bool(np.median(per_seed) >= STUDY[scen]),
                     "env_steps_per_seed": res.rows[0][-1]["env_steps"], "compile_s": res.compile_s,
                     "judged_agent": "first greedy arrival (else last)" if args.until_solved else "last",
                     "first_arrival_env_steps": [None if t is None else t["env_steps"] for t in res.time_to_solve]
@@ -226,8 +296,7 @@ def main(argv=None):
                 x = [r["env_steps"] for r in res.rows[0]]
                 y = np.nanmedian([[r["success_rate"] for r in rows] for rows in res.rows], axis=0)
                 curves[(algo, reward, scen)] = (x, y)
-                if not args.no_progress:
-                    sys.stdout.write("\n")
+                status.close()
                 print(f"{label}: accuracy {acc['accuracy']:.1%}, within 0.3 m {acc['within_radius']:.0%}, "
                       f"final distances {[round(f, 2) for f in finals]} ({time.perf_counter() - t1:.0f} s)")
     plot(curves, args.out)
@@ -236,8 +305,8 @@ def main(argv=None):
         f.write(md)
     summary = {"results": results, "seeds": args.seeds, "num_envs": args.num_envs, "steps_per_seed": args.steps,
                "preset": args.preset, "observation": "x, y, cos yaw, sin yaw" if args.observe_heading else "x, y",
-               "history": args.history, "history_move_scale": MOVE_SCALE if args.history > 1 else None,
-               "until_solved": args.until_solved,
+               "history": args.history, "shaping": args.shaping, "history_move_scale": MOVE_SCALE if args.history > 1 else None,
+               "until_solved": args.until_solved, "baselines": baselines(args.scenarios, args.seeds),
                "wall_s": time.perf_counter() - t0, "load_average": os.getloadavg()}
     with open(os.path.join(args.out, "summary.json"), "w") as f:
         json.dump(summary, f, indent=1)

@@ -46,10 +46,48 @@ import numpy as np
 import jaxnav
 from jaxnav import agents, cli, trainer
 from jaxnav.envs.robotis import obstacle_rotation_problem
+from jaxnav.envs.wrappers import ObservationHistory
 from jaxnav.trainer import checkpoint, logging
 from jaxnav.trainer.evaluate import make_evaluator
 
 GOALS = {1: 0.95, 2: 0.95, 3: 0.90, 4: 0.90}
+# The reachability search's answer for the study's stage 3 (`python -m experiments.robotis_reachability
+# --stage 3 --cell 0.02 --yaw-bins 72 --horizon 250`): which respawn candidates any policy can reach.
+REACHABILITY = {3: os.path.join(os.path.dirname(os.path.dirname(os.path.abspath(__file__))),
+                                "docs", "discrete", "robotis-stage3-reachability.json")}
+REACHABLE_GOAL = 0.90   # success on the reachable missions, and the share of the ceiling over all missions
+
+
+class ChunkStatus:
+    """Progress after every chunk, as the trainer's: on a terminal one line rewritten in place
+    (`\\r`) on stderr; elsewhere (a file, a pipe) a plain line at most every `interval_s` seconds
+    and at the last chunk, so a redirected log stays a log of short lines."""
+
+    def __init__(self, stream=None, interval_s: float = 5.0, enabled: bool = True):
+        self.stream = stream if stream is not None else sys.stderr
+        self.interval_s, self.enabled = interval_s, enabled
+        isatty = getattr(self.stream, "isatty", None)
+        self.tty = bool(isatty and isatty())
+        self._open, self._last = False, None
+
+    def update(self, text: str, last: bool = False) -> None:
+        if not self.enabled:
+            return
+        if self.tty:
+            self.stream.write("\r" + text + "   ")
+            self._open = True
+        else:
+            now = time.perf_counter()
+            if self._last is None or last or now - self._last >= self.interval_s:
+                self.stream.write(text + "\n")
+                self._last = now
+        self.stream.flush()
+
+    def close(self) -> None:
+        if self._open:
+            self.stream.write("\n")
+            self.stream.flush()
+            self._open = False
 
 
 def parse_args(argv=None):
@@ -71,9 +109,17 @@ def parse_args(argv=None):
     p.add_argument("--obstacle-rotation", type=float, default=None, metavar="RAD_S",
                    help="stage 3 only: the cylinders' speed about the origin (default: the study's 0.5 rad/s; "
                         "another speed is not the study's task)")
+    p.add_argument("--history", type=int, default=1, metavar="K",
+                   help="the agent sees the last K states stacked, newest first (jaxnav.envs.wrappers."
+                        "ObservationHistory; default 1: the original's state); K > 1 shows the obstacles' motion")
+    p.add_argument("--reachability", default=None, metavar="JSON",
+                   help="a reachability.json of `experiments.robotis_reachability` for this stage and speed: the "
+                        "evaluation also reports success on the missions it marks reachable (default: the committed "
+                        "search for stage 3 at the study's speed, none otherwise)")
     p.add_argument("--no-progress", action="store_true")
     args = p.parse_args(argv)
-    cli.check(args, positive=("steps", "num_envs", "chunk_steps", "eval_missions", "eval_episodes", "buffer_size"),
+    cli.check(args, positive=("steps", "num_envs", "chunk_steps", "eval_missions", "eval_episodes", "buffer_size",
+                              "history"),
               out_dir="out")
 
     def bad(msg):
@@ -90,7 +136,83 @@ def parse_args(argv=None):
         bad(f"--preset {args.preset!r}: use one of {sorted(agents.get(args.algo).PRESETS)}")
     if len(set(args.seeds)) != len(args.seeds):
         bad(f"--seeds must be distinct, got {args.seeds}")
+    if args.reachability is None and args.obstacle_rotation is None:
+        args.reachability = REACHABILITY.get(args.stage)
+    if args.reachability is not None:
+        try:
+            args.reachability_map = load_reachability(args.reachability, args.stage, args.obstacle_rotation)
+        except (OSError, ValueError, KeyError) as e:
+            bad(f"--reachability {args.reachability}: {e}")
+    else:
+        args.reachability_map = None
     return args
+
+
+def load_reachability(path, stage: int, obstacle_rotation=None) -> dict:
+    """A reachability.json as {(x, y) rounded to 1 mm: reachable}, with its summary; ValueError if it
+    was searched for another stage or cylinder speed."""
+    with open(path) as f:
+        data = json.load(f)
+    if int(data["stage"]) != stage:
+        raise ValueError(f"searched for stage {data['stage']}, not stage {stage}")
+    if stage == 3:
+        want = obstacle_rotation if obstacle_rotation is not None else jaxnav.make("robotis-stage3").obstacle_rotation
+        if abs(float(data["obstacle_rotation_rad_s"]) - want) > 1e-6:
+            raise ValueError(f"searched at {data['obstacle_rotation_rad_s']} rad/s, this run uses {want} rad/s")
+    table = {(round(g["goal"][0], 3), round(g["goal"][1], 3)): g["first_step"] >= 0 for g in data["per_goal"]}
+    return {"path": path, "reachable": table, "reachable_share": float(data["reachable_share"]),
+            "goals": int(data["goals"]), "cell_m": data["cell_m"], "yaw_bins": data["yaw_bins"],
+            "horizon": data["horizon"]}
+
+
+def baseline_outcomes(env, key, missions: int, kind: str):
+    """Each evaluation mission's outcome (its index in `env.outcomes.names`, first event wins, as the
+    evaluator) under a trivial policy on the same missions: `random` (uniform actions) or `scripted`
+    (turn toward the goal: the action whose angular velocity is closest to heading / 0.6 s, from the
+    observation's heading to the goal; it ignores the lidar)."""
+    names = list(env.outcomes.names)
+    w = jnp.asarray([((env.config.num_actions - 1) / 2 - a) * env.config.max_angular / ((env.config.num_actions - 1) / 2)
+                     for a in range(env.config.num_actions)], jnp.float32)
+
+    def act(obs, k):
+        if kind == "random":
+            return jax.random.randint(k, (obs.shape[0],), 0, env.config.num_actions)
+        want = jnp.clip(obs[:, 24] / 0.6, -env.config.max_angular, env.config.max_angular)
+        return jnp.argmin(jnp.abs(w[None] - want[:, None]), -1)
+
+    @jax.jit
+    def run(key):
+        s0 = jax.vmap(env.reset)(jax.random.split(key, missions))
+
+        def step(c, k):
+            s, outcome = c
+            ns = jax.vmap(env.step)(s, act(s.obs, k).astype(jnp.int32))
+            ev = jnp.where(ns.metrics["goal"] > 0, names.index("success"),
+                           jnp.where(ns.metrics["crash"] > 0, names.index("collision"), -1))
+            return (ns, jnp.where((outcome < 0) & (ev >= 0), ev, outcome)), None
+
+        (_, outcome), _ = jax.lax.scan(step, (s0, jnp.full((missions,), -1, jnp.int32)),
+                                       jax.random.split(jax.random.fold_in(key, 7), env.episode_length))
+        return jnp.where(outcome < 0, names.index("timeout"), outcome)
+
+    return np.asarray(jax.device_get(run(key)))
+
+
+def mission_goals(env, key, missions: int) -> np.ndarray:
+    """(missions, 2): the goals of the evaluator's missions for `key` (the same split, the same resets)."""
+    s0 = jax.vmap(env.reset)(jax.random.split(key, missions))
+    return np.asarray(jax.device_get(env.target_position(s0)), np.float64)
+
+
+def reachable_split(goals, positions, names, table) -> dict:
+    """Success over the missions whose goal the search marks reachable, and their share of all missions.
+    goals (M, 2), positions (M,) each mission's outcome as its index in `names`."""
+    ok = np.asarray([table[(round(float(x), 3), round(float(y), 3))] for x, y in goals], bool)
+    won = np.asarray(positions) == list(names).index("success")
+    n = int(ok.sum())
+    return {"reachable_missions": n, "reachable_share": n / len(ok),
+            "reached_reachable": int((won & ok).sum()), "reached_unreachable": int((won & ~ok).sum()),
+            "success_rate_reachable": float((won & ok).sum() / n) if n else None}
 
 
 def episode_eval(env, algo, acfg, agent_states, keys, episodes: int):
@@ -154,6 +276,8 @@ def main(argv=None):
     env_name = f"robotis-stage{args.stage}"
     over = {} if args.obstacle_rotation is None else {"obstacle_rotation": args.obstacle_rotation}
     env = jaxnav.make(env_name, **over)
+    if args.history > 1:
+        env = ObservationHistory(env, args.history)
     acfg = agents.make_config(args.algo, args.preset)
     total = args.steps * args.num_envs
     if acfg.eps_schedule == "linear":   # as SB3: explore over the first 10 % of training
@@ -169,18 +293,16 @@ def main(argv=None):
     os.makedirs(out, exist_ok=True)
     title = f"{env_name} {args.algo} ({args.preset}), seeds {args.seeds}"
 
+    status = ChunkStatus(enabled=not args.no_progress)
+
     def on_chunk(ci, n, rows, wall):
-        if args.no_progress:
-            return
         goals = [r.get("success_events", 0) / max(r["episodes"], 1) for r in rows]
-        sys.stdout.write(f"\r[{env_name}] chunk {ci + 1}/{n} {wall:6.0f}s  goals/episode "
-                         + " ".join(f"{g:4.1f}" for g in goals) + "  eps "
-                         + " ".join(f"{r.get('eps', float('nan')):.2f}" for r in rows) + "   ")
-        sys.stdout.flush()
+        status.update(f"[{env_name}] chunk {ci + 1}/{n} {wall:6.0f}s  goals/episode "
+                      + " ".join(f"{g:4.1f}" for g in goals) + "  eps "
+                      + " ".join(f"{r.get('eps', float('nan')):.2f}" for r in rows), last=ci + 1 == n)
 
     res = trainer.run_seeds(env, tcfg, acfg, args.seeds, label=env_name, on_chunk=on_chunk)
-    if not args.no_progress:
-        sys.stdout.write("\n")
+    status.close()
     sched = trainer.schedule(tcfg, acfg)
     per_seed = []
     mod = agents.get(args.algo)
@@ -188,8 +310,10 @@ def main(argv=None):
     eval_keys = jnp.stack([jax.random.PRNGKey(1000 + seed) for seed in args.seeds])
     names = list(env.outcomes.names)
     evaluator = make_evaluator(env, mod, acfg, args.eval_missions, env.episode_length, eval_keys, res.carry.agent,
-                               batched=True)
-    counts = np.asarray(jax.device_get(evaluator(res.carry.agent, eval_keys)[0]))
+                               batched=True, per_mission=True)
+    counts, _, positions = jax.device_get(evaluator(res.carry.agent, eval_keys))
+    counts, positions = np.asarray(counts), np.asarray(positions)
+    reach = args.reachability_map
     episodes = episode_eval(env, args.algo, acfg, res.carry.agent,
                             jax.vmap(lambda k: jax.random.fold_in(k, 1))(eval_keys), args.eval_episodes)
     for i, seed in enumerate(args.seeds):
@@ -220,8 +344,10 @@ def main(argv=None):
             e = sum(r["episodes"] for r in rs)
             return sum(r.get("success_events", 0) for r in rs) / e if e else float("nan")
 
+        split = {} if reach is None else reachable_split(mission_goals(env, eval_keys[i], args.eval_missions),
+                                                         positions[i], names, reach["reachable"])
         per_seed.append({
-            "seed": seed, "success_rate": ev["success"] / ev["missions"], "missions": ev["missions"],
+            "seed": seed, "success_rate": ev["success"] / ev["missions"], "missions": ev["missions"], **split,
             "reached": ev["success"], "collision": ev["collision"], "timeout": ev["timeout"],
             "mean_success_time_s": ev.get("mean_success_time_s"), **ep,
             "train_goals_per_episode_first_10pct": goals_per_ep(first),
@@ -229,12 +355,28 @@ def main(argv=None):
             "train_ep_return_last": float(np.nanmean([r["ep_return"] for r in last])),
             "train_episodes": int(sum(r["episodes"] for r in rows))})
     plot(res.rows, args.seeds, out, title)
+    baselines = {}
+    for kind in ("random", "scripted"):   # trivial policies on each seed's missions
+        rows = []
+        for i, seed in enumerate(args.seeds):
+            pos = baseline_outcomes(env, eval_keys[i], args.eval_missions, kind)
+            row = {"seed": seed, "success_rate": float(np.mean(pos == names.index("success")))}
+            if reach is not None:
+                row.update(reachable_split(mission_goals(env, eval_keys[i], args.eval_missions), pos, names,
+                                           reach["reachable"]))
+            rows.append(row)
+        b = [r["success_rate"] for r in rows]
+        baselines[kind] = {"success_rate": float(np.median(b)), "success_rate_range": [min(b), max(b)], "per_seed": rows}
+        if reach is not None:
+            br = [r["success_rate_reachable"] for r in rows if r["success_rate_reachable"] is not None]
+            baselines[kind]["success_rate_reachable"] = float(np.median(br)) if br else None
     sr = [s["success_rate"] for s in per_seed]
     gpe = [s["goals_per_episode"] for s in per_seed]
     cf = [s["collision_free"] for s in per_seed]
     goal = GOALS[args.stage]
     summary = {
         "env": env_name, "obstacle_rotation": env.obstacle_rotation if args.stage == 3 else None,
+        "history": args.history,
         "algo": args.algo, "preset": args.preset, "seeds": args.seeds,
         "env_steps_per_seed": sched.num_chunks * sched.steps_per_chunk, "num_envs": args.num_envs,
         "agent_config": dataclasses.asdict(acfg),
@@ -243,13 +385,31 @@ def main(argv=None):
                  "collision_free": float(np.median(cf)), "collision_free_range": [min(cf), max(cf)],
                  "goal": goal, "goal_reached": bool(min(sr) >= goal),
                  "missions_per_seed": args.eval_missions, "episodes_per_seed": args.eval_episodes},
-        "per_seed": per_seed, "compile_s": res.compile_s, "train_s": res.chunks_s,
+        "per_seed": per_seed, "baselines": baselines, "compile_s": res.compile_s, "train_s": res.chunks_s,
         "wall_s": time.perf_counter() - t_start,
     }
+    line = ""
+    if reach is not None:
+        srr = [s["success_rate_reachable"] for s in per_seed if s["success_rate_reachable"] is not None]
+        share = [s["reachable_share"] for s in per_seed]
+        goal_all = [REACHABLE_GOAL * s for s in share]
+        met = bool(srr and min(srr) >= REACHABLE_GOAL and all(a >= g for a, g in zip(sr, goal_all)))
+        summary["eval"].update({
+            "success_rate_reachable": float(np.median(srr)) if srr else None,
+            "success_rate_reachable_range": [min(srr), max(srr)] if srr else None,
+            "reachable_share": float(np.median(share)), "reachable_share_range": [min(share), max(share)],
+            "ceiling_all_goals": reach["reachable_share"],
+            "goal_reachable": REACHABLE_GOAL, "goal_of_ceiling": REACHABLE_GOAL, "goal_reachable_reached": met,
+            "reachability": {k: reach[k] for k in ("goals", "cell_m", "yaw_bins", "horizon")}
+            | {"path": os.path.relpath(reach["path"])}})
+        line = (f"; on reachable missions {[None if s['success_rate_reachable'] is None else round(s['success_rate_reachable'], 2) for s in per_seed]}"
+                f" (reachable share {[round(x, 2) for x in share]}, ceiling over all goals {reach['reachable_share']:.0%}; "
+                f"goal {REACHABLE_GOAL:.0%} of reachable and of the ceiling: {'reached' if met else 'not reached'})")
+    summary["wall_s"] = time.perf_counter() - t_start
     with open(os.path.join(out, "summary.json"), "w") as f:
         json.dump(_finite(summary), f, indent=1)
     print(f"{env_name} {args.algo}: success {np.median(sr):.0%} (seeds {[round(s, 2) for s in sr]}, goal {goal:.0%}: "
-          f"{'reached' if min(sr) >= goal else 'not reached'}), goals/episode {[round(g, 1) for g in gpe]}, "
+          f"{'reached' if min(sr) >= goal else 'not reached'}){line}, goals/episode {[round(g, 1) for g in gpe]}, "
           f"collision-free {[round(c, 2) for c in cf]}; {summary['wall_s']:.0f} s -> {out}")
     return summary
 

@@ -105,10 +105,16 @@ def test_reward_shaping_cli_smoke(tmp_path):
 def test_robotis_cli_smoke(tmp_path):
     out = tmp_path / "rb"
     r = _run(["experiments.robotis", "--stage", "3", "--steps", "40", "--chunk-steps", "20", "--seeds", "0", "1",
-              "--eval-missions", "2", "--eval-episodes", "1", "--out", str(out), "--no-progress"], None)
+              "--eval-missions", "2", "--eval-episodes", "1", "--out", str(out)], None)  # progress on, to a pipe
     assert r.returncode == 0, r.stderr[-2000:]
     s = json.loads((out / "summary.json").read_text())
     assert 0 <= s["eval"]["success_rate"] <= 1 and len(s["per_seed"]) == 2
+    # stage 3 at the study's speed: success also over the missions the reachability search marks reachable
+    assert 0 <= s["eval"]["reachable_share"] <= 1 and 0 < s["eval"]["ceiling_all_goals"] < 1
+    for p in s["per_seed"]:
+        assert p["reachable_missions"] == round(p["reachable_share"] * 2)
+        assert p["success_rate_reachable"] is None or 0 <= p["success_rate_reachable"] <= 1
+    assert "\r" not in r.stdout and "\r" not in r.stderr and "chunk 2/2" in r.stderr   # plain lines on stderr
     for f in ("reward_curve.png", "q_curve.png", "trajectories.png", "seed0/metrics.csv", "seed1/checkpoint.npz"):
         assert (out / f).exists(), f
     bad = _run(["experiments.robotis", "--stage", "5"], None)
@@ -183,3 +189,37 @@ class _DiscreteObs:
         self.env = env
 
     observation_space = property(lambda self: spaces.Discrete(4))
+
+
+def test_stay_value_shaping_keeps_every_policys_rank():
+    # Phi(s) = -d^2 / (1 - gamma): each step adds gamma (1 - terminated) Phi(s') - Phi(s), so the shaped
+    # discounted return of any episode is the study's minus Phi(start) (Ng et al. 1999), whatever the actions
+    gamma = 0.95
+    raw = jaxnav.make("reward-shaping", obstacle=True)
+    shaped = rs.StayValueShaping(raw, gamma)
+    with pytest.raises(ValueError, match="gamma"):
+        rs.StayValueShaping(raw, 1.0)
+    s = shaped.reset(jax.random.PRNGKey(0))
+    d0 = float(s.info["distance"])
+    s1 = shaped.step(s, jnp.int32(0))
+    d1 = float(s1.info["distance"])
+    assert float(s1.reward) == pytest.approx(-d1 ** 2 + (d0 ** 2 - gamma * d1 ** 2) / (1 - gamma), rel=1e-5)
+    step_raw, step_shaped = jax.jit(raw.step), jax.jit(shaped.step)
+    for seed, drive in ((0, False), (1, True)):   # random actions (time limit); straight to the target (arrives)
+        acts = np.asarray(jax.random.randint(jax.random.PRNGKey(seed), (raw.episode_length,), 0, 9))
+        sr = ss = raw.reset(jax.random.PRNGKey(0))
+        g_raw = g_shaped = 0.0
+        for t, a in enumerate(acts):
+            if drive:   # steer toward (5.5, 5.5): one wheel stopped while the bearing is off by > 0.3 rad
+                x, y, yaw = (float(v) for v in sr.info["pose"])
+                err = (math.atan2(5.5 - y, 5.5 - x) - yaw + math.pi) % (2 * math.pi) - math.pi
+                a = 3 if err > 0.3 else (1 if err < -0.3 else 0)
+            sr, ss = step_raw(sr, jnp.int32(a)), step_shaped(ss, jnp.int32(a))
+            g_raw += gamma ** t * float(sr.reward)
+            g_shaped += gamma ** t * float(ss.reward)
+            if float(sr.done) or t + 1 == raw.episode_length:
+                break
+        end = 0.0 if float(sr.done) else gamma ** (t + 1) * -float(sr.info["distance"]) ** 2 / (1 - gamma)
+        assert bool(sr.metrics["arrive"]) == drive
+        # truncated (not terminal): the return still holds gamma^T Phi(s_T), which the learner bootstraps
+        assert g_shaped == pytest.approx(g_raw + end + d0 ** 2 / (1 - gamma), rel=1e-4, abs=1e-2)

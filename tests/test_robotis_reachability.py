@@ -52,3 +52,61 @@ def test_first_per_cell_keeps_the_first_row_of_each_distinct_cell():
     assert len(reach._first_per_cell(np.zeros((0, 3), np.int64))) == 0
     with pytest.raises(OverflowError):
         reach._first_per_cell(np.array([[0, 0, 0], [2 ** 21, 2 ** 21, 2 ** 21]], np.int64))
+
+
+def test_reachable_split_counts_success_on_reachable_missions_only():
+    from experiments.robotis import reachable_split
+    names = ("success", "collision", "timeout")
+    table = {(0.6, 0.0): True, (1.2, 1.2): False, (-0.5, 0.3): True}
+    goals = np.array([[0.6, 0.0], [1.2, 1.2], [-0.5, 0.3], [0.6, 0.0], [1.2, 1.2]], np.float32)
+    positions = np.array([0, 0, 1, 2, 2])   # reached, reached (an unreachable goal), crash, timeout, timeout
+    s = reachable_split(goals, positions, names, table)
+    assert s["reachable_missions"] == 3 and s["reachable_share"] == pytest.approx(0.6)
+    assert s["reached_reachable"] == 1 and s["reached_unreachable"] == 1
+    assert s["success_rate_reachable"] == pytest.approx(1 / 3)
+    assert reachable_split(goals[1:2], positions[1:2], names, table)["success_rate_reachable"] is None
+
+
+def test_the_committed_stage3_map_covers_every_respawn_candidate_and_is_checked():
+    from experiments.robotis import REACHABILITY, load_reachability
+    env = RobotisEnv(RobotisConfig(stage=3))
+    m = load_reachability(REACHABILITY[3], 3)
+    cand = {(round(float(x), 3), round(float(y), 3)) for x, y in env.goal_candidates}
+    assert cand == set(m["reachable"]) and 0 < m["reachable_share"] < 1
+    with pytest.raises(ValueError, match="stage 3, not stage 2"):
+        load_reachability(REACHABILITY[3], 2)
+    with pytest.raises(ValueError, match="0.25 rad/s"):
+        load_reachability(REACHABILITY[3], 3, 0.25)
+
+
+class _Stream:
+    def __init__(self, tty):
+        self.text, self.tty = "", tty
+
+    def write(self, s):
+        self.text += s
+
+    def flush(self):
+        pass
+
+    def isatty(self):
+        return self.tty
+
+
+def test_progress_rewrites_one_line_on_a_terminal_and_writes_plain_lines_elsewhere():
+    from experiments.robotis import ChunkStatus
+    tty = _Stream(True)
+    st = ChunkStatus(tty)
+    for i in range(3):
+        st.update(f"chunk {i}")
+    st.close()
+    assert tty.text.count("\r") == 3 and tty.text.endswith("\n") and tty.text.count("\n") == 1
+    log = _Stream(False)
+    st = ChunkStatus(log, interval_s=3600)
+    for i in range(50):
+        st.update(f"chunk {i}", last=i == 49)
+    st.close()
+    assert "\r" not in log.text and log.text.splitlines() == ["chunk 0", "chunk 49"]
+    quiet = _Stream(False)
+    ChunkStatus(quiet, enabled=False).update("x")
+    assert quiet.text == ""

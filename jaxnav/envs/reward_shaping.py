@@ -35,7 +35,7 @@ import dataclasses
 
 import jax
 import jax.numpy as jnp
-from brax.envs.base import State
+from brax.envs.base import State, Wrapper
 
 from jaxnav import spaces
 from jaxnav.envs import keys
@@ -185,6 +185,39 @@ class RewardShapingEnv(JaxnavEnv):
         return True
 
 
+class StayValueShaping(Wrapper):
+    """Potential-based shaping for the learner (Ng, Harada & Russell 1999) with the potential
+    Phi(s) = -d(s)^2 / (1 - gamma): the discounted return of never moving again under the negative
+    reward. Each step's reward becomes r + gamma (1 - terminated) Phi(s') - Phi(s), so along any
+    episode the shaped return is the study's return minus Phi(start) (a constant): every policy keeps
+    its rank and Q'(s, a) = Q(s, a) - Phi(s) has the same argmax in every state (a terminal state's
+    potential is 0, as the theorem needs; a truncation bootstraps Q'(s'), consistent with it).
+    Equivalently (Wiewiora 2003) it starts the learner's Q at "the value of staying put" rather than 0.
+
+    Why: the study's -d^2 per step makes Q(s, .) of order -d^2 / (1 - gamma) (thousands far from
+    the target) while the actions differ by a few units near it; shaped, the per-step reward is
+    (d^2 - d'^2) / (1 - gamma), the progress on d^2, and Q' is of order one near the target. The
+    env and its reward stay the study's: the wrapper is the learner's recipe, applied to training
+    only (the evaluation drives the unshaped env). `gamma` must be the agent's discount. d is the
+    env's own `info['distance']` (the square root of minus the reward's distance term).
+    """
+
+    def __init__(self, env, gamma: float, scale: float = 1.0):
+        super().__init__(env)
+        if not 0 < float(gamma) < 1:
+            raise ValueError(f"gamma must be in (0, 1), got {gamma}")
+        self.gamma, self.scale = float(gamma), float(scale)
+
+    def potential(self, state):
+        return -self.scale * state.info["distance"] ** 2 / (1.0 - self.gamma)
+
+    def step(self, state, action):
+        nstate = self.env.step(state, action)
+        terminated = nstate.info[keys.TERMINATED]
+        shaped = self.gamma * (1.0 - terminated) * self.potential(nstate) - self.potential(state)
+        return nstate.replace(reward=(nstate.reward + shaped).astype(jnp.float32))
+
+
 def accuracy(final_distance, initial_distance, radius: float = 0.3) -> dict:
     """The two accuracies the README defines: mean of 1 - final / initial distance, and the
     share of episodes ending within `radius` of the target; `per_episode`: each 1 - final / initial."""
@@ -195,4 +228,4 @@ def accuracy(final_distance, initial_distance, radius: float = 0.3) -> dict:
             "per_episode": [float(x) for x in per_episode]}
 
 
-__all__ = ["RewardShapingConfig", "RewardShapingEnv", "reward_terms", "wheel_speeds", "accuracy"]
+__all__ = ["RewardShapingConfig", "RewardShapingEnv", "StayValueShaping", "reward_terms", "wheel_speeds", "accuracy"]
