@@ -116,6 +116,8 @@ def parse_args(argv=None):
                    help="a reachability.json of `experiments.robotis_reachability` for this stage and speed: the "
                         "evaluation also reports success on the missions it marks reachable (default: the committed "
                         "search for stage 3 at the study's speed, none otherwise)")
+    p.add_argument("--baselines-only", action="store_true",
+                   help="no training: evaluate the random and the scripted policy on the seeds' missions, write baselines.json")
     p.add_argument("--no-progress", action="store_true")
     args = p.parse_args(argv)
     cli.check(args, positive=("steps", "num_envs", "chunk_steps", "eval_missions", "eval_episodes", "buffer_size",
@@ -196,6 +198,27 @@ def baseline_outcomes(env, key, missions: int, kind: str):
         return jnp.where(outcome < 0, names.index("timeout"), outcome)
 
     return np.asarray(jax.device_get(run(key)))
+
+
+def baseline_rates(env, eval_keys, seeds, missions: int, reach=None) -> dict:
+    """The random and the scripted policy on each seed's evaluation missions (`baseline_outcomes`)."""
+    names = list(env.outcomes.names)
+    baselines = {}
+    for kind in ("random", "scripted"):   # trivial policies on each seed's missions
+        rows = []
+        for i, seed in enumerate(seeds):
+            pos = baseline_outcomes(env, eval_keys[i], missions, kind)
+            row = {"seed": seed, "success_rate": float(np.mean(pos == names.index("success")))}
+            if reach is not None:
+                row.update(reachable_split(mission_goals(env, eval_keys[i], missions), pos, names,
+                                           reach["reachable"]))
+            rows.append(row)
+        b = [r["success_rate"] for r in rows]
+        baselines[kind] = {"success_rate": float(np.median(b)), "success_rate_range": [min(b), max(b)], "per_seed": rows}
+        if reach is not None:
+            br = [r["success_rate_reachable"] for r in rows if r["success_rate_reachable"] is not None]
+            baselines[kind]["success_rate_reachable"] = float(np.median(br)) if br else None
+    return baselines
 
 
 def mission_goals(env, key, missions: int) -> np.ndarray:
@@ -291,6 +314,15 @@ def main(argv=None):
     tag = "" if args.obstacle_rotation is None else f"-rot{args.obstacle_rotation:g}"
     out = args.out or os.path.join("runs", f"{env_name}{tag}-{args.algo}-{args.preset}")
     os.makedirs(out, exist_ok=True)
+    eval_keys = jnp.stack([jax.random.PRNGKey(1000 + seed) for seed in args.seeds])
+    if args.baselines_only:
+        doc = {"env": env_name, "seeds": args.seeds, "missions_per_seed": args.eval_missions,
+               "baselines": baseline_rates(env, eval_keys, args.seeds, args.eval_missions, args.reachability_map)}
+        with open(os.path.join(out, "baselines.json"), "w") as f:
+            json.dump(_finite(doc), f, indent=1)
+        print(f"{env_name}: " + ", ".join(f"{k} {v['success_rate']:.0%}" for k, v in doc["baselines"].items())
+              + f" of {args.eval_missions} missions (median over seeds) -> {out}")
+        return doc
     title = f"{env_name} {args.algo} ({args.preset}), seeds {args.seeds}"
 
     status = ChunkStatus(enabled=not args.no_progress)
@@ -307,7 +339,6 @@ def main(argv=None):
     per_seed = []
     mod = agents.get(args.algo)
     # every seed's missions (key 1000 + seed) and episodes in one compiled, vmapped evaluator each
-    eval_keys = jnp.stack([jax.random.PRNGKey(1000 + seed) for seed in args.seeds])
     names = list(env.outcomes.names)
     evaluator = make_evaluator(env, mod, acfg, args.eval_missions, env.episode_length, eval_keys, res.carry.agent,
                                batched=True, per_mission=True)
@@ -355,21 +386,7 @@ def main(argv=None):
             "train_ep_return_last": float(np.nanmean([r["ep_return"] for r in last])),
             "train_episodes": int(sum(r["episodes"] for r in rows))})
     plot(res.rows, args.seeds, out, title)
-    baselines = {}
-    for kind in ("random", "scripted"):   # trivial policies on each seed's missions
-        rows = []
-        for i, seed in enumerate(args.seeds):
-            pos = baseline_outcomes(env, eval_keys[i], args.eval_missions, kind)
-            row = {"seed": seed, "success_rate": float(np.mean(pos == names.index("success")))}
-            if reach is not None:
-                row.update(reachable_split(mission_goals(env, eval_keys[i], args.eval_missions), pos, names,
-                                           reach["reachable"]))
-            rows.append(row)
-        b = [r["success_rate"] for r in rows]
-        baselines[kind] = {"success_rate": float(np.median(b)), "success_rate_range": [min(b), max(b)], "per_seed": rows}
-        if reach is not None:
-            br = [r["success_rate_reachable"] for r in rows if r["success_rate_reachable"] is not None]
-            baselines[kind]["success_rate_reachable"] = float(np.median(br)) if br else None
+    baselines = baseline_rates(env, eval_keys, args.seeds, args.eval_missions, reach)
     sr = [s["success_rate"] for s in per_seed]
     gpe = [s["goals_per_episode"] for s in per_seed]
     cf = [s["collision_free"] for s in per_seed]

@@ -114,6 +114,8 @@ def test_robotis_cli_smoke(tmp_path):
     for p in s["per_seed"]:
         assert p["reachable_missions"] == round(p["reachable_share"] * 2)
         assert p["success_rate_reachable"] is None or 0 <= p["success_rate_reachable"] <= 1
+    for kind in ("random", "scripted"):
+        assert 0 <= s["baselines"][kind]["success_rate"] <= 1 and len(s["baselines"][kind]["per_seed"]) == 2
     assert "\r" not in r.stdout and "\r" not in r.stderr and "chunk 2/2" in r.stderr   # plain lines on stderr
     for f in ("reward_curve.png", "q_curve.png", "trajectories.png", "seed0/metrics.csv", "seed1/checkpoint.npz"):
         assert (out / f).exists(), f
