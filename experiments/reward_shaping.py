@@ -11,6 +11,9 @@ Each configuration trains its seeds side by side (one vmapped, jitted loop,
 cos / sin of the heading (not the study's). The agent has memory, as DQN on Atari stacks frames: it
 sees the newest (x, y) and the K - 1 moves before it (x10; `--history K`, default 8), from which it
 can tell its heading, which the position alone hides; `--history 1` is the study's memoryless agent.
+The negative reward is learned with `--shaping stay-value` (default): training adds the potential-based
+term gamma Phi(s') - Phi(s), Phi = -d^2 / (1 - gamma), which keeps every policy's rank (Ng et al. 1999),
+and uses 3-step returns; the evaluation drives the study's env (docs/reward-shaping.md).
 Then the greedy policy drives one episode from the start (the task is deterministic: one episode per
 seed says it all). `--until-solved` (off by default) applies the
 corridor's stopping rule: the greedy episode is also run after every chunk, a seed's agent is kept as
