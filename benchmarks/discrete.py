@@ -245,9 +245,9 @@ def sample_efficiency(args, out):
             print(f"{kind} {preset or 'robotis-like'} seed {seed}: {n if n is not None else 'not reached'} env steps "
                   f"({time.perf_counter() - t0:.0f} s)", flush=True)
         done = [s for s in steps if s is not None]
+        med = float(np.median([s if s is not None else np.inf for s in steps]))   # a miss counts as never
         rows.append({"learner": "SB3 DQN" if kind == "sb3" else "jaxnav DQN", "preset": preset or "robotis-like",
-                     "env_steps_to_20_of_20": steps, "median": float(np.median([s if s is not None else np.inf
-                                                                                for s in steps])) if done else None,
+                     "env_steps_to_20_of_20": steps, "median": med if np.isfinite(med) else None,
                      "solved_seeds": len(done)})
     doc = {"task": "robotis-stage1", "num_envs": 1, "missions": 20, "missions_key": MISSIONS_KEY,
            "eval_every": args.eval_every, "max_steps": args.max_steps, "exploration_steps": args.exploration_steps,
@@ -255,10 +255,10 @@ def sample_efficiency(args, out):
     md = ["| learner | preset | env steps to 20/20 (per seed) | median |", "|---|---|---|---:|"]
     for r in rows:
         per = ", ".join("not reached" if s is None else f"{s:,}" for s in r["env_steps_to_20_of_20"])
-        med = "not reached" if r["median"] is None or not np.isfinite(r["median"]) else f"{r['median']:,.0f}"
+        med = "not reached" if r["median"] is None else f"{r['median']:,.0f}"
         md.append(f"| {r['learner']} | {r['preset']} | {per} | {med} |")
     doc["median_note"] = "a seed that never reaches 20/20 counts as infinitely many steps"
-    (out / f"{args.name}.json").write_text(json.dumps(doc, indent=1, default=lambda x: None))
+    (out / f"{args.name}.json").write_text(json.dumps(doc, indent=1))
     (out / f"{args.name}.md").write_text("\n".join(md) + "\n")
     print("\n".join(md))
     return 0
