@@ -193,16 +193,17 @@ def markdown(doc):
 MISSIONS_KEY = 123   # evaluate_policy's missions: the same for every learner
 
 
-def jaxnav_to_solve(preset, seed, exploration_steps, eval_every, max_steps):
-    """Env steps until the greedy policy reaches all 20 missions (None if not by max_steps)."""
+def jaxnav_to_solve(preset, seeds, exploration_steps, eval_every, max_steps):
+    """Per seed (trained side by side, one compile): env steps until the greedy policy reaches all 20
+    missions (None if not by max_steps)."""
     env = make_env("robotis-stage1")
     acfg = agents.make_config("dqn", preset, exploration_steps=exploration_steps,
                               buffer_size=max(max_steps, 64)).validate()
     tcfg = trainer.TrainConfig(algo="dqn", preset=preset, num_envs=1, total_steps=max_steps, chunk_steps=eval_every,
                                eval_every=1, eval_missions=20, eval_seed=MISSIONS_KEY, until_solved=True)
-    res = trainer.run_seeds(env, tcfg, acfg, [seed])
-    t = res.time_to_solve[0] if res.time_to_solve is not None else None
-    return None if t is None else int(t["env_steps"])
+    res = trainer.run_seeds(env, tcfg, acfg, list(seeds))
+    found = res.time_to_solve or [None] * len(seeds)
+    return [None if t is None else int(t["env_steps"]) for t in found]
 
 
 def sb3_to_solve(seed, exploration_steps, eval_every, max_steps):
@@ -236,14 +237,13 @@ def sample_efficiency(args, out):
     rows = []
     learners = [("sb3", None)] * (not args.no_sb3) + [("jaxnav", p) for p in args.presets]
     for kind, preset in learners:
-        steps = []
-        for seed in args.seeds:
-            t0 = time.perf_counter()
-            n = (sb3_to_solve(seed, args.exploration_steps, args.eval_every, args.max_steps) if kind == "sb3" else
-                 jaxnav_to_solve(preset, seed, args.exploration_steps, args.eval_every, args.max_steps))
-            steps.append(n)
-            print(f"{kind} {preset or 'robotis-like'} seed {seed}: {n if n is not None else 'not reached'} env steps "
-                  f"({time.perf_counter() - t0:.0f} s)", flush=True)
+        t0 = time.perf_counter()
+        if kind == "sb3":
+            steps = [sb3_to_solve(seed, args.exploration_steps, args.eval_every, args.max_steps) for seed in args.seeds]
+        else:
+            steps = jaxnav_to_solve(preset, args.seeds, args.exploration_steps, args.eval_every, args.max_steps)
+        print(f"{kind} {preset or 'robotis-like'} seeds {args.seeds}: "
+              f"{['not reached' if n is None else n for n in steps]} env steps ({time.perf_counter() - t0:.0f} s)", flush=True)
         done = [s for s in steps if s is not None]
         med = float(np.median([s if s is not None else np.inf for s in steps]))   # a miss counts as never
         rows.append({"learner": "SB3 DQN" if kind == "sb3" else "jaxnav DQN", "preset": preset or "robotis-like",
@@ -273,7 +273,8 @@ def main(argv=None):
     ap.add_argument("--no-sb3", action="store_true")
     ap.add_argument("--sample-efficiency", action="store_true",
                     help="env steps to 20/20 missions on robotis-stage1 at one env (see above) instead of throughput")
-    ap.add_argument("--presets", nargs="+", default=["robotis-sb3like", "robotis-fast"])
+    ap.add_argument("--presets", nargs="+", default=["robotis-sb3like", "robotis-fast"],
+                    help="jaxnav DQN presets for --sample-efficiency")
     ap.add_argument("--seeds", type=int, nargs="+", default=[0, 1, 2])
     ap.add_argument("--eval-every", type=int, default=50)
     ap.add_argument("--max-steps", type=int, default=3000)

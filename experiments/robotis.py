@@ -29,6 +29,13 @@ Evaluation (greedy policy): *missions*: the robot at the start pose, one goal dr
 stage's respawn rule, success when it is reached within 500 steps without a collision;
 `success_rate` = reached missions / missions. *Episodes*: the training setting, 500 steps
 with goals respawning: goals per episode and the share of episodes ending without collision.
+
+Stage 3 at the study's 0.5 rad/s also reports success over the missions whose goal the reachability
+search (`experiments.robotis_reachability`, committed as docs/discrete/robotis-stage3-reachability.json;
+`--reachability FILE` for another) marks reachable: `eval.success_rate_reachable`, and the share of
+the missions that are reachable, `eval.reachable_share` (the ceiling any policy has on them).
+`baselines` in summary.json: a random and a scripted (turn toward the goal, lidar ignored) policy on
+the same missions; `--baselines-only` writes just those (baselines.json), without training.
 """
 from __future__ import annotations
 
