@@ -273,8 +273,8 @@ def main(argv=None):
     ap.add_argument("--no-sb3", action="store_true")
     ap.add_argument("--sample-efficiency", action="store_true",
                     help="env steps to 20/20 missions on robotis-stage1 at one env (see above) instead of throughput")
-    ap.add_argument("--presets", nargs="+", default=["robotis-sb3like", "robotis-fast"],
-                    help="jaxnav DQN presets for --sample-efficiency")
+    ap.add_argument("--presets", nargs="*", default=["robotis-sb3like", "robotis-fast"],
+                    help="jaxnav DQN presets for --sample-efficiency (none: SB3 only)")
     ap.add_argument("--seeds", type=int, nargs="+", default=[0, 1, 2])
     ap.add_argument("--eval-every", type=int, default=50)
     ap.add_argument("--max-steps", type=int, default=3000)
