@@ -230,17 +230,17 @@ def run_study(study: Study, seeds, quick: bool, out: str, log=print, extra: tupl
     return entry
 
 
-# the share of missions a ROBOTIS stage's policy must reach to count as solved (its goal in STUDIES)
-ROBOTIS_GOAL = {1: 0.95, 2: 0.95, 3: 0.9, 4: 0.9}
-
-
 def solved(study: Study, metrics: dict) -> bool:
     """Whether one seed's run reached its study's goal (a navigation policy worth deploying)."""
     if study.key.startswith(("corridor", "maze")):
         return bool(metrics.get("solved")) and metrics.get("eval_success") == metrics.get("eval_missions")
     if study.key.startswith("robotis"):
-        return metrics.get("success_rate", 0.0) >= ROBOTIS_GOAL[int(study.key[-1])]
+        from experiments.robotis import GOALS   # the stage's goal share (imported here: it loads jax)
+        return metrics.get("success_rate", 0.0) >= GOALS[int(study.key[-1])]
     return False
+
+
+CHECKPOINT = "checkpoint.npz"   # a training run's checkpoint (jaxnav.trainer.checkpoint.CHECKPOINT)
 
 
 def export_policies(study: Study, jobs, entry: dict, out: str, log=print) -> dict:
@@ -253,7 +253,8 @@ def export_policies(study: Study, jobs, entry: dict, out: str, log=print) -> dic
     exported = {}
     for seed, metrics in sorted(entry["runs"].items()):
         run_dir = run_dirs.get(seed)
-        if not solved(study, metrics) or run_dir is None:
+        # an imported summary (--import) comes without the run's checkpoint: nothing to export
+        if not solved(study, metrics) or run_dir is None or not os.path.exists(os.path.join(run_dir, CHECKPOINT)):
             continue
         rel = os.path.join("policies", f"{study.key}-s{seed}.npz")
         if not os.path.exists(os.path.join(out, rel)):

@@ -48,8 +48,6 @@ def test_docs_hold_no_run_logs():
     assert not hits, hits
 
 
-# the study pages written on their owners' branches; once merged they are checked like every other
-PENDING_PAGES = {"docs/robotis.md", "docs/reward-shaping.md"}
 
 
 def test_relative_links_resolve():
@@ -59,7 +57,7 @@ def test_relative_links_resolve():
             if re.match(r"[a-z]+:", target) or target.startswith("#"):
                 continue
             path = (page.parent / target.split("#")[0]).resolve()
-            if not path.exists() and str(path.relative_to(ROOT)) not in PENDING_PAGES:
+            if not path.exists():
                 missing.append(f"{page.relative_to(ROOT)} -> {target}")
     assert not missing, missing
 
