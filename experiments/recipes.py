@@ -9,7 +9,7 @@ trainer's settings, the evaluation and the stopping rule, as one frozen piece of
     tcfg = r.train_config(seed=0)
     acfg = r.agent_config(env)          # the preset, its overrides and the env-dependent fields
 
-Measured on this project's 2-core CPU (docs/solve/README.md): the corridor trains DDPG on
+Measured on this project's 2-core CPU (docs/corridor.md): the corridor trains DDPG on
 parallel_nstep with its angle input as (cos, sin) and restarts after 8 evaluations without a goal;
 env steps to 20/20 on seeds 0-4 0.15-0.25M (median 0.15M) against TD3 parallel_c51's 0.25-0.74M
 (median 0.59M); without the angle input DDPG took 0.49-0.93M (median 0.79M). The maze keeps TD3

@@ -637,6 +637,11 @@ TABLES: dict[str, Callable[[dict], str]] = {
         ("kind", "kind"), ("task", "task"), ("algo", "algo"), ("preset", "preset"), ("envs", "num_envs"),
         ("env steps", "env_steps"), ("env steps/s", "steps_per_s"), ("accuracy", "accuracy"),
         ("missions reached", "success_rate")]),
+    "bench-startup": bench_table("startup-cpu-2core.json", "runs", [
+        ("study", "study"), ("seed", "seed"), ("XLA compilations", "compilations"),
+        ("before the first chunk", "compilations_before_first_chunk"), ("start-up s", "startup_s"),
+        ("training s", "training_s"), ("s to 20/20", "time_to_solve_s"), ("env steps to 20/20", "env_steps_to_solve"),
+        ("process CPU s", "process_cpu_s")]),
     **PAGE_TABLES,   # the study pages' own tables (experiments/docs_tables.py)
 }
 

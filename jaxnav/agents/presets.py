@@ -51,6 +51,6 @@ TD3_ONLY = {"parallel_nstep": dict(PARALLEL_NSTEP, clipped_double_q=False)}
 # reward_scale units (the corridor's returns x 0.1 stay inside: a crash is -20, an arrival +10, q_mean
 # of stuck runs about -35). Outcomes near obstacles are bimodal (arrive or crash), which a scalar critic
 # averages away; measured on seed 1, which TD3 parallel_nstep never solved in 2M steps, it solved in 246k
-# (docs/solve/README.md, "Learner variants"). Not a study's default: the corridor's recipe is DDPG
+# (docs/corridor.md). Not a study's default: the corridor's recipe is DDPG
 # parallel_nstep with the angle input (experiments.recipes), which solved seeds 0-4 in fewer env steps.
 TD3_ONLY["parallel_c51"] = dict(TD3_ONLY["parallel_nstep"], num_atoms=101, v_min=-100.0, v_max=100.0)
