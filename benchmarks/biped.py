@@ -36,7 +36,7 @@ def _steps(n: int) -> int:
 def jaxnav_runner(physics: str, n: int, native_backend: str = "auto"):
     """(name, run(): one timed call, env steps per call, compile-and-first-call seconds).
     native_backend "ffi-f32" / "callback-f32": that backend with native_exact=False (every control
-    step restarts from the float32 state: jaxnav before 2026-12-17)."""
+    step restarts from the float32 state: the older, less exact behaviour)."""
     import jax
     import jax.numpy as jnp
 

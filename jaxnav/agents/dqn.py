@@ -132,7 +132,7 @@ ROBOTIS = dict(hidden=(64, 64), dropout=0.2, optimizer="rmsprop", lr=2.5e-4, rms
                buffer_size=1_000_000, update_every=1, updates_per_step=1, target_update="episode",
                online_bootstrap_steps=2000, eps_schedule="episode", eps_start=1.0, eps_decay=0.99, eps_end=0.05)
 ROBOTIS_FAST = dict(ROBOTIS, online_bootstrap_steps=0, eps_schedule="linear", exploration_steps=6000)
-# robotis-sb3like (issue 11 ablation, README "Discrete actions"): the ROBOTIS net, batch and update rate with
+# robotis-sb3like (docs/robotis.md): the ROBOTIS net, batch and update rate with
 # SB3's optimisation: Adam, Huber, no dropout, target copied every 500 transitions, grad-norm 10 (harness
 # stage 4, 60k: 20/18/19 of 20 missions; the CLI's 50 missions: 47/40/48, robotis-fast 47/48/45)
 ROBOTIS_SB3LIKE = dict(ROBOTIS_FAST, dropout=0.0, optimizer="adam", adam_eps=1e-8, loss="huber", loss_scale=1.0,
@@ -145,7 +145,7 @@ PARALLEL = dict(hidden=(256, 256), layer_norm=True, optimizer="adam", lr=3e-4, m
                 double=True, gamma=0.99, batch_size=1024, learning_starts=8192, buffer_size=1_000_000,
                 update_every=1, updates_per_step=2, target_update="polyak", tau=0.05, eps_schedule="linear",
                 eps_start=1.0, eps_end=0.01, exploration_steps=200_000, eps_spread=True)
-# reward-shaping (issue 11 tuning, README "Discrete actions"): many updates early, lr annealed so the
+# reward-shaping (docs/reward-shaping.md): many updates early, lr annealed so the
 # last snapshot's greedy policy is settled (constant lr 1e-3 left 2-cycles such as action 1 <-> 7),
 # Pohlen's h(Q) for the -d^2 reward's Q in the thousands, gamma 0.95 (wider action gaps), eps to 0.01
 REWARD_SHAPING_FAST = dict(hidden=(64, 64), optimizer="adam", lr=1e-3, lr_end=1e-5, lr_decay_steps=96_000,

@@ -42,7 +42,7 @@ with `substeps` = control_dt / 5 ms physics steps per control step and read the 
 after the last one (MuJoCo's `sensordata` after `mj_step`). Native physics carries the exact
 float64 state between control steps (in `pipeline_state.userdata`; the float32 fields are its
 view), so an episode is one float64 MuJoCo run; `native_exact=False` restarts every control step
-from the float32 fields instead (the behaviour before 2026-12-17).
+from the float32 fields instead (the older, less exact behaviour).
 
 Outcomes (`BALANCE`): fell (metric `fall`), otherwise survived (the goal).
 `state.pipeline_state` is the MJX data; `state.info` holds the CPG state (`cpg_params`,

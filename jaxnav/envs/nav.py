@@ -66,7 +66,7 @@ START_REGIONS = ("task", "world")
 PHYSICS = ("mjx", "native")
 # The dynamic TurtleBot with MJX physics: throughput already falls from 846 env steps/s at 64
 # envs to 570 at 256 (benchmarks/results/dynamic-cpu-2core.json, each env step = 20 contact
-# solves), and at 4096 envs the first call was still compiling / running after minutes (issue 10):
+# solves), and at 4096 envs the first call was still compiling / running after minutes:
 # refused up front above this batch, naming the backend that runs it (native: ~3k steps/s).
 MJX_DYNAMIC_MAX_ENVS = 1024
 

@@ -139,7 +139,7 @@ class NativeStepper:
     (the FFI backend copies it into C): change `mj_model` before, not after. With "ffi" the thread
     pool is the process's, started by the first stepper with `nthread` threads (all cores by default).
     exact: `advance` carries the float64 state between calls (default); False restarts every call
-    from the float32 view (the behaviour before 2026-12-17).
+    from the float32 view (the older, less exact behaviour).
     """
 
     def __init__(self, mj_model: mujoco.MjModel, substeps: int, nthread: int | None = None,
