@@ -36,8 +36,8 @@ PARALLEL = dict(
     noise="gaussian", sigma_min=0.05, sigma_max=0.5)
 
 # What solves the corridor and the maze in minutes (docs/corridor.md): `parallel` with gamma 0.99
-# (0.9 is myopic: the robot stops short of the obstacles instead of steering round them toward targets 11-16 m away), 3-step returns (truncation-
-# aware: bootstrap through time limits, stop at terminations) that carry the arrival bonus back
+# (0.9 is myopic: the robot stops short of the obstacles instead of steering round them toward
+# targets 11-16 m away), 3-step returns (truncation-aware: bootstrap through time limits, stop at terminations) that carry the arrival bonus back
 # faster, 128-wide nets (faster updates on 2 cores), and for TD3 the mean of the two target
 # critics instead of their min (the min with narrow nets flattened Q and froze the actor).
 # Train with episodes long enough to reach the targets (experiments.corridor: 1000 steps).
