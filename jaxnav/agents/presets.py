@@ -35,12 +35,12 @@ PARALLEL = dict(
     normalize_obs=True, max_grad_norm=10.0, reward_scale=0.1,
     noise="gaussian", sigma_min=0.05, sigma_max=0.5)
 
-# What solves the corridor and the maze in minutes (docs/corridor.md): `parallel` with gamma 0.99
-# (0.9 is myopic: the robot stops short of the obstacles instead of steering round them toward
-# targets 11-16 m away), 3-step returns (truncation-aware: bootstrap through time limits, stop at terminations) that carry the arrival bonus back
-# faster, 128-wide nets (faster updates on 2 cores), and for TD3 the mean of the two target
-# critics instead of their min (the min with narrow nets flattened Q and froze the actor).
-# Train with episodes long enough to reach the targets (experiments.corridor: 1000 steps).
+# What solves the corridor and the maze in minutes (docs/corridor.md): `parallel` with gamma 0.99 (0.9 is
+# myopic: the robot stops short of the obstacles instead of steering round them toward targets 11-16 m away),
+# 3-step returns (truncation-aware: bootstrap through time limits, stop at terminations) that carry the
+# arrival bonus back faster, 128-wide nets (faster updates on 2 cores), and for TD3 the mean of the two target
+# critics instead of their min (the min with narrow nets flattened Q and froze the actor). Train with episodes
+# long enough to reach the targets (experiments.corridor: 1000 steps).
 PARALLEL_NSTEP = dict(PARALLEL, actor_hidden=(128, 128), critic_hidden=(128, 128), gamma=0.99, n_step=3)
 
 ACTOR_CRITIC = {"hrse": HRSE, "keras_rl": KERAS_RL, "parallel": PARALLEL, "parallel_nstep": PARALLEL_NSTEP}
