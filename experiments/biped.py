@@ -699,7 +699,11 @@ def run_seed(args, seed: int) -> dict:
 
 def main(argv=None):
     from jaxnav.trainer import resume
-    resume.set_command("experiments.biped")  # recorded in the checkpoint: what a --resume checks first
+    with resume.command("experiments.biped"):  # recorded in the checkpoint: what a --resume checks first
+        return _main(argv)
+
+
+def _main(argv):
     args = parse_args(argv)
     if args.search:
         return _search(args)

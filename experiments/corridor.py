@@ -185,8 +185,13 @@ def main(argv=None):
     if "--compare" in argv:
         from experiments import compare
         return compare.main([a for a in argv if a != "--compare"])
+    from jaxnav.trainer import resume
+    with resume.command("experiments.corridor"):  # recorded in the checkpoint: what a --resume checks first
+        return _main(argv)
+
+
+def _main(argv):
     from jaxnav.trainer import distributed, resume
-    resume.set_command("experiments.corridor")  # recorded in the checkpoint: what a --resume checks first
     distributed.prepare_cpu_devices(argv)  # before JAX starts; then jax.distributed from the environment
     distributed.initialize()
     args = parse_args(argv)

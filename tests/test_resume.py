@@ -233,3 +233,17 @@ def test_corridor_continuation_with_more_steps_keeps_the_earlier_results(corrido
     assert steps[:len(first["evaluations"])] == [e["env_steps"] for e in first["evaluations"]]
     assert steps[-1] == 64
     assert checkpoint.read_meta(os.path.join(run, "checkpoint.npz"))["env_steps"] == 64
+
+
+def test_a_command_names_itself_only_inside_its_block():
+    """A study command called in-process (a test, a notebook) leaves no name behind: a library
+    `train()` after it records None, not the command's name."""
+    assert resume.current_command() is None
+    with resume.command("experiments.corridor"):
+        assert resume.current_command() == "experiments.corridor"
+        with pytest.raises(RuntimeError):
+            with resume.command("experiments.biped"):
+                assert resume.current_command() == "experiments.biped"
+                raise RuntimeError("the command failed")
+        assert resume.current_command() == "experiments.corridor"
+    assert resume.current_command() is None

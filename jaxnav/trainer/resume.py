@@ -20,6 +20,7 @@
 """
 from __future__ import annotations
 
+import contextlib
 import dataclasses
 import json
 import math
@@ -43,11 +44,18 @@ CONTINUATION_FIELDS = ("total_steps", "chunk_steps", "until_solved")
 _command: Optional[str] = None
 
 
-def set_command(name: Optional[str]) -> None:
-    """The command now running (`python -m NAME`), recorded in the checkpoints it writes; each study
-    command sets it first. None: a library call (`jaxnav.trainer.train`), checked by shapes only."""
+@contextlib.contextmanager
+def command(name: Optional[str]):
+    """The command now running (`python -m NAME`), recorded in the checkpoints written inside the block;
+    each study command runs inside one. Outside any (None): a library call (`jaxnav.trainer.train`),
+    checked by shapes only. A block, not a setting, so a command called in-process (tests, notebooks)
+    leaves no name behind for the library calls after it."""
     global _command
-    _command = name
+    previous, _command = _command, name
+    try:
+        yield
+    finally:
+        _command = previous
 
 
 def current_command() -> Optional[str]:
@@ -262,5 +270,5 @@ def record(summary: dict, p: Plan) -> dict:
 
 
 __all__ = ["plan", "Plan", "record", "check_signature", "check_env", "check_shapes", "train_config",
-           "continuation", "keep_solved_checkpoint", "set_command", "current_command", "example_run_dir",
+           "continuation", "keep_solved_checkpoint", "command", "current_command", "example_run_dir",
            "DEFAULT_RUN_DIR"]
