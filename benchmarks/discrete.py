@@ -281,6 +281,8 @@ def main(argv=None):
     ap.add_argument("--exploration-steps", type=int, default=1350)
     ap.add_argument("--name", default=None, help="output name (default discrete-cpu-2core / discrete-sample-efficiency)")
     ap.add_argument("--out", default=None, help="output directory (default benchmarks/results)")
+    from jaxnav import cli
+    cli.brief_help(ap, argv, ("budget", "tasks", "algos", "no_sb3", "sample_efficiency", "seeds", "out"), __doc__)
     args = ap.parse_args(argv)
     common.check_positive(args, "budget", "eval_every", "max_steps", "exploration_steps")
     args.name = args.name or ("discrete-sample-efficiency" if args.sample_efficiency else "discrete-cpu-2core")

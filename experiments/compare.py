@@ -52,7 +52,6 @@ def default_demo_path() -> str:
 
 
 def parse_args(argv=None):
-    import jaxnav
     from jaxnav import cli
 
     p = cli.ArgumentParser(prog="python -m experiments.compare", description=__doc__,
@@ -67,7 +66,8 @@ def parse_args(argv=None):
     p.add_argument("--num-envs", type=int, default=DEFAULTS["num_envs"])
     p.add_argument("--chunk-steps", type=int, default=DEFAULTS["chunk_steps"],
                    help="vector env steps per jitted chunk (one point of the curves)")
-    p.add_argument("--env", choices=jaxnav.list_envs(), default="corridor")
+    from experiments.corridor import navigation_envs
+    p.add_argument("--env", choices=navigation_envs(), default="corridor", help="a navigation env (default corridor)")
     p.add_argument("--world", default=None, metavar="FILE", help="a study world name or an MJCF file (default: the env's)")
     p.add_argument("--robot", default=None, metavar="NAME", help="robot model, e.g. burger (default: the env's)")
     p.add_argument("--episode-length", type=int, default=None,
@@ -84,6 +84,7 @@ def parse_args(argv=None):
                    help="share of the last chunks that defines plain DDPG's final reward")
     p.add_argument("--metric", choices=["step_reward", "ep_return"], default="step_reward")
     p.add_argument("--out", default=None)
+    cli.brief_help(p, argv, ("demos", "demo_replay", "seeds", "steps", "num_envs", "env", "out"), __doc__)
     return p.parse_args(argv)
 
 

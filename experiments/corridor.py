@@ -3,15 +3,14 @@
     python -m experiments.corridor                  # the recipe: stops at the first 20/20 evaluation
     python -m experiments.corridor --env maze       # the maze (TD3; a budget of 4M env steps)
     python -m experiments.corridor --full           # the study's own run: DDPG hrse, 1 robot, 80k steps
-    python -m experiments.corridor --algo td3 --preset parallel_c51 --seed 1
     python -m experiments.corridor --resume runs/corridor-ddpg-parallel_nstep-s0
     python -m experiments.corridor --demos ../shared/data/hrse/human_data_1000.mat
-    python -m experiments.corridor --compare        # time to solve, with and without human data
+    python -m experiments.corridor --compare        # the study's figures 6 / 7: with and without human data
+    python -m experiments.corridor --time-to-solve  # env steps to 20/20 over seeds, with and without human data
 
-The settings come from the env's recipe (experiments/recipes.py); flags override them. The run
-evaluates the deterministic policy on 20 fixed missions after every chunk and writes metrics.csv,
-tb/, checkpoint.npz, reward_curve.png, q_curve.png, trajectories.png and summary.json into --out
-(default runs/<env>-<algo>-<preset>-s<seed>). --help-all lists every option.
+Settings: the env's recipe (experiments/recipes.py), flags override it. After every chunk the
+deterministic policy runs 20 fixed missions; metrics.csv, tb/, checkpoint.npz, the figures and
+summary.json go to --out. --help-all lists every option.
 """
 from __future__ import annotations
 
@@ -64,7 +63,6 @@ def env_learner_overrides(env_name: str, env, overrides: dict, demo_mode: str | 
 
 
 def parse_args(argv=None):
-    import jaxnav
     from jaxnav import agents, cli
 
     p = cli.ArgumentParser(prog="python -m experiments.corridor", description=__doc__, usage="%(prog)s [options]",
@@ -72,20 +70,19 @@ def parse_args(argv=None):
     p.add_argument("--help-all", action="help", help="show every option and exit")
     p.add_argument("--algo", choices=agents.list_agents(), default=None,
                    help="default: the recipe's (corridor ddpg, maze td3)")
-    p.add_argument("--preset", default=None, help="hrse | keras_rl | parallel | parallel_nstep (default) | "
-                                                  "parallel_c51 (TD3)")
+    p.add_argument("--preset", default=None, help="hrse | keras_rl | parallel | parallel_nstep | ...")
     p.add_argument("--num-envs", type=int, default=None, help="robots trained side by side (default 512)")
     p.add_argument("--steps", type=int, default=None, help="env transitions in total (the step budget)")
     p.add_argument("--seed", type=int, default=0, help="fixes the run (default 0)")
     p.add_argument("--env", choices=navigation_envs(), default="corridor",
-                   help="a navigation env (default corridor; the other studies have their own commands)")
+                   help="default corridor (other studies: their own commands)")
     p.add_argument("--world", default=None, metavar="FILE", help="a study world name or an MJCF file (default: the env's)")
     p.add_argument("--robot", default=None, metavar="NAME", help="robot model, e.g. burger (default: the env's)")
-    p.add_argument("--out", default=None, help="run directory (default runs/<env>-<algo>-<preset>-s<seed>)")
+    p.add_argument("--out", default=None, help="run dir (default runs/<env>-<algo>-<preset>-s<seed>)")
     p.add_argument("--resume", default=None, metavar="DIR",
-                   help="continue the run in DIR from its checkpoint (its settings are used)")
+                   help="continue the run in DIR (with its settings)")
     p.add_argument("--full", action="store_true",
-                   help="the study's scale: DDPG, preset hrse, 1 env, 80k steps (explicit flags win)")
+                   help="the study's scale: DDPG hrse, 1 env, 80k steps")
     p.add_argument("--episode-length", type=int, default=None,
                    help="steps per training episode (default 1000; --full: the task's, 500 for the study's worlds)")
     p.add_argument("--eval-every", type=int, default=None,
@@ -104,7 +101,7 @@ def parse_args(argv=None):
     p.add_argument("--eval-steps", type=int, default=1000)
     p.add_argument("--no-progress", action="store_true", help="no progress line")
     p.add_argument("--demos", nargs="+", default=None, metavar="FILE",
-                   help="demonstrations: MCAP / rosbag2 / .mat files (jaxnav.demos.load)")
+                   help="demonstrations: MCAP, rosbag2 or .mat files")
     p.add_argument("--demo-replay", default="mixed", help="jaxnav.replay.demos preset: mixed | nair | hrse")
     p.add_argument("--demo-fraction", type=float, default=None,
                    help="mixed replay: share of every batch from the demonstrations (default 0.5)")
@@ -133,8 +130,9 @@ def parse_args(argv=None):
     p.add_argument("--devices", type=int, default=None, metavar="N",
                    help="data-parallel over N devices (on CPU: N forced host devices; README 'Scaling')")
     p.add_argument("--compare", action="store_true",
-                   help="time to solve over seeds, with and without human data (experiments.compare; "
-                        "see --compare --help)")
+                   help="figures 6 / 7 of the study over seeds (see --compare --help)")
+    p.add_argument("--time-to-solve", action="store_true",
+                   help="env steps to 20/20 over seeds (see --time-to-solve --help)")
     if "--help-all" not in (sys.argv[1:] if argv is None else argv):
         for action in p._actions:  # --help shows the common options; --help-all every one
             if action.dest not in HELP_OPTIONS:
@@ -144,7 +142,7 @@ def parse_args(argv=None):
 
 # the options --help lists (--help-all: every one)
 HELP_OPTIONS = ("help", "help_all", "env", "seed", "out", "algo", "preset", "num_envs", "steps", "resume", "full",
-                "demos", "agent_set", "no_progress", "compare")
+                "demos", "agent_set", "compare", "time_to_solve")
 CLI_POSITIVE = ("num_envs", "steps", "episode_length", "chunk_steps", "eval_missions", "eval_steps")
 ENV_FILE = "env.json"  # the run's --world / --robot, read back on --resume
 
@@ -182,9 +180,13 @@ def _demo_config(args):
 
 def main(argv=None):
     argv = list(sys.argv[1:] if argv is None else argv)
+    # the study's two comparisons are commands of their own, reached from here (one command per study)
     if "--compare" in argv:
         from experiments import compare
         return compare.main([a for a in argv if a != "--compare"])
+    if "--time-to-solve" in argv:
+        from experiments import solve
+        return solve.main([a for a in argv if a != "--time-to-solve"])
     from jaxnav.trainer import resume
     with resume.command("experiments.corridor"):  # recorded in the checkpoint: what a --resume checks first
         return _main(argv)

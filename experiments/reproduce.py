@@ -11,7 +11,8 @@ Each study runs as its own command in a subprocess (`python -m experiments.corri
 DIR/corridor/sS`, `experiments.biped`, `experiments.robotis --stage N`, `experiments.reward_shaping`,
 each with its defaults), then its baselines (`python -m experiments.baselines`: random and scripted
 policies, or the biped's constant actions, on the same test through the same evaluation code). The
-numbers come from each run's summary.json. Resumable: a study whose runs finished is kept, a killed
+numbers come from each run's summary.json. `--jobs N` studies run side by side (default 2: most
+runs keep one core busy). Resumable: a study whose runs finished is kept, a killed
 run continues with the rest (use another --out for other settings). One progress line per study;
 each command's output goes to its folder's log.txt.
 
@@ -29,6 +30,7 @@ pages' JSON (docs/biped/, docs/deploy/, docs/discrete/: experiments/docs_tables.
 from __future__ import annotations
 
 import argparse
+import concurrent.futures
 import dataclasses
 import datetime
 import json
@@ -38,6 +40,7 @@ import shutil
 import statistics
 import subprocess
 import sys
+import threading
 import time
 from typing import Callable, Optional
 
@@ -272,6 +275,18 @@ def export_policies(study: Study, jobs, entry: dict, out: str, log=print) -> dic
 def run_baselines(study: Study, seeds, out: str, entry: dict, log=print) -> Optional[dict]:
     """The study's baselines on the same test (experiments.baselines), kept across studies that share it."""
     path = os.path.join(out, "baselines", f"{study.baseline}-s{'-'.join(map(str, seeds))}.json")
+    with _lock_for(path):   # studies side by side (--jobs) share a baseline file: it runs once
+        return _baselines(study, seeds, path, entry, log)
+
+
+_LOCKS: dict[str, threading.Lock] = {}
+
+
+def _lock_for(path: str) -> threading.Lock:
+    return _LOCKS.setdefault(os.path.abspath(path), threading.Lock())
+
+
+def _baselines(study: Study, seeds, path: str, entry: dict, log) -> Optional[dict]:
     if not os.path.exists(path):
         argv = ["experiments.baselines", "--study", study.baseline, "--seeds", *map(str, seeds), "--out", path]
         runs = list(entry["runs"].values())
@@ -455,6 +470,10 @@ def write_report(results: dict, out: str) -> str:
     env = results.get("environment", {})
     lines += [f"Machine: {env.get('cpu')}, {env.get('cores')} cores; jax {env.get('jax')}, mujoco {env.get('mujoco')}; "
               f"jaxnav {str(env.get('jaxnav_commit'))[:10]}. Each study's seeds are named in its section.", ""]
+    if results.get("elapsed_s") is not None:
+        lines += [f"The command took {_fmt_s(results['elapsed_s'])} from start to end, {results.get('jobs', 1)} "
+                  f"studies at a time ({'`--quick`: one seed each' if results.get('quick') else 'the seeds each section names'}); "
+                  f"its runs and baselines took {_fmt_s(results.get('wall_s', 0))} added up.", ""]
     for key, entry in results["studies"].items():
         lines += [f"## {entry['title']}", "", f"- Paper: {entry['paper']}.",
                   f"- jaxnav (seeds {entry['seeds']}): {headline(key, entry)}{_source(entry)}."]
@@ -559,6 +578,9 @@ def table_environment(results: dict) -> str:
             ["jax / mujoco", f"{env.get('jax')} / {env.get('mujoco')}"], ["python", env.get("python")],
             ["jaxnav commit", str(env.get("jaxnav_commit"))[:10]],
             ["wall time of the runs and baselines behind the tables", f"{results.get('wall_s', 0) / 60:.0f} min"]]
+    if results.get("elapsed_s") is not None:
+        rows.append(["the reproduce command, start to end", f"{results['elapsed_s'] / 60:.0f} min "
+                     f"({results.get('jobs', 1)} studies at a time)"])
     return _table(["", "results behind these tables"], rows)
 
 
@@ -735,7 +757,8 @@ def _epilog() -> str:
     full = sum(expected_s(s, len(s.seeds)) for s in STUDIES)
     per = ", ".join(f"{s.key} {_fmt_s(expected_s(s, len(s.seeds)))}" for s in STUDIES)
     return (f"studies and about how long their default seeds take on a quiet 2-core CPU, without baselines: {per}; "
-            f"--quick about {_fmt_s(quick)}, all about {_fmt_s(full)} (a loaded machine takes longer).")
+            f"--quick about {_fmt_s(quick)}, all about {_fmt_s(full)} one after the other, about half that with "
+            f"--jobs 2 (a loaded machine takes longer).")
 
 
 def parse_args(argv=None):
@@ -747,6 +770,8 @@ def parse_args(argv=None):
     p.add_argument("--seeds", type=int, nargs="+", default=None, help="seeds for every study (default: each study's)")
     p.add_argument("--quick", action="store_true", help="one seed per study (seed 0)")
     p.add_argument("--out", default=os.path.join("runs", "reproduce"), help="default runs/reproduce")
+    p.add_argument("--jobs", type=int, default=min(os.cpu_count() or 1, 2), metavar="N",
+                   help="studies run side by side (default: 2, or 1 on one core); most runs keep about one core busy")
     p.add_argument("--args", action="append", default=[], metavar="STUDY=ARGS",
                    help="extra arguments for one study's command, e.g. --args 'corridor=--steps 20000' (repeatable)")
     p.add_argument("--import", dest="imports", action="append", default=[], metavar="STUDY=SUMMARY[,SUMMARY]",
@@ -776,6 +801,8 @@ def parse_args(argv=None):
             if not os.path.isfile(path):
                 raise cli.UsageError(f"--import {key}: {path} is not a file")
         a.imported[key] = paths
+    if a.jobs < 1:
+        raise cli.UsageError(f"--jobs {a.jobs}: give 1 or more")
     if a.source and not a.docs:
         raise cli.UsageError("--from goes with --docs")
     for src in a.source or ():
@@ -809,28 +836,49 @@ def main(argv=None):
     if os.path.exists(rpath):
         with open(rpath) as f:
             results = json.load(f)
-    results.update(quick=a.quick, environment=environment())
+    earlier_s = results.get("elapsed_s", 0.0)  # a resumed report adds this call's time to the earlier calls'
+    results.update(quick=a.quick, jobs=a.jobs, environment=environment())
     t0 = time.perf_counter()
-    for i, key in enumerate(keys):
+    plan = []
+    for key in keys:
         study = BY_KEY[key]
         seeds = tuple(a.seeds) if a.seeds else (study.seeds[:1] if a.quick else study.seeds)
         if key in a.imported:
             seeds = place_imports(study, a.imported[key], out)
-        print(f"[{i + 1}/{len(keys)}] ", end="", flush=True)
-        results["studies"][key] = run_study(study, seeds, a.quick, out, log=lambda s: print(s, flush=True),
-                                            extra=a.extra.get(key, ()))
-        if key in a.imported:
-            results["studies"][key]["source"] = "imported: " + ", ".join(a.imported[key])
-        results["studies"] = {k: results["studies"][k] for k in BY_KEY if k in results["studies"]}
-        results["wall_s"] = round(sum(e.get("wall_s", 0) for e in results["studies"].values()), 1)
-        results["environment"]["load_average_end"] = [round(x, 2) for x in os.getloadavg()]
-        with open(rpath, "w") as f:
-            json.dump(results, f, indent=1)
-        write_report(results, out)
-    print(f"wrote {os.path.join(out, 'report.md')} and results.json ({_fmt_s(time.perf_counter() - t0)}); "
-          f"python -m experiments.reproduce --docs --from {out} puts them into the docs")
-    return results
+        plan.append((key, study, seeds))
+    # longest first, so that `--jobs` workers finish together (the studies' expected times)
+    plan.sort(key=lambda p: -expected_s(p[1], len(p[2])))
+    lock = threading.Lock()
 
+    def log(text):
+        with lock:
+            print(text, flush=True)
+
+    def record(key, entry):
+        with lock:
+            if key in a.imported:
+                entry["source"] = "imported: " + ", ".join(a.imported[key])
+            results["studies"][key] = entry
+            results["studies"] = {k: results["studies"][k] for k in BY_KEY if k in results["studies"]}
+            results["wall_s"] = round(sum(e.get("wall_s", 0) for e in results["studies"].values()), 1)
+            results["elapsed_s"] = round(earlier_s + time.perf_counter() - t0, 1)
+            results["environment"]["load_average_end"] = [round(x, 2) for x in os.getloadavg()]
+            with open(rpath, "w") as f:
+                json.dump(results, f, indent=1)
+            write_report(results, out)
+
+    total = sum(expected_s(s, len(seeds)) for _, s, seeds in plan)
+    log(f"{len(plan)} studies, {a.jobs} at a time; their runs take about {_fmt_s(total)} in all on a quiet 2-core "
+        f"CPU, so about {_fmt_s(total / min(a.jobs, len(plan) or 1))} here at best")
+    with concurrent.futures.ThreadPoolExecutor(max_workers=a.jobs) as pool:
+        futures = {pool.submit(run_study, study, seeds, a.quick, out, log, a.extra.get(key, ())): key
+                   for key, study, seeds in plan}
+        for n, fut in enumerate(concurrent.futures.as_completed(futures)):
+            record(futures[fut], fut.result())
+            log(f"[{n + 1}/{len(plan)} done]")
+    print(f"wrote {os.path.join(out, 'report.md')} and results.json ({_fmt_s(time.perf_counter() - t0)}, "
+          f"{a.jobs} at a time); python -m experiments.reproduce --docs --from {out} puts them into the docs")
+    return results
 
 if __name__ == "__main__":
     from jaxnav import cli

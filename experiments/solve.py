@@ -36,11 +36,11 @@ import time
 
 
 def parse_args(argv=None):
-    import jaxnav
     from jaxnav import cli
     p = cli.ArgumentParser(prog="python -m experiments.solve", description=__doc__,
                                 formatter_class=argparse.RawDescriptionHelpFormatter)
-    p.add_argument("--env", choices=jaxnav.list_envs(), default="corridor")
+    from experiments.corridor import navigation_envs
+    p.add_argument("--env", choices=navigation_envs(), default="corridor", help="a navigation env (default corridor)")
     p.add_argument("--seeds", type=int, nargs="+", default=[0, 1, 2, 3, 4])
     p.add_argument("--steps", type=int, default=None, help="env steps per seed (default: experiments.corridor's)")
     p.add_argument("--num-envs", type=int, default=512)
@@ -74,6 +74,8 @@ def parse_args(argv=None):
                    help="no training: the time to solve and figures from `python -m experiments.corridor` run "
                         "directories (metrics.csv + summary.json; one seed each, with or without --demos)")
     p.add_argument("--out", default=None)
+    cli.brief_help(p, argv, ("env", "seeds", "steps", "num_envs", "demos", "no_demos", "only_demos", "algo",
+                              "preset", "merge", "out"), __doc__)
     args = p.parse_args(argv)
     cli.check(args, positive=("steps", "num_envs", "eval_every", "smooth"),
               nonnegative=("bc_weight", "restart_after"), out_dir="out",

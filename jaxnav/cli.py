@@ -40,6 +40,20 @@ class ArgumentParser(argparse.ArgumentParser):
         self.exit(USAGE_EXIT, f"{self.prog}: error: {one_line(message)} (see --help)\n")
 
 
+def brief_help(parser: argparse.ArgumentParser, argv, keep: tuple[str, ...], doc: str) -> None:
+    """--help shows the command's summary, its examples and the options in `keep` (dests); --help-all
+    every option and the whole `doc`. Call it after the last add_argument. (The summary and the
+    examples are `doc`'s first two paragraphs.)"""
+    parser.add_argument("--help-all", action="help", help="every option and the details")
+    if "--help-all" in (sys.argv[1:] if argv is None else argv):
+        parser.description = doc
+        return
+    parser.description = "\n\n".join(doc.strip().split("\n\n")[:2]) + "\n\n--help-all: every option and the details."
+    for action in parser._actions:
+        if action.dest not in keep + ("help", "help_all") and action.option_strings:
+            action.help = argparse.SUPPRESS
+
+
 def fail(msg) -> None:
     print(f"error: {one_line(msg)}", file=sys.stderr)
     sys.exit(USAGE_EXIT)
