@@ -378,6 +378,23 @@ def _k(x):
     return f"{x / 1e6:.2f}M"
 
 
+def _of(k: int, n: int, verb: str) -> str:
+    """'3/5 seeds reach', or for one seed 'reaches' / 'does not reach'."""
+    if n == 1:
+        return (verb + ("es" if verb.endswith(("ss", "ch")) else "s")) if k else f"does not {verb}"
+    return f"{k}/{n} seeds {verb}"
+
+
+def seeds_label(seeds) -> str:
+    """'seed 0', 'seeds 0-4', 'seeds 0, 2'."""
+    seeds = [int(x) for x in seeds]
+    if len(seeds) == 1:
+        return f"seed {seeds[0]}"
+    if len(seeds) > 2 and seeds == list(range(seeds[0], seeds[0] + len(seeds))):
+        return f"seeds {seeds[0]}-{seeds[-1]}"
+    return "seeds " + ", ".join(map(str, seeds))
+
+
 def headline(key: str, entry: dict) -> str:
     """jaxnav's result in one line: median (range) over seeds."""
     runs = list(entry.get("runs", {}).values())
@@ -385,13 +402,13 @@ def headline(key: str, entry: dict) -> str:
         return "no finished run"
     if key.startswith(("corridor", "maze")):
         solved = [r for r in runs if r["solved"]]
-        text = (f"{len(solved)}/{len(runs)} seeds reach {runs[0]['eval_missions']}/{runs[0]['eval_missions']} "
+        text = (f"{_of(len(solved), len(runs), 'reach')} {runs[0]['eval_missions']}/{runs[0]['eval_missions']} "
                 f"missions; env steps to that {med_range([r['env_steps_to_solve'] for r in solved], '{:,.0f}')}, "
                 f"{med_range([r['wall_s_to_solve'] for r in solved], '{:.0f}')} s; final evaluation "
                 f"{med_range([r['eval_success'] for r in runs], '{:.0f}')}/{runs[0]['eval_missions']} missions")
         return text
     if key == "biped":
-        return (f"{sum(r['solved'] for r in runs)}/{len(runs)} seeds pass the study's test; survived "
+        return (f"{_of(sum(r['solved'] for r in runs), len(runs), 'pass')} the study's test; survived "
                 f"{med_range([r['survived'] for r in runs], '{:.0f}')}/{runs[0]['episodes']} episodes, test reward "
                 f"{med_range([r['mean_reward'] for r in runs], '{:.1f}')}")
     if key.startswith("robotis"):
@@ -476,7 +493,7 @@ def write_report(results: dict, out: str) -> str:
                   f"its runs and baselines took {_fmt_s(results.get('wall_s', 0))} added up.", ""]
     for key, entry in results["studies"].items():
         lines += [f"## {entry['title']}", "", f"- Paper: {entry['paper']}.",
-                  f"- jaxnav (seeds {entry['seeds']}): {headline(key, entry)}{_source(entry)}."]
+                  f"- jaxnav ({seeds_label(entry['seeds'])}): {headline(key, entry)}{_source(entry)}."]
         study = BY_KEY.get(key)
         if study and study.pair and study.pair in results["studies"]:
             r = ratio_line(entry, results["studies"][study.pair])
@@ -511,7 +528,7 @@ def table_studies(results: dict) -> str:
         runs = list(entry.get("runs", {}).values())
         t = med_range([r.get("wall_s") for r in runs], "{:.0f}")
         study = BY_KEY.get(key)
-        result = f"seeds {', '.join(map(str, entry['seeds']))}: " + headline(key, entry) + _source(entry)
+        result = f"{seeds_label(entry['seeds'])}: " + headline(key, entry) + _source(entry)
         if study and study.pair and study.pair in results["studies"]:
             r = ratio_line(entry, results["studies"][study.pair])
             result += f"; {r}" if r else ""
@@ -529,7 +546,7 @@ def table_study_rows(keys):
             entry = results["studies"].get(key)
             if not entry:
                 continue
-            result = f"seeds {', '.join(map(str, entry['seeds']))}: " + headline(key, entry) + _source(entry)
+            result = f"{seeds_label(entry['seeds'])}: " + headline(key, entry) + _source(entry)
             study = BY_KEY.get(key)
             if study and study.pair and study.pair in results["studies"]:
                 r = ratio_line(entry, results["studies"][study.pair])

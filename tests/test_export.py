@@ -85,7 +85,7 @@ def test_q_policy_equals_jax(tmp_path, algo, preset, stage):
     mod, acfg, st = _agent(algo, preset, env, obs)
     pol = export.export_agent(env, algo, acfg, st, tmp_path / "q.npz", env_name=f"robotis-stage{stage}")
     from jaxnav.agents import dqn
-    q = np.asarray(jax.jit(lambda o: dqn.q_values(acfg, st.q, o, env.config.num_actions))(jnp.asarray(obs)))
+    q = np.asarray(jax.jit(lambda o: dqn.q_values(acfg, st.q, o))(jnp.asarray(obs)))
     assert np.abs(pol.network(obs) - q).max() < 1e-5
     want = np.asarray(jax.jit(lambda o: mod.policy(acfg, st, o))(jnp.asarray(obs)))
     top2 = np.sort(q, -1)[:, -2:]

@@ -75,6 +75,13 @@ def test_med_range_and_render():
         reproduce.render("<!-- table: t -->\nno end", {}, {"t": lambda r: ""})
 
 
+def test_headline_words_for_one_seed_and_many():
+    assert reproduce.seeds_label([0]) == "seed 0" and reproduce.seeds_label([0, 1, 2]) == "seeds 0-2"
+    assert reproduce.seeds_label([0, 2]) == "seeds 0, 2"
+    assert reproduce._of(1, 1, "reach") == "reaches" and reproduce._of(0, 1, "pass") == "does not pass"
+    assert reproduce._of(2, 5, "reach") == "2/5 seeds reach"
+
+
 def test_reproduce_smoke(tmp_path, capsys):
     """One study on tiny settings: results.json, report.md, baselines; a second call keeps the run.
     (The other studies' summaries are read by the same code; their baselines have tests above.)"""

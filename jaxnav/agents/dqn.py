@@ -43,6 +43,7 @@ values it. Time limits are not terminal: y bootstraps through truncation.
 """
 from __future__ import annotations
 
+import sys
 from dataclasses import dataclass
 from typing import Any, NamedTuple, Optional, Tuple
 
@@ -214,9 +215,17 @@ def network(cfg, obs_size: int, n_actions: int) -> QNet:
                 int(getattr(cfg, "n_quantiles", 1)))
 
 
-def q_values(cfg, params, obs, n_actions: int, dropout_key=None):
+def q_network(cfg, params, obs_size: int, net: Optional[QNet] = None) -> QNet:
+    """`net` (the one `build` made from the spaces); the module form (net None) makes it here from
+    the output layer's size, as MLP.apply takes its sizes from the parameters."""
+    if net is not None:
+        return net
+    return network(cfg, obs_size, params[-1]["b"].shape[-1] // int(getattr(cfg, "n_quantiles", 1)))
+
+
+def q_values(cfg, params, obs, net: Optional[QNet] = None, dropout_key=None):
     """Q(s, .) [..., n_actions]: the mean over quantiles for QR-DQN."""
-    out = network(cfg, obs.shape[-1], n_actions).apply(params, obs, dropout_key)
+    out = q_network(cfg, params, obs.shape[-1], net).apply(params, obs, dropout_key)
     return out if out.ndim == obs.ndim else jnp.mean(out, -1)
 
 
@@ -246,7 +255,6 @@ class AgentState(NamedTuple):
     steps: jax.Array        # int32: transitions acted
     episodes: jax.Array     # int32: episodes finished
     synced: jax.Array       # int32: episodes / copy blocks at the last target copy
-    n_actions: jax.Array    # int32 [n_actions] zeros: carries the action count as a shape
     updates: jax.Array      # int32: gradient updates done
 
 
@@ -260,16 +268,12 @@ def init(cfg: DQNConfig, key, obs_space, action_space, num_envs: int) -> AgentSt
         floor = jnp.full((num_envs,), cfg.eps_end, jnp.float32)
     zero = jnp.zeros((), jnp.int32)
     return AgentState(params, params, optimiser(cfg).init(params), jnp.asarray(cfg.eps_start, jnp.float32),
-                      floor.astype(jnp.float32), zero, zero, zero, jnp.zeros((action_space.n,), jnp.int32), zero)
+                      floor.astype(jnp.float32), zero, zero, zero, zero)
 
 
-def _n_actions(st: AgentState) -> int:
-    return st.n_actions.shape[-1]
-
-
-def policy(cfg, st: AgentState, obs):
-    """Greedy actions (no dropout: Keras' predict)."""
-    return jnp.argmax(q_values(cfg, st.q, obs, _n_actions(st)), -1).astype(jnp.int32)
+def policy(cfg, st: AgentState, obs, net: Optional[QNet] = None):
+    """Greedy actions (no dropout: Keras' predict). `net`: the Q-network `build` made (None: made here)."""
+    return jnp.argmax(q_values(cfg, st.q, obs, net), -1).astype(jnp.int32)
 
 
 def epsilon(cfg, st: AgentState, finished):
@@ -280,7 +284,7 @@ def epsilon(cfg, st: AgentState, finished):
     return cfg.eps_start + frac * (cfg.eps_end - cfg.eps_start)
 
 
-def act(cfg, st: AgentState, obs, key, new_episode):
+def act(cfg, st: AgentState, obs, key, new_episode, net: Optional[QNet] = None):
     """Vectorised epsilon-greedy over a batch [N, obs]; `new_episode` [N] marks envs whose
     previous episode just ended (the first call's all-True start is not an ending)."""
     n = obs.shape[0]
@@ -288,8 +292,9 @@ def act(cfg, st: AgentState, obs, key, new_episode):
     eps = epsilon(cfg, st, finished.astype(jnp.float32))
     eps_env = jnp.maximum(eps, st.eps_floor) if cfg.eps_spread else jnp.full((n,), eps)
     k_pick, k_coin = jax.random.split(key)
-    greedy = policy(cfg, st, obs)
-    rand = jax.random.randint(k_pick, (n,), 0, _n_actions(st), jnp.int32)
+    net = q_network(cfg, st.q, obs.shape[-1], net)
+    greedy = policy(cfg, st, obs, net)
+    rand = jax.random.randint(k_pick, (n,), 0, net.n_actions, jnp.int32)
     action = jnp.where(jax.random.uniform(k_coin, (n,)) < eps_env, rand, greedy)
     return action, st._replace(eps=eps, steps=st.steps + n, episodes=st.episodes + finished)
 
@@ -326,10 +331,10 @@ def bootstrap_params(cfg, st: AgentState):
     return jax.tree.map(lambda q, t: jnp.where(early, q, t), st.q, st.target_q)
 
 
-def next_action(cfg, st: AgentState, next_obs, target_params):
+def next_action(cfg, st: AgentState, next_obs, target_params, net: Optional[QNet] = None):
     """a' = argmax Q_online(s') (Double DQN) or argmax Q_target(s')."""
     params = st.q if cfg.double else target_params
-    return jnp.argmax(q_values(cfg, params, next_obs, _n_actions(st)), -1)
+    return jnp.argmax(q_values(cfg, params, next_obs, net), -1)
 
 
 H_EPS = 1e-3
@@ -346,12 +351,12 @@ def h_inv(x):
     return jnp.sign(x) * (jnp.square((a - 1.0) / (2.0 * H_EPS)) - 1.0)
 
 
-def td_target(cfg, st: AgentState, batch: Transition, discount=None):
+def td_target(cfg, st: AgentState, batch: Transition, discount=None, net: Optional[QNet] = None):
     """y = r + gamma (1 - terminated) Q_bootstrap(s', a'), in reward_scale units; `discount`
     [B] (n-step returns: gamma^k per sample) replaces gamma."""
     tp = bootstrap_params(cfg, st)
-    a_next = next_action(cfg, st, batch.next_obs, tp)
-    q_next = jnp.take_along_axis(q_values(cfg, tp, batch.next_obs, _n_actions(st)), a_next[:, None], 1)[:, 0]
+    a_next = next_action(cfg, st, batch.next_obs, tp, net)
+    q_next = jnp.take_along_axis(q_values(cfg, tp, batch.next_obs, net), a_next[:, None], 1)[:, 0]
     gamma = cfg.gamma if discount is None else discount
     if cfg.value_rescale:   # the net holds h(Q): y = h(r + gamma h^-1(Q'))
         return jax.lax.stop_gradient(h(batch.reward * cfg.reward_scale + gamma * (1.0 - batch.terminated) * h_inv(q_next)))
@@ -368,14 +373,14 @@ def td_loss(cfg, td):
 
 
 def update(cfg: DQNConfig, st: AgentState, batch: Transition, key, weights=None, demo_mask=None,
-           per_sample: bool = False, discount=None):
+           per_sample: bool = False, discount=None, net: Optional[QNet] = None):
+    net = q_network(cfg, st.q, batch.obs.shape[-1], net)
     st = sync_target(cfg, st)
-    y = td_target(cfg, st, batch, discount)
-    n_act = _n_actions(st)
+    y = td_target(cfg, st, batch, discount, net)
     drop_key = key if cfg.dropout > 0 else None
 
     def loss_fn(params):
-        q = q_values(cfg, params, batch.obs, n_act, drop_key)
+        q = q_values(cfg, params, batch.obs, net, drop_key)
         q_sa = jnp.take_along_axis(q, batch.action[:, None].astype(jnp.int32), 1)[:, 0]
         per = td_loss(cfg, q_sa - y)
         return (jnp.mean(per) if weights is None else jnp.mean(weights * per)), (q, q_sa)
@@ -391,3 +396,27 @@ def update(cfg: DQNConfig, st: AgentState, batch: Transition, key, weights=None,
         info.update(td_error=jax.lax.stop_gradient(q_sa - y), q_sa=jax.lax.stop_gradient(q_sa),
                     q_pi=jax.lax.stop_gradient(jnp.max(q, -1)))
     return st, info
+
+
+def bundle(module, cfg, obs_space, action_space) -> base.AgentFns:
+    """DQN's or QR-DQN's (`module`) functions closed over the Q-network built once from the spaces."""
+    net = network(cfg, obs_space.size, action_space.n)
+
+    def update_fn(st, batch, key, **kwargs):
+        return module.update(cfg, st, batch, key, net=net, **kwargs)
+
+    return base.AgentFns(
+        name=module.NAME, cfg=cfg, obs_space=obs_space, action_space=action_space,
+        init=lambda key, num_envs: module.init(cfg, key, obs_space, action_space, num_envs),
+        policy=lambda st, obs: policy(cfg, st, obs, net),
+        act=lambda st, obs, key, new_episode: act(cfg, st, obs, key, new_episode, net),
+        observe=lambda st, obs: observe(cfg, st, obs),
+        update=update_fn,
+        warmup_action=lambda key, n: warmup_action(cfg, key, action_space, n),
+        metrics=metrics, info_keys=module.INFO_KEYS, info_weights=dict(module.INFO_WEIGHTS))
+
+
+def build(cfg: DQNConfig, obs_space, action_space) -> base.AgentFns:
+    """DQN built once for these spaces (`jaxnav.agents.make`)."""
+    check_spaces(obs_space, action_space)
+    return bundle(sys.modules[__name__], cfg, obs_space, action_space)

@@ -20,6 +20,7 @@ sets `exploration_steps`), 200 quantiles, 64-64 MLP, gradient norm clip 10), ``r
 """
 from __future__ import annotations
 
+import sys
 from dataclasses import dataclass
 
 import jax
@@ -133,15 +134,14 @@ def quantile_huber_loss_sorted(current, target, kappa: float = 1.0):
     return jnp.sum((1.0 - tau) * below + tau * above, axis=1) / n_t / kappa
 
 
-def _quantiles(cfg, params, obs, n_actions, dropout_key=None):
-    return dqn.network(cfg, obs.shape[-1], n_actions).apply(params, obs, dropout_key)   # [B, A, N]
+def _quantiles(cfg, params, obs, net=None, dropout_key=None):
+    return dqn.q_network(cfg, params, obs.shape[-1], net).apply(params, obs, dropout_key)   # [B, A, N]
 
 
-def target_quantiles(cfg, st: AgentState, batch: Transition, discount=None):
+def target_quantiles(cfg, st: AgentState, batch: Transition, discount=None, net=None):
     tp = bootstrap_params(cfg, st)
-    n_act = st.n_actions.shape[-1]
-    a_next = next_action(cfg, st, batch.next_obs, tp)
-    theta = _quantiles(cfg, tp, batch.next_obs, n_act)
+    a_next = next_action(cfg, st, batch.next_obs, tp, net)
+    theta = _quantiles(cfg, tp, batch.next_obs, net)
     theta = jnp.take_along_axis(theta, a_next[:, None, None], 1)[:, 0]          # [B, N]
     gamma = cfg.gamma if discount is None else discount[:, None]
     if cfg.value_rescale:   # quantiles commute with the monotonic h: the net holds h(quantiles)
@@ -153,15 +153,15 @@ def target_quantiles(cfg, st: AgentState, batch: Transition, discount=None):
 
 
 def update(cfg: QRDQNConfig, st: AgentState, batch: Transition, key, weights=None, demo_mask=None,
-           per_sample: bool = False, discount=None):
+           per_sample: bool = False, discount=None, net=None):
+    net = dqn.q_network(cfg, st.q, batch.obs.shape[-1], net)
     st = sync_target(cfg, st)
-    target = target_quantiles(cfg, st, batch, discount)
-    n_act = st.n_actions.shape[-1]
+    target = target_quantiles(cfg, st, batch, discount, net)
     drop_key = key if cfg.dropout > 0 else None
     action = batch.action.astype(jnp.int32)
 
     def loss_fn(params):
-        theta = _quantiles(cfg, params, batch.obs, n_act, drop_key)
+        theta = _quantiles(cfg, params, batch.obs, net, drop_key)
         cur = jnp.take_along_axis(theta, action[:, None, None], 1)[:, 0]
         per = cfg.loss_scale * quantile_huber_loss(cur, target, cfg.kappa)
         return (jnp.mean(per) if weights is None else jnp.mean(weights * per)), (theta, cur)
@@ -178,3 +178,9 @@ def update(cfg: QRDQNConfig, st: AgentState, batch: Transition, key, weights=Non
         info.update(td_error=jax.lax.stop_gradient(q_sa - jnp.mean(target, -1)),
                     q_sa=jax.lax.stop_gradient(q_sa), q_pi=jax.lax.stop_gradient(jnp.max(q, -1)))
     return st, info
+
+
+def build(cfg: QRDQNConfig, obs_space, action_space) -> base.AgentFns:
+    """QR-DQN built once for these spaces (`jaxnav.agents.make`)."""
+    check_spaces(obs_space, action_space)
+    return dqn.bundle(sys.modules[__name__], cfg, obs_space, action_space)
