@@ -3,9 +3,20 @@
 `PointEnv`: a tiny stand-in env (a 2-D point that must reach a goal); `wrap`: a batched wrapper
 that follows the trainer's contract (one key in, N envs, auto-reset, time limit).
 """
+import os
+import pathlib
+import pty
+import re
+import select
+import struct
+import subprocess
+import sys
+import time
+
 import jax
 import jax.numpy as jnp
 import numpy as np
+import pytest
 from brax.envs.base import State
 
 from jaxnav import spaces
@@ -101,3 +112,74 @@ class BatchedAutoReset:
 
 def wrap(env, num_envs, episode_length):
     return BatchedAutoReset(env, num_envs, episode_length)
+
+
+# ---------------------------------------------------------------------------
+# Gymnasium fixtures (test_gym.py, test_gym_sb3.py)
+
+def _toy_line_source() -> str:
+    text = (pathlib.Path(__file__).resolve().parents[1] / "docs" / "extending.md").read_text()   # "Extending jaxnav"
+    return next(b for b in re.findall(r"```python\n(.*?)```", text, re.S) if b.startswith("# toy_line.py"))
+
+
+@pytest.fixture(scope="module")
+def toy():
+    """The discrete toy task of docs/extending.md, registered for the using module only."""
+    import jaxnav
+    scope = {"__name__": "toy_line_for_gym"}
+    exec(compile(_toy_line_source(), "docs/extending.md (toy_line.py)", "exec"), scope)
+    try:
+        yield "toy-line"
+    finally:
+        jaxnav.envs.unregister("toy-line")
+
+
+@pytest.fixture(scope="module")
+def corridor():
+    import gymnasium
+    import jaxnav.gym  # noqa: F401  (registers jaxnav/corridor-v0)
+    return gymnasium.make("jaxnav/corridor-v0")
+
+
+@pytest.fixture(scope="module")
+def batch():
+    import jaxnav
+    from jaxnav.envs import wrap_for_training
+    n, length = 4, 5
+    env = jaxnav.make("corridor", episode_length=length)
+    benv = wrap_for_training(env, n)
+    return n, length, env, jax.jit(benv.reset), jax.jit(benv.step)
+
+
+# ---------------------------------------------------------------------------
+# A program on a pty (test_teleop.py, test_teleop_kill.py)
+
+def drain_pty(fd, seconds):
+    """Read and drop what `fd` gives for `seconds`."""
+    end = time.time() + seconds
+    while time.time() < end:
+        r, _, _ = select.select([fd], [], [], 0.05)
+        if r:
+            try:
+                os.read(fd, 65536)
+            except OSError:
+                return
+
+
+def start_in_pty(args):
+    """`python -m jaxnav.teleop ARGS` on a new pty (100 x 30) it takes as its controlling
+    terminal, so ^C raises SIGINT in it. Returns (process, master fd)."""
+    import fcntl
+    import termios
+
+    master, slave = pty.openpty()
+    fcntl.ioctl(slave, termios.TIOCSWINSZ, struct.pack("HHHH", 30, 100, 0, 0))
+    env = dict(os.environ, TERM="xterm")
+    # the child becomes the program with os.execv; no preexec_fn: forking a JAX process runs no Python
+    boot = ("import fcntl, os, sys, termios; fcntl.ioctl(0, termios.TIOCSCTTY, 0); "
+            "os.execv(sys.executable, [sys.executable, '-m', 'jaxnav.teleop'] + sys.argv[1:])")
+    proc = subprocess.Popen([sys.executable, "-c", boot, *args],
+                            stdin=slave, stdout=slave, stderr=slave, env=env, close_fds=True,
+                            start_new_session=True)
+    os.close(slave)
+    return proc, master

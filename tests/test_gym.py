@@ -15,33 +15,12 @@ from gymnasium.utils.env_checker import check_env
 
 import jaxnav
 import jaxnav.gym as jgym
-from jaxnav.envs import wrap_for_training
+from helpers import batch, corridor, toy  # noqa: F401  (shared fixtures)
 
 README = pathlib.Path(__file__).resolve().parents[1] / "README.md"
 # a corridor whose episodes end soon, both ways: a short time limit and a crash radius just under the
 # start pose's nearest beam (1.65 m), so random driving crashes within a few steps now and then
 SHORT = dict(episode_length=12, crash_range=1.45)
-
-
-def _toy_line_source() -> str:
-    text = (README.parent / "docs" / "extending.md").read_text()   # the toy task of "Extending jaxnav"
-    return next(b for b in re.findall(r"```python\n(.*?)```", text, re.S) if b.startswith("# toy_line.py"))
-
-
-@pytest.fixture(scope="module")
-def toy():
-    """The discrete toy task of docs/extending.md, registered for this module only."""
-    scope = {"__name__": "toy_line_for_gym"}
-    exec(compile(_toy_line_source(), "docs/extending.md (toy_line.py)", "exec"), scope)
-    try:
-        yield "toy-line"
-    finally:
-        jaxnav.envs.unregister("toy-line")
-
-
-@pytest.fixture(scope="module")
-def corridor():
-    return gymnasium.make("jaxnav/corridor-v0")
 
 
 def _quiet_check(env):
@@ -108,14 +87,6 @@ def test_same_seed_same_trajectory_as_the_jaxnav_env():
         else:
             assert "outcome" not in info
     assert "collision" in outcomes and "timeout" in outcomes, outcomes   # both kinds of ending were checked
-
-
-@pytest.fixture(scope="module")
-def batch():
-    n, length = 4, 5
-    env = jaxnav.make("corridor", episode_length=length)
-    benv = wrap_for_training(env, n)
-    return n, length, env, jax.jit(benv.reset), jax.jit(benv.step)
 
 
 def test_vector_env_is_next_step_autoreset_of_wrap_for_training(batch):

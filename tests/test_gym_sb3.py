@@ -11,7 +11,7 @@ import numpy as np
 import pytest
 
 import jaxnav.gym as jgym
-from test_gym import batch, corridor, toy  # noqa: F401  (shared fixtures)
+from helpers import batch, corridor, toy  # noqa: F401  (shared fixtures)
 
 try:
     import stable_baselines3  # noqa: F401

@@ -3,10 +3,8 @@
 
 import math
 import os
-import pty
 import select
 import signal
-import struct
 import subprocess
 import sys
 import time
@@ -14,6 +12,7 @@ import time
 import numpy as np
 import pytest
 
+from helpers import drain_pty as _drain, start_in_pty
 from jaxnav.demos.teleop import Limits, key_update, render, robot_limits
 
 LIM = Limits(0.0, 0.26, 1.0)
@@ -94,36 +93,6 @@ def _read_until(fd, pattern: bytes, timeout: float) -> bytes:
             except OSError:
                 break
     return buf
-
-
-def _drain(fd, seconds):
-    end = time.time() + seconds
-    while time.time() < end:
-        r, _, _ = select.select([fd], [], [], 0.05)
-        if r:
-            try:
-                os.read(fd, 65536)
-            except OSError:
-                return
-
-
-def start_in_pty(args):
-    """`python -m jaxnav.teleop ARGS` on a new pty (100 x 30) it takes as its controlling
-    terminal, so ^C raises SIGINT in it. Returns (process, master fd)."""
-    import fcntl
-    import termios
-
-    master, slave = pty.openpty()
-    fcntl.ioctl(slave, termios.TIOCSWINSZ, struct.pack("HHHH", 30, 100, 0, 0))
-    env = dict(os.environ, TERM="xterm")
-    # the child becomes the program with os.execv; no preexec_fn: forking a JAX process runs no Python
-    boot = ("import fcntl, os, sys, termios; fcntl.ioctl(0, termios.TIOCSCTTY, 0); "
-            "os.execv(sys.executable, [sys.executable, '-m', 'jaxnav.teleop'] + sys.argv[1:])")
-    proc = subprocess.Popen([sys.executable, "-c", boot, *args],
-                            stdin=slave, stdout=slave, stderr=slave, env=env, close_fds=True,
-                            start_new_session=True)
-    os.close(slave)
-    return proc, master
 
 
 def test_existing_recording_is_not_overwritten(tmp_path):

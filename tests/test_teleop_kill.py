@@ -8,10 +8,10 @@ import types
 import numpy as np
 import pytest
 
+from helpers import drain_pty as _drain, start_in_pty
 from jaxnav.demos.mcap_io import CMD_TOPIC, EPISODE_TOPIC, SCAN_TOPIC, DemoWriter, read_recording
 from jaxnav.demos.mcap_scan import McapScan
 from jaxnav.demos.teleop import FLUSH_RECORDED_S
-from test_teleop import _drain, start_in_pty
 
 LIDAR = types.SimpleNamespace(angles=np.linspace(-math.pi, math.pi, 24, endpoint=False),
                               range_min=0.12, range_max=3.5)
