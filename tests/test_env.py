@@ -189,6 +189,24 @@ def test_batched_1024_truncation_and_fresh_targets(batched):
     assert np.all(np.asarray(s.done) == 0.0)
 
 
+def test_a_mass_reset_starts_each_env_from_its_own_key(batched):
+    """Every env hits the time limit at once (more than the gathered reset's budget of 1/16 of the
+    batch, reset group by group): each starts the episode `env.reset` draws from the key its step left."""
+    benv, reset, step = batched
+    env = benv.unwrapped
+    s = reset(jax.random.PRNGKey(7))
+    stop = jnp.tile(STOP, (1024, 1))
+    for _ in range(4):
+        s = step(s, stop)
+    keys = jax.vmap(lambda k: jax.random.split(k)[1])(s.info["rng"])  # the step's own next key (nav._draws)
+    s = step(s, stop)
+    assert np.all(np.asarray(s.done) == 1.0)
+    fresh = jax.jit(jax.vmap(env.reset))(keys)
+    np.testing.assert_array_equal(np.asarray(s.info["target"]), np.asarray(fresh.info["target"]))
+    np.testing.assert_array_equal(np.asarray(s.obs), np.asarray(fresh.obs))
+    np.testing.assert_array_equal(np.asarray(s.info["rng"]), np.asarray(fresh.info["rng"]))
+
+
 def test_determinism(batched):
     _, reset, step = batched
     def run(seed):

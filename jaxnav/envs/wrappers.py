@@ -72,7 +72,9 @@ class FreshAutoReset(Wrapper):
 
     In a batch only a few envs finish at any step, so the reset is computed for at most
     1/16 of the batch, gathered by index, and scattered back; a step where more envs
-    finish at once (e.g. all hit the time limit together) takes the full-batch path.
+    finish at once (e.g. all hit the time limit together) repeats that until every finished
+    env is reset. The program holds the env's reset once (a second, full-batch copy of it
+    was a fifth of the training chunk's compile), and a step where no env finished skips it.
     """
 
     reset_budget_fraction = 16
@@ -88,8 +90,15 @@ class FreshAutoReset(Wrapper):
         budget = done.shape[0] // self.reset_budget_fraction if done.ndim == 1 else 0
         if budget < 1:
             return self._reset_where(nstate, done)
-        return jax.lax.cond(jnp.sum(done) > budget, lambda s: self._reset_where(s, done),
-                            lambda s: self._reset_some(s, done, budget), nstate)
+        n = done.shape[0]
+
+        def reset_next(carry):
+            s, left = carry
+            idx = jnp.nonzero(left, size=budget, fill_value=n)[0]   # n: out of range, dropped below
+            return self._reset_some(s, idx), left.at[idx].set(False, mode="drop")
+
+        out, _ = jax.lax.while_loop(lambda c: jnp.any(c[1]), reset_next, (nstate, done))
+        return out.replace(info={**out.info, keys.NEXT_OBS: nstate.obs})
 
     # The reset is drawn from the env's own next key. Where the env goes on instead,
     # that key's draws for the reset are thrown away and its state keeps the key, so
@@ -113,9 +122,8 @@ class FreshAutoReset(Wrapper):
         fresh = self.env.reset(nstate.info[keys.RNG])
         return self._merge(nstate, fresh, lambda new, cur: _select(done, new, cur))
 
-    def _reset_some(self, nstate, done, budget):
-        n = done.shape[0]
-        idx = jnp.nonzero(done, size=budget, fill_value=n)[0]   # n: out of range, dropped below
+    def _reset_some(self, nstate, idx):
+        """`nstate` with the envs at `idx` (out-of-range entries: none) reset from their own keys."""
         fresh = self.env.reset(jnp.take(nstate.info[keys.RNG], idx, axis=0, mode="clip"))
         scatter = lambda new, cur: jax.tree.map(lambda a, b: b.at[idx].set(a.astype(b.dtype), mode="drop"), new, cur)
         return self._merge(nstate, fresh, scatter)
