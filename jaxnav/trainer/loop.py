@@ -108,12 +108,25 @@ def init(loop: Loop, seed) -> Carry:
                  tuple(z for _ in loop.outcomes.events), key, jnp.zeros((), jnp.int32), jnp.zeros((), jnp.int32))
 
 
+def compiler_options() -> dict:
+    """XLA options of the first carry (`make_init`) and the training chunk: on CPU, LLVM's optimisation
+    level 1 instead of XLA's default 2, which spends compile time on code that is no faster here.
+    Measured on the corridor's default run (512 envs, DDPG parallel_nstep) on a 2-core CPU, CPU seconds
+    of each compile, taken alternately in one process: the first carry 2.4-2.8 s against 3.1-3.7 s, the
+    chunk 8.6 s against 9.7 s (and 10.3 s against 11.2 s) with its run no slower (2.3-2.7 CPU s
+    against 2.7-2.8 s a chunk); the outputs of both are bit-identical to the default's (the pinned
+    regression runs, tests/test_regression.py). The evaluator keeps the default: at level 1 an
+    evaluation ran 0.25 s against 0.17 s. Other backends: XLA's defaults."""
+    return {"xla_backend_optimization_level": 1} if jax.default_backend() == "cpu" else {}
+
+
 def make_init(loop: Loop, batched: bool = False) -> Callable:
     """`init` for `loop` as one jitted function of the seed: `fn(seed) -> Carry` (one compilation per
-    loop); `batched=True`: `fn(seeds)` for an int32 vector of seeds, carries stacked on a leading axis."""
+    loop, compiled with `compiler_options`); `batched=True`: `fn(seeds)` for an int32 vector of seeds,
+    carries stacked on a leading axis."""
     def one(seed):
         return init(loop, seed)
-    return jax.jit(jax.vmap(one) if batched else one)
+    return jax.jit(jax.vmap(one) if batched else one, compiler_options=compiler_options())
 
 
 def update_step(algo, acfg, rp: Replay, agent, rstate, updates, key):

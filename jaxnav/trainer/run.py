@@ -28,7 +28,7 @@ from jaxnav.trainer import checkpoint, records
 from jaxnav.trainer import resume as resume_lib
 from jaxnav.trainer.config import TrainConfig, check_configs, schedule
 from jaxnav.trainer.evaluate import make_evaluator, mission_outcomes
-from jaxnav.trainer.loop import Carry, Loop, init, make_chunk, make_init, make_loop, pretrain
+from jaxnav.trainer.loop import Carry, Loop, compiler_options, init, make_chunk, make_init, make_loop, pretrain
 
 
 @dataclass
@@ -327,7 +327,7 @@ def _compile(loop: Loop, tcfg: TrainConfig, eval_env, first_carry: Callable, dev
     shapes = jax.eval_shape(lambda: init(loop, tcfg.seed))
     ev = _Evaluation()
     with concurrent.futures.ThreadPoolExecutor(1) as pool:
-        compiling = pool.submit(lambda: jax.jit(make_chunk(loop)).lower(shapes).compile())
+        compiling = pool.submit(lambda: jax.jit(make_chunk(loop)).lower(shapes).compile(compiler_options()))
         try:
             carry, prev_wall = first_carry()
             if tcfg.eval_every:
@@ -440,7 +440,7 @@ def run_seeds(env, tcfg: TrainConfig, acfg, seeds: Sequence[int], demos=None,
     carry = make_init(loop, batched=True)(jnp.asarray(seeds, jnp.int32))  # one compilation for all seeds
     carry, _ = _pretrained(loop, carry, demo_cfg if demos is not None else None, batched=True)
     t0 = time.perf_counter()
-    fn = jax.jit(jax.vmap(make_chunk(loop))).lower(carry).compile()
+    fn = jax.jit(jax.vmap(make_chunk(loop))).lower(carry).compile(compiler_options())
     compile_s = time.perf_counter() - t0
     stats = jax.tree.map(lambda s: jax.ShapeDtypeStruct(s.shape[1:], s.dtype), fn.out_info[1])
     info_cols = records.info_columns(loop.algo, list(stats), loop.outcomes)
