@@ -69,6 +69,9 @@ def parse_args(argv=None):
     p.add_argument("--seeds", type=int, nargs="+", default=[0])
     p.add_argument("--physics", choices=("native", "mjx"), default="native")
     p.add_argument("--push", type=float, default=None, help="push magnitude, N (default: the task's)")
+    p.add_argument("--ankles", action="store_true",
+                   help="the ankle extension (not the study's robot): an actuated ankle pitch per foot, a 4th "
+                        "action driving it, 18 observations (BipedConfig(ankles=True), docs/biped.md)")
     p.add_argument("--train-push-period", type=float, default=None,
                    help=f"s between pushes in training (default {TRAIN_PUSH['push_period']}, with --full the "
                         "task's; the test always uses the task's 5 s)")
@@ -121,6 +124,8 @@ def parse_args(argv=None):
 
 def env_overrides(args, training: bool) -> dict:
     over = {"physics": args.physics}
+    if args.ankles:
+        over["ankles"] = True
     if args.push is not None:
         over["push_magnitude"] = args.push
     if training and args.reward == "shaped":
@@ -155,7 +160,7 @@ def test_constant(env, actions, key, episodes: int = 10, steps: int = TEST_STEPS
     """The study's test of constant actions (one row of `actions` [C, 3] per policy), every policy
     on the same episodes. Returns a list of C result dicts (as `test_episodes`)."""
     import jax.numpy as jnp
-    actions = jnp.asarray(actions, jnp.float32).reshape(-1, 3)
+    actions = jnp.asarray(actions, jnp.float32).reshape(-1, env.action_space.shape[0])
     c = actions.shape[0]
     cache_key = ("constant", id(env), c, episodes, steps)
     run = _TEST_FNS.get(cache_key)
@@ -277,37 +282,65 @@ CONSTANT_GRID = tuple((f, amp, o) for f in (1.0, 3.0) for amp in (0.0, 0.15) for
 MAGNITUDES = (0.0, 10.0, 20.0, 25.0, 30.0, 40.0, 50.0)   # N: the robustness curve's push magnitudes
 
 
-def cpg_action(freq: float, amp: float, offset: float, cfg=None) -> list:
-    """The action in [-1, 1]^3 whose "stand"-mapping CPG targets are (F, A, O) (jaxnav.sim.cpg)."""
+# with the ankle extension the grid also holds the ankle target (rad): each (F, A, O) at each of these
+ANKLE_GRID = (-0.1, 0.0, 0.1)
+
+
+def cpg_action(freq: float, amp: float, offset: float, cfg=None, ankle: float | None = None,
+               ankle_max: float = 0.3) -> list:
+    """The action in [-1, 1]^3 whose "stand"-mapping CPG targets are (F, A, O) (jaxnav.sim.cpg);
+    with `ankle` (rad, the ankle extension) a 4th value, ankle / ankle_max."""
     from jaxnav.sim import cpg
     cfg = cfg or cpg.CPGConfig()
     a0 = (freq - cfg.f_center) / (cfg.f_center if freq < cfg.f_center else cfg.f_max - cfg.f_center)
-    return [float(a0), float(amp), float(offset / cfg.o_max)]
+    return [float(a0), float(amp), float(offset / cfg.o_max)] + ([] if ankle is None else [float(ankle / ankle_max)])
 
 
 def passive_baselines(magnitudes=MAGNITUDES, grid=CONSTANT_GRID, episodes: int = 10, steps: int = TEST_STEPS,
-                      key: int = TEST_KEY, physics: str = "native", progress: bool = True) -> dict:
+                      key: int = TEST_KEY, physics: str = "native", progress: bool = True,
+                      ankles: bool = False) -> dict:
     """The study's test of every constant action of `grid` at each push magnitude: the zero action
-    and the best constant action (most episodes survived, then the highest mean study reward)."""
+    and the best constant action (most episodes survived, then the highest mean study reward).
+    With `ankles` (the ankle extension) every grid point at each ankle target of ANKLE_GRID, and the
+    hand-tuned ankle feedback (ANKLE_FEEDBACK, key `ankle_feedback`) on the same episodes."""
     import jax
 
     import jaxnav
-    actions = [cpg_action(*g) for g in grid]
+    if ankles:
+        grid = tuple(g + (k,) for g in grid for k in ANKLE_GRID)
+        actions = [cpg_action(*g[:3], ankle=g[3]) for g in grid]
+    else:
+        actions = [cpg_action(*g) for g in grid]
     out = {"test": {"episodes": episodes, "steps": steps, "key": key, "physics": physics,
-                    "first_push": "+x in even episodes, -x in odd"},
-           "grid": [{"F_hz": f, "A": a, "O_rad": o, "action": act} for (f, a, o), act in zip(grid, actions)],
+                    "first_push": "+x in even episodes, -x in odd", "ankles": ankles},
+           "grid": [{"F_hz": g[0], "A": g[1], "O_rad": g[2], **({"ankle_rad": g[3]} if ankles else {}),
+                     "action": act} for g, act in zip(grid, actions)],
            "magnitudes": list(magnitudes), "zero": [], "best_constant": [], "all": []}
-    zero = grid.index((3.0, 0.0, 0.0)) if (3.0, 0.0, 0.0) in grid else None
+    if ankles:
+        out["ankle_feedback"] = []
+        out["ankle_feedback_gains"] = dict(ANKLE_FEEDBACK)
+    z0 = (3.0, 0.0, 0.0) + ((0.0,) if ankles else ())
+    zero = grid.index(z0) if z0 in grid else None
     for mag in magnitudes:
         t0 = time.perf_counter()
-        env = jaxnav.make("biped", physics=physics, reward="study", push_magnitude=float(mag))
+        env = jaxnav.make("biped", physics=physics, reward="study", push_magnitude=float(mag), ankles=ankles)
         res = test_constant(env, actions, jax.random.PRNGKey(key), episodes=episodes, steps=steps)
-        row = lambda i: {"F_hz": grid[i][0], "A": grid[i][1], "O_rad": grid[i][2], **_short(res[i])}  # noqa: E731
+        row = lambda i: {"F_hz": grid[i][0], "A": grid[i][1], "O_rad": grid[i][2],  # noqa: E731
+                         **({"ankle_rad": grid[i][3]} if ankles else {}), **_short(res[i])}
         out["all"].append([row(i) for i in range(len(res))])
         best = best_constant(out["all"][-1])
         out["best_constant"].append(out["all"][-1][best])
         if zero is not None:
             out["zero"].append(row(zero))
+        if ankles:
+            import jax.numpy as jnp
+            rest = env.reset(jax.random.PRNGKey(0)).obs
+            fb = test_policies(env, feedback_policy(rest, True), jnp.asarray([ankle_feedback_theta()], jnp.float32), 1,
+                               jax.random.PRNGKey(key), episodes=episodes, steps=steps)[0]
+            out["ankle_feedback"].append(_short(fb))
+            if progress:
+                print(f"  push {mag:g} N: ankle feedback {fb['survived']}/{episodes} ({fb['mean_reward']:.1f})",
+                      flush=True)
         if progress:
             z = f"zero {res[zero]['survived']}/{episodes} ({res[zero]['mean_reward']:.1f}), " if zero is not None else ""
             print(f"  push {mag:g} N: {z}best constant F {grid[best][0]:g} Hz A {grid[best][1]:g} O "
@@ -320,7 +353,8 @@ def best_constant(rows: list) -> int:
     """Index of the best row: most episodes survived, then the highest mean study reward (to 0.01),
     then the smallest change from the zero action (|O|, A, |F - 3 Hz|)."""
     return max(range(len(rows)), key=lambda i: (rows[i]["survived"], round(rows[i]["mean_reward"], 2),
-                                                -abs(rows[i]["O_rad"]), -rows[i]["A"], -abs(rows[i]["F_hz"] - 3.0)))
+                                                -abs(rows[i]["O_rad"]), -rows[i]["A"], -abs(rows[i]["F_hz"] - 3.0),
+                                                -abs(rows[i].get("ankle_rad", 0.0))))
 
 
 def _short(r: dict) -> dict:
@@ -331,26 +365,75 @@ def _short(r: dict) -> dict:
 # standing robot's reading, each over a typical size under a push (rad/s, m/s^2, rad)
 FEATURES = (3, 4, 5, 0, 1, 2, 12, 13)
 FEATURE_SCALE = (1.0, 1.0, 1.0, 2.0, 2.0, 2.0, 0.1, 0.1)
+# with the ankle extension also the foot forces (N / 10: LF, LB, RF, RB, over a typical change of
+# 5 = 50 N) and the L / R ankle angles (rad)
+FEATURES_ANKLES = FEATURES + (6, 7, 8, 9, 16, 17)
+FEATURE_SCALE_ANKLES = FEATURE_SCALE + (5.0, 5.0, 5.0, 5.0, 0.1, 0.1)
 
 
-def feedback_policy(obs_rest):
-    """policy(theta [P, 2, 9], obs [P * E, 16]): F at 3 Hz, A and O from a linear map of the features
-    (through tanh); theta[:, :, 8] are the biases. With zero weights it is a constant action."""
+def features(ankles: bool = False):
+    return (FEATURES_ANKLES, FEATURE_SCALE_ANKLES) if ankles else (FEATURES, FEATURE_SCALE)
+
+
+def feedback_policy(obs_rest, ankles: bool = False):
+    """policy(theta [P, K, nf + 1], obs [P * E, 16 or 18]): F at 3 Hz, A and O (and with `ankles`
+    the ankle target: K = 3) from a linear map of the features (through tanh); theta[:, :, nf] are
+    the biases. With zero weights it is a constant action."""
     import jax.numpy as jnp
-    idx = jnp.asarray(FEATURES)
-    scale = jnp.asarray(FEATURE_SCALE)
+    feats, scales = features(ankles)
+    idx = jnp.asarray(feats)
+    scale = jnp.asarray(scales)
+    nf = len(feats)
 
     def policy(theta, obs):
         f = (obs[:, idx] - obs_rest[idx]) / scale
         th = jnp.repeat(theta, obs.shape[0] // theta.shape[0], axis=0)
-        amp_off = jnp.tanh(jnp.einsum("nkf,nf->nk", th[:, :, :8], f) + th[:, :, 8])
-        return jnp.concatenate([jnp.zeros((obs.shape[0], 1)), amp_off], axis=1)
+        out = jnp.tanh(jnp.einsum("nkf,nf->nk", th[:, :, :nf], f) + th[:, :, nf])
+        return jnp.concatenate([jnp.zeros((obs.shape[0], 1)), out], axis=1)
     return policy
+
+
+# A hand-tuned ankle feedback (the ankle extension; a member of the "feedback" family, so `feedback_policy`
+# runs it): the ankle target in rad, before the tanh, is 0.292 x the pitch rate (rad/s) + 0.016 x the
+# front-minus-back foot force over the weight + 0.016 x the forward acceleration in g + 0.781 x the mean
+# hip angle - 0.248 x the mean ankle angle (rad), all against the standing robot's reading. Found by a
+# cross-entropy search on CPU MuJoCo over these five gains (alternating pushes of 27 N, 30 s); it rides
+# out alternating pushes of 28 N where the zero action falls from 22 N (docs/biped.md).
+ANKLE_FEEDBACK = dict(pitch_rate=0.292, cop=0.016, accel_x=0.016, hip=0.781, ankle=-0.248)
+
+
+def ankle_feedback_theta(gains: dict = ANKLE_FEEDBACK, ankle_max: float = 0.3):
+    """theta [3, 15] of `feedback_policy(obs_rest, ankles=True)` for the ANKLE_FEEDBACK controller:
+    F at 3 Hz, A at 0 (a[1] = tanh(-1) < 0), O at 0, the ankle from the gains above."""
+    import numpy as np
+    feats, scale = features(True)
+    th = np.zeros((3, len(feats) + 1))
+    th[0, len(feats)] = -1.0
+    col = {obs: i for i, obs in enumerate(feats)}
+    unit = lambda obs: scale[col[obs]] / ankle_max  # noqa: E731  (feature units -> action units)
+    th[2, col[4]] = gains["pitch_rate"] * unit(4)                                # gyro y
+    th[2, col[0]] = gains["accel_x"] / 9.81 * unit(0)                            # accelerometer x
+    for obs, sign in ((6, 1), (7, -1), (8, 1), (9, -1)):                         # LF, LB, RF, RB (N / 10)
+        th[2, col[obs]] = sign * gains["cop"] * 10.0 / biped_weight() * unit(obs)
+    for obs in (12, 13):                                                         # L / R hip pitch
+        th[2, col[obs]] = 0.5 * gains["hip"] * unit(obs)
+    for obs in (16, 17):                                                         # L / R ankle
+        th[2, col[obs]] = 0.5 * gains["ankle"] * unit(obs)
+    return th
+
+
+def biped_weight() -> float:
+    """The robot's weight (N): its mass (the ankle model's equals sarah.xml's) times g."""
+    import numpy as np
+
+    from jaxnav.envs import biped as task
+    m = task.load_model("sarah_ankles")
+    return float(np.sum(m.body_mass) * -m.opt.gravity[2])
 
 
 def policy_search(magnitude: float, family: str = "feedback", iterations: int = 12, population: int = 32,
                   episodes: int = 4, steps: int = 300, seed: int = 0, physics: str = "native",
-                  progress: bool = True) -> dict:
+                  progress: bool = True, ankles: bool = False) -> dict:
     """The cross-entropy method over one policy family at pushes of exactly `magnitude` N (no
     randomization; the first at 3 s): "constant" (open loop:
     A and O biases only) or "feedback" (A and O linear in gyro, accelerometer and hip angles). Each
@@ -364,19 +447,23 @@ def policy_search(magnitude: float, family: str = "feedback", iterations: int = 
     import jaxnav
     # every push exactly `magnitude` (no +-25 %): a policy that survives the top of the test's
     # randomization (1.25 x its magnitude) survives each of its pushes
-    env = jaxnav.make("biped", physics=physics, reward="study", push_magnitude=float(magnitude), push_randomization=0.0)
+    env = jaxnav.make("biped", physics=physics, reward="study", push_magnitude=float(magnitude), push_randomization=0.0,
+                      ankles=ankles)
     rest = env.reset(jax.random.PRNGKey(0)).obs
-    policy = feedback_policy(rest)
+    policy = feedback_policy(rest, ankles)
     rng = np.random.default_rng(seed)
-    mu = np.zeros((2, 9))
-    mu[0, 8] = -1.0  # A's bias: a[1] <= 0 stands
-    sd = np.full((2, 9), 0.6 if family == "feedback" else 0.0)
-    sd[:, 8] = 0.5
+    nf = len(features(ankles)[0])
+    k = 3 if ankles else 2
+    mu = np.zeros((k, nf + 1))
+    mu[0, nf] = -1.0  # A's bias: a[1] <= 0 stands
+    # the ankle model's 14 features x 3 outputs: a spread of 0.6 topples nearly every first population
+    sd = np.full((k, nf + 1), (0.2 if ankles else 0.6) if family == "feedback" else 0.0)
+    sd[:, nf] = 0.5
     n_elite = max(2, population // 6)
     history = []
     for it in range(iterations):
         t0 = time.perf_counter()
-        theta = mu + sd * rng.standard_normal((population, 2, 9))
+        theta = mu + sd * rng.standard_normal((population,) + mu.shape)
         theta[0] = mu
         res = test_policies(env, policy, jnp.asarray(theta, jnp.float32), population,
                             jax.random.PRNGKey(30_000 + 1000 * seed + it), episodes=episodes, steps=steps)
@@ -391,7 +478,7 @@ def policy_search(magnitude: float, family: str = "feedback", iterations: int = 
                   f"best {history[-1]['best_survived']}/{episodes}, elite mean steps "
                   f"{history[-1]['elite_mean_steps']:.0f}/{steps} [{time.perf_counter() - t0:.0f} s]", flush=True)
     return {"magnitude": magnitude, "family": family, "iterations": iterations, "population": population,
-            "episodes": episodes, "steps": steps, "seed": seed, "history": history, "theta": mu.tolist(),
+            "episodes": episodes, "steps": steps, "seed": seed, "ankles": ankles, "history": history, "theta": mu.tolist(),
             "policy": policy, "env": env}
 
 
@@ -412,23 +499,25 @@ def load_policy(run_dir: str, env):
 
 
 def robustness(run_dir: str, magnitudes=MAGNITUDES, episodes: int = 10, steps: int = TEST_STEPS,
-               physics: str = "native", baselines: dict | None = None, progress: bool = True) -> dict:
+               physics: str = "native", baselines: dict | None = None, progress: bool = True,
+               ankles: bool = False) -> dict:
     """Survival and study reward against push magnitude for the learned policy of run_dir, the zero
     action and the best constant action of CONSTANT_GRID (per magnitude), all on the learned seed's
     final-test episodes (key 10000 + seed)."""
     import jax
 
     import jaxnav
-    env0 = jaxnav.make("biped", physics=physics, reward="study")
+    env0 = jaxnav.make("biped", physics=physics, reward="study", ankles=ankles)
     algo, acfg, agent, seed = load_policy(run_dir, env0)
     key = TEST_KEY + seed
     if baselines is None or baselines["magnitudes"] != list(magnitudes) or baselines["test"]["key"] != key \
-            or baselines["test"]["episodes"] != episodes or baselines["test"]["steps"] != steps:
+            or baselines["test"]["episodes"] != episodes or baselines["test"]["steps"] != steps \
+            or baselines["test"].get("ankles", False) != ankles:
         baselines = passive_baselines(magnitudes, episodes=episodes, steps=steps, key=key, physics=physics,
-                                      progress=progress)
+                                      progress=progress, ankles=ankles)
     learned = []
     for mag in magnitudes:
-        env = jaxnav.make("biped", physics=physics, reward="study", push_magnitude=float(mag))
+        env = jaxnav.make("biped", physics=physics, reward="study", push_magnitude=float(mag), ankles=ankles)
         r, _ = test_episodes(env, algo, acfg, agent, jax.random.PRNGKey(key), episodes=episodes, steps=steps)
         learned.append(_short(r))
         if progress:
@@ -731,7 +820,7 @@ def _search(args) -> dict:
     for mag in args.search:
         for family in ("constant", "feedback"):
             found = policy_search(mag, family, iterations=args.search_iterations, physics=args.physics,
-                                  progress=not args.no_progress)
+                                  progress=not args.no_progress, ankles=args.ankles)
             test = test_policies(found.pop("env"), found.pop("policy"), jnp.asarray([found["theta"]], jnp.float32), 1,
                                  jax.random.PRNGKey(TEST_KEY), episodes=args.test_episodes, steps=args.test_steps)[0]
             found["test"] = _short(test)
@@ -742,9 +831,11 @@ def _search(args) -> dict:
     folder = args.out or os.path.join("runs", "biped-search")
     os.makedirs(folder, exist_ok=True)
     out = {"command": "python -m experiments.biped --search " + " ".join(f"{m:g}" for m in args.search)
-           + (f" --search-iterations {args.search_iterations}" if args.search_iterations != 12 else ""),
-           "features": {"obs_index": list(FEATURES), "scale": list(FEATURE_SCALE)},
-           "test": {"episodes": args.test_episodes, "steps": args.test_steps, "key": TEST_KEY}, "searches": rows}
+           + (f" --search-iterations {args.search_iterations}" if args.search_iterations != 12 else "")
+           + (" --ankles" if args.ankles else ""),
+           "features": {"obs_index": list(features(args.ankles)[0]), "scale": list(features(args.ankles)[1])},
+           "test": {"episodes": args.test_episodes, "steps": args.test_steps, "key": TEST_KEY, "ankles": args.ankles},
+           "searches": rows}
     with open(os.path.join(folder, "search.json"), "w") as f:
         json.dump(_finite(out), f, indent=1)
     print(f"wrote {os.path.join(folder, 'search.json')}")
@@ -759,11 +850,11 @@ def _curves(args) -> dict:
             with open(args.baselines_from) as f:
                 base = json.load(f)
         rob = robustness(args.robustness, args.magnitudes, args.test_episodes, args.test_steps, args.physics, base,
-                         progress=not args.no_progress)
+                         progress=not args.no_progress, ankles=args.ankles)
         folder, name = args.out or args.robustness, "robustness"
     else:
         rob = passive_baselines(args.magnitudes, episodes=args.test_episodes, steps=args.test_steps,
-                                physics=args.physics, progress=not args.no_progress)
+                                physics=args.physics, progress=not args.no_progress, ankles=args.ankles)
         folder, name = args.out or os.path.join("runs", "biped-baselines"), "baselines"
     os.makedirs(folder, exist_ok=True)
     rob["command"] = "python -m experiments.biped " + " ".join(_argv_for(args))
@@ -782,6 +873,8 @@ def _argv_for(args) -> list:
         out += ["--test-episodes", str(args.test_episodes)]
     if args.test_steps != TEST_STEPS:
         out += ["--test-steps", str(args.test_steps)]
+    if args.ankles:
+        out += ["--ankles"]
     return out
 
 

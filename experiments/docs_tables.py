@@ -76,6 +76,7 @@ def _arg(command: str, flag: str) -> Optional[str]:
 
 # ----------------------------------------------------------------------------- docs/biped.md
 BIPED = "docs/biped"
+BIPED_ANKLES = "docs/biped/ankles"   # the ankle extension's results (BipedConfig(ankles=True))
 # shared/spec/sarah_biped.md, "Reported results": keras-rl DDPG trained 1,000,000 steps; the final test's
 # rewards (table 4.2); about half of the test episodes fell
 STUDY_BIPED = {"env_steps": 1_000_000, "survived": "about half", "rewards": (18.8, 25.4, 4.8, 25.4, 18.8)}
@@ -91,27 +92,32 @@ def _balance(b: dict) -> str:
 
 
 def _action(r: dict) -> str:
-    return f"({r['F_hz']:g}, {r['A']:g}, {r['O_rad']:g})"
+    ankle = f", {r['ankle_rad']:g}" if "ankle_rad" in r else ""
+    return f"({r['F_hz']:g}, {r['A']:g}, {r['O_rad']:g}{ankle})"
 
 
-def biped_baselines(_results: dict) -> str:
-    """The passive stand (zero action, best constant action of the grid) against push magnitude."""
-    path = f"{BIPED}/baselines.json"
+def biped_baselines(_results: dict, folder: str = BIPED) -> str:
+    """The passive stand (zero action, best constant action of the grid) against push magnitude; with
+    the ankle extension also the hand-tuned ankle feedback."""
+    path = f"{folder}/baselines.json"
     d = load(path)
     if d is None:
         return _missing(path)
     n = d["test"]["episodes"]
+    fb = d.get("ankle_feedback")
     rows = [[f"{m:g}", _survived(z, n), f"{z['mean_reward']:.1f}", _action(b), _survived(b, n),
-             f"{b['mean_reward']:.1f}", _balance(z["balance_summary"])]
-            for m, z, b in zip(d["magnitudes"], d["zero"], d["best_constant"])]
-    return table(["push (N)", "zero action: survived", "its study reward", "best constant (F Hz, A, O rad)",
-                  "survived", "its study reward", "zero action: lowest height (m) / largest excursion (m) / "
-                  "pushes recovered / mean recovery (s)"], rows)
+             f"{b['mean_reward']:.1f}", *((_survived(fb[i], n), f"{fb[i]['mean_reward']:.1f}") if fb else ()),
+             _balance(z["balance_summary"])]
+            for i, (m, z, b) in enumerate(zip(d["magnitudes"], d["zero"], d["best_constant"]))]
+    best = "best constant (F Hz, A, O rad, ankle rad)" if fb else "best constant (F Hz, A, O rad)"
+    return table(["push (N)", "zero action: survived", "its study reward", best, "survived", "its study reward",
+                  *(("ankle feedback: survived", "its study reward") if fb else ()),
+                  "zero action: lowest height (m) / largest excursion (m) / pushes recovered / mean recovery (s)"], rows)
 
 
-def biped_search(_results: dict) -> str:
+def biped_search(_results: dict, folder: str = BIPED) -> str:
     """CEM over constant and feedback policies at fixed pushes, then the study's test."""
-    path = f"{BIPED}/search.json"
+    path = f"{folder}/search.json"
     d = load(path)
     if d is None:
         return _missing(path)
@@ -133,13 +139,13 @@ def _test_row(label: str, env_steps: str, ev: dict, episodes: int) -> list[str]:
             f"{b['recover_mean_s']:.2f} / {b['recover_max_s']:.2f}"]
 
 
-def biped_results(_results: dict) -> str:
+def biped_results(_results: dict, folder: str = BIPED) -> str:
     """Per seed the learned policy's final test; the median over seeds; the passive stand; the study."""
-    paths = sorted(glob.glob(os.path.join(ROOT, BIPED, "summary-s*.json")))
+    paths = sorted(glob.glob(os.path.join(ROOT, folder, "summary-s*.json")))
     summaries = sorted((load(os.path.relpath(p, ROOT)) for p in paths), key=lambda s: s["seed"])
-    robust = load(f"{BIPED}/robustness-s0.json")
+    robust = load(f"{folder}/robustness-s0.json")
     if not summaries or robust is None:
-        return _missing(f"{BIPED}/summary-s0.json", f"{BIPED}/robustness-s0.json") or "(no summaries)"
+        return _missing(f"{folder}/summary-s0.json", f"{folder}/robustness-s0.json") or "(no summaries)"
     rows = [_test_row(str(s["seed"]), f"{s['env_steps']:,}", s["eval"], s["eval"]["episodes"]) for s in summaries]
     n = summaries[0]["eval"]["episodes"]
     survived = [s["eval"]["survived"] for s in summaries]
@@ -162,9 +168,9 @@ def biped_results(_results: dict) -> str:
                   "largest excursion (m)", "pushes recovered", "mean / longest recovery (s)"], rows)
 
 
-def biped_robustness(_results: dict) -> str:
+def biped_robustness(_results: dict, folder: str = BIPED) -> str:
     """The learned policy, the zero action and the best constant action against push magnitude."""
-    path = f"{BIPED}/robustness-s0.json"
+    path = f"{folder}/robustness-s0.json"
     d = load(path)
     if d is None:
         return _missing(path)
@@ -350,6 +356,11 @@ PAGE_TABLES: dict[str, Callable[[dict], str]] = {
     "biped-search": biped_search,
     "biped-results": biped_results,
     "biped-robustness": biped_robustness,
+    # the ankle extension (BipedConfig(ankles=True)): the same tables from docs/biped/ankles/
+    "biped-ankles-baselines": lambda r: biped_baselines(r, BIPED_ANKLES),
+    "biped-ankles-search": lambda r: biped_search(r, BIPED_ANKLES),
+    "biped-ankles-results": lambda r: biped_results(r, BIPED_ANKLES),
+    "biped-ankles-robustness": lambda r: biped_robustness(r, BIPED_ANKLES),
     "deploy-closed-loop": deploy_closed_loop,
     "deploy-closed-loop-robotis": deploy_closed_loop_robotis,
     "deploy-ros2-node": deploy_ros2_node,

@@ -14,6 +14,12 @@ Observation (16 values, the study's)::
 
 Action: 3 values in [-1, 1] -> CPG targets (F*, A*, O*) (see `jaxnav.sim.cpg`).
 
+Ankles (`ankles=True`, a model extension, not the study's robot): `models/robots/sarah_ankles.xml`,
+an actuated ankle pitch joint per foot; a 4th action sets both ankles' servo target directly,
+`ankle_max * a[3]` rad (no pattern generator between, so feedback through it acts within a control
+step), and the observation gains the L / R ankle angles ([16:18], 18 values). a[3] = 0 holds the
+feet at right angles to the legs: the zero action still stands.
+
 Reward (the study's, as coded; T = simulated time of this episode after the step, F = the
 CPG's current frequency)::
 
@@ -95,8 +101,16 @@ class BipedConfig:
     reward: str = "study"
     alive_bonus: float = 0.0
     cpg: cpg.CPGConfig = cpg.CPGConfig()
+    # the ankle extension (not the study's robot): model "sarah" becomes "sarah_ankles", a 4th
+    # action drives both ankle servos' target directly to ankle_max * a[3] rad, 18 observations
+    ankles: bool = False
+    ankle_max: float = 0.3
 
     def __post_init__(self):
+        if not isinstance(self.ankles, bool):
+            raise ValueError(f"ankles={self.ankles!r} is not valid: use True or False")
+        if not 0 < self.ankle_max <= 0.5:
+            raise ValueError(f"ankle_max must be in (0, 0.5] rad (the ankle's range), got {self.ankle_max}")
         if self.physics not in PHYSICS:
             raise ValueError(f"physics={self.physics!r} is not valid: use one of {list(PHYSICS)}")
         if not isinstance(self.native_exact, bool):
@@ -126,6 +140,19 @@ class BipedConfig:
     @property
     def substeps(self) -> int:
         return int(round(self.control_dt / PHYSICS_DT))
+
+    @property
+    def model_name(self) -> str:
+        """The MJCF to load: "sarah_ankles" for the default model with `ankles`."""
+        return "sarah_ankles" if self.ankles and self.model == "sarah" else self.model
+
+    @property
+    def action_size(self) -> int:
+        return 4 if self.ankles else 3
+
+    @property
+    def observation_size(self) -> int:
+        return 18 if self.ankles else 16
 
 
 def model_path(model: str):
@@ -181,16 +208,21 @@ class BipedEnv(JaxnavEnv):
 
     def __init__(self, config: BipedConfig | None = None):
         self.config = cfg = config if config is not None else BipedConfig()
-        self.mj_model = load_model(cfg.model)
+        self.mj_model = load_model(cfg.model_name)
         self.mj_model.opt.timestep = PHYSICS_DT
         m = self.mj_model
         self._sensor = {m.sensor(i).name: (int(m.sensor_adr[i]), int(m.sensor_dim[i])) for i in range(m.nsensor)}
         for name in ("accelerometer", "gyro", *FORCE_SENSORS):
             if name not in self._sensor:
                 raise ValueError(f"biped model {cfg.model!r} has no sensor {name!r}")
-        self._joint_qpos = np.array([m.jnt_qposadr[m.joint(n).id] for n in
-                                     ("left_abduction", "right_abduction", "left_hip", "right_hip",
-                                      "left_leg", "right_leg")])
+        joints = ("left_abduction", "right_abduction", "left_hip", "right_hip", "left_leg", "right_leg")
+        if cfg.ankles:
+            names = [m.joint(i).name for i in range(m.njnt)]
+            if "left_ankle" not in names or "right_ankle" not in names:
+                raise ValueError(f"ankles=True needs a model with joints left_ankle and right_ankle: "
+                                 f"{cfg.model_name!r} has none")
+            joints += ("left_ankle", "right_ankle")
+        self._joint_qpos = np.array([m.jnt_qposadr[m.joint(n).id] for n in joints])
         nominal = [m.numeric(i).data[0] for i in range(m.nnumeric) if m.numeric(i).name == "leg_length_nominal"]
         self.leg_nominal = float(nominal[0]) if nominal else 0.0
         self._push_act = m.actuator("push_x").id
@@ -203,11 +235,11 @@ class BipedEnv(JaxnavEnv):
     # ------------------------------------------------------------------ brax API
     @property
     def observation_space(self) -> spaces.Box:
-        return spaces.Box(-math.inf, math.inf, (16,))
+        return spaces.Box(-math.inf, math.inf, (self.config.observation_size,))
 
     @property
     def action_space(self) -> spaces.Box:
-        return spaces.Box(-1.0, 1.0, (3,))
+        return spaces.Box(-1.0, 1.0, (self.config.action_size,))
 
     @property
     def backend(self) -> str:
@@ -226,7 +258,7 @@ class BipedEnv(JaxnavEnv):
         acc, gyro = self._read(s, "accelerometer"), self._read(s, "gyro")
         forces = jnp.concatenate([self._read(s, n) for n in FORCE_SENSORS]) / 10.0
         joints = data.qpos[self._joint_qpos]
-        joints = joints.at[4:].add(self.leg_nominal)
+        joints = joints.at[4:6].add(self.leg_nominal)
         return jnp.concatenate([acc, gyro, forces, joints]).astype(jnp.float32)
 
     def foot_forces(self, data) -> jax.Array:
@@ -254,16 +286,20 @@ class BipedEnv(JaxnavEnv):
 
     def step(self, state: State, action: jax.Array) -> State:
         cfg = self.config
-        if jnp.shape(action)[-1:] != (3,):
-            raise ValueError(f"action must have shape (3,) = CPG (frequency, amplitude, offset) in [-1, 1], "
+        if jnp.shape(action)[-1:] != (cfg.action_size,):
+            what = "CPG (frequency, amplitude, offset)" + (", ankle" if cfg.ankles else "")
+            raise ValueError(f"action must have shape ({cfg.action_size},) = {what} in [-1, 1], "
                              f"got {jnp.shape(action)}")
         info = state.info
         st = cpg.step(cfg.cpg, cpg.CPGState(info["cpg_params"], info["cpg_rates"], info["cpg_phase"]),
-                      action, cfg.control_dt)
+                      action[:3], cfg.control_dt)
         t0 = info["step_count"].astype(jnp.float32) * cfg.control_dt
         push = push_force(t0, info["push_seed"], info["push_sign"], info["push_time"], cfg) \
             if cfg.push_magnitude > 0 else jnp.zeros(())
-        ctrl = jnp.concatenate([cpg.joint_targets(cfg.cpg, st), push[None]])
+        parts = [cpg.joint_targets(cfg.cpg, st)]
+        if cfg.ankles:  # both ankles' target, straight from the action (no pattern generator)
+            parts.append(jnp.full(2, cfg.ankle_max) * jnp.clip(action[3], -1.0, 1.0))
+        ctrl = jnp.concatenate(parts + [push[None]])
         data = self.physics_step(state.pipeline_state, ctrl)
         step_count = info["step_count"] + 1
         t = step_count.astype(jnp.float32) * cfg.control_dt  # this episode's own time
@@ -284,7 +320,7 @@ class BipedEnv(JaxnavEnv):
 
     # ------------------------------------------------------------------ helpers
     def physics_step(self, data, ctrl):
-        """`substeps` physics steps under `ctrl` (6 joint targets + the push force)."""
+        """`substeps` physics steps under `ctrl` (6 joint targets, 2 ankle targets with `ankles`, the push force)."""
         data = data.replace(ctrl=ctrl.astype(data.ctrl.dtype))
         if self._native is not None:  # userdata: the exact float64 state (jaxnav.sim.native)
             return self._native.advance(data, data.ctrl, sensors=True)

@@ -1,0 +1,82 @@
+"""The biped's ankle extension (BipedConfig(ankles=True), models/robots/sarah_ankles.xml): the model at
+rest, the 4th action moving the ankles, the zero action standing, and control mattering: a feedback
+on the ankle rides out pushes the passive stand falls to."""
+import jax
+import jax.numpy as jnp
+import mujoco
+import numpy as np
+import pytest
+
+import jaxnav
+from jaxnav.envs import biped
+
+
+def test_ankle_model_has_two_actuated_ankles_and_stands_on_its_four_pads():
+    m = biped.load_model("sarah_ankles")
+    ref = biped.load_model("sarah")
+    for side in ("left", "right"):
+        j = m.joint(f"{side}_ankle")
+        assert j.type[0] == mujoco.mjtJoint.mjJNT_HINGE and np.allclose(j.axis, [0, 1, 0])
+        assert m.actuator(f"{side}_ankle").trntype[0] == mujoco.mjtTrn.mjTRN_JOINT
+    assert m.nu == ref.nu + 2 and m.actuator("push_x").id == m.nu - 1
+    assert np.sum(m.body_mass) == pytest.approx(np.sum(ref.body_mass))
+    d = mujoco.MjData(m)
+    for _ in range(600):
+        mujoco.mj_step(m, d)
+    forces = [d.sensordata[m.sensor_adr[m.sensor(n).id]] for n in biped.FORCE_SENSORS]
+    weight = np.sum(m.body_mass) * 9.81
+    assert sum(forces) == pytest.approx(weight, rel=0.02) and min(forces) > 0.15 * weight
+    # the pads sit where sarah.xml's do: the standing height matches
+    dr = mujoco.MjData(ref)
+    for _ in range(600):
+        mujoco.mj_step(ref, dr)
+    assert d.qpos[2] == pytest.approx(dr.qpos[2], abs=0.01)
+
+
+def test_the_study_model_is_unchanged_by_default():
+    env = jaxnav.make("biped", physics="native")
+    assert env.action_space.shape == (3,) and env.observation_space.shape == (16,)
+    assert env.mj_model.nu == 7
+    with pytest.raises(ValueError, match="action must have shape"):
+        env.step(env.reset(jax.random.PRNGKey(0)), jnp.zeros(4))
+    with pytest.raises(ValueError, match="ankle_max"):
+        jaxnav.make("biped", ankles=True, ankle_max=0.8)
+
+
+def test_zero_action_stands_and_the_4th_action_pitches_the_ankles():
+    env = jaxnav.make("biped", physics="native", ankles=True, push_magnitude=0.0)
+    assert env.action_space.shape == (4,) and env.observation_space.shape == (18,)
+    s0 = env.reset(jax.random.PRNGKey(0))
+    step = jax.jit(env.step)
+    s = s0
+    for _ in range(100):  # 5 s of the zero action: at rest, the ankles at 0
+        s = step(s, jnp.zeros(4))
+    assert float(s.done) == 0.0
+    assert np.abs(np.asarray(s.obs[16:18])).max() < 0.01
+    assert float(s.pipeline_state.qpos[2]) == pytest.approx(float(s0.pipeline_state.qpos[2]), abs=0.005)
+    assert np.abs(np.asarray(s.pipeline_state.qvel)).max() < 0.01
+    # a[3] = +-0.1 asks both ankles for +-0.03 rad: they turn that way (further, by the servo's
+    # deflection under the weight shifted over the feet) and the robot stays up
+    for sign in (1.0, -1.0):
+        s = s0
+        for _ in range(10):
+            s = step(s, jnp.array([0.0, 0.0, 0.0, 0.1 * sign]))
+        ankles = sign * np.asarray(s.obs[16:18])
+        assert np.all(ankles > 0.02) and np.all(ankles < 0.1), ankles
+        assert float(s.done) == 0.0
+
+
+def test_ankle_feedback_rides_out_25_n_pushes_that_topple_the_passive_stand():
+    """One push of 25 N from either side (episode 0 +x, episode 1 -x): the zero action falls, the
+    hand-tuned ankle feedback (experiments.biped.ANKLE_FEEDBACK) stands."""
+    from experiments import biped as exp
+    env = jaxnav.make("biped", physics="native", ankles=True, push_magnitude=25.0, push_randomization=0.0,
+                      push_period=60.0)
+    rest = env.reset(jax.random.PRNGKey(0)).obs
+    zero = np.zeros_like(exp.ankle_feedback_theta())
+    zero[0, -1] = -1.0
+    fb, passive = exp.test_policies(env, exp.feedback_policy(rest, ankles=True),
+                                    jnp.asarray(np.stack([exp.ankle_feedback_theta(), zero]), jnp.float32), 2,
+                                    jax.random.PRNGKey(0), episodes=2, steps=200)
+    assert fb["survived"] == 2 and fb["balance"]["pushes_recovered"] == [1, 1], fb["steps"]
+    assert passive["survived"] == 0, passive["steps"]
