@@ -144,6 +144,10 @@ def biped_results(_results: dict, folder: str = BIPED) -> str:
     paths = sorted(glob.glob(os.path.join(ROOT, folder, "summary-s*.json")))
     summaries = sorted((load(os.path.relpath(p, ROOT)) for p in paths), key=lambda s: s["seed"])
     robust = load(f"{folder}/robustness-s0.json")
+    if robust is None and load(f"{folder}/baselines.json") is not None:
+        # no robustness run: the passive stand from --baselines, whose test episodes (key 10000) are seed 0's
+        robust = dict(load(f"{folder}/baselines.json"))
+        robust["seed"] = robust["test"]["key"] - 10_000
     if not summaries or robust is None:
         return _missing(f"{folder}/summary-s0.json", f"{folder}/robustness-s0.json") or "(no summaries)"
     rows = [_test_row(str(s["seed"]), f"{s['env_steps']:,}", s["eval"], s["eval"]["episodes"]) for s in summaries]
