@@ -396,9 +396,10 @@ def feedback_policy(obs_rest, ankles: bool = False):
 # A hand-tuned ankle feedback (the ankle extension; a member of the "feedback" family, so `feedback_policy`
 # runs it): the ankle target in rad, before the tanh, is 0.292 x the pitch rate (rad/s) + 0.016 x the
 # front-minus-back foot force over the weight + 0.016 x the forward acceleration in g + 0.781 x the mean
-# hip angle - 0.248 x the mean ankle angle (rad), all against the standing robot's reading. Found by a
-# cross-entropy search on CPU MuJoCo over these five gains (alternating pushes of 27 N, 30 s); it rides
-# out alternating pushes of 28 N where the zero action falls from 22 N (docs/biped.md).
+# hip angle - 0.248 x the mean ankle angle (rad), all against the standing robot's reading. The gains
+# were tuned by hand with a small cross-entropy search on CPU MuJoCo (alternating pushes of exactly
+# 27 N for 30 s); it rides out alternating pushes of exactly 28 N where the zero action falls from
+# 22 N, and the study's test at 20 N (pushes of 15-25 N) where the zero action falls (docs/biped.md).
 ANKLE_FEEDBACK = dict(pitch_rate=0.292, cop=0.016, accel_x=0.016, hip=0.781, ankle=-0.248)
 
 

@@ -136,7 +136,7 @@ def _test_row(label: str, env_steps: str, ev: dict, episodes: int) -> list[str]:
     b = ev["balance_summary"]
     return [label, env_steps, f"{ev['survived']}/{episodes}", _mr(ev["rewards"], centre=ev["mean_reward"]), f"{b['z_min']:.3f}",
             f"{b['x_max']:.3f}", f"{b['pushes_recovered']} of {b['pushes']}",
-            f"{b['recover_mean_s']:.2f} / {b['recover_max_s']:.2f}"]
+            "-" if b["recover_mean_s"] is None else f"{b['recover_mean_s']:.2f} / {b['recover_max_s']:.2f}"]
 
 
 def biped_results(_results: dict, folder: str = BIPED) -> str:
