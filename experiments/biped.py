@@ -8,9 +8,11 @@
     python -m experiments.biped --baselines            # the passive stand against push magnitude (no training)
     python -m experiments.biped --robustness runs/biped-td3-parallel-s0   # learned vs passive against push magnitude
     python -m experiments.biped --search 29 30         # CEM over constant and feedback policies at fixed pushes
+    python -m experiments.biped --ankles ...           # any of these on the ankle extension (not the study's robot)
 
 The task is `jaxnav.make("biped")` (jaxnav/envs/biped.py): 16 observations, 3 CPG actions,
-the study's reward and alive band, alternating pushes. Training runs in `jaxnav.trainer.train`
+the study's reward and alive band, alternating pushes (with --ankles: BipedConfig(ankles=True), an
+actuated ankle pitch per foot, 18 observations, a 4th action for the ankles). Training runs in `jaxnav.trainer.train`
 in --evals segments (each ends in a checkpoint and exact resume); after each, the
 deterministic policy runs the study's test (in-training: its own episodes, key 20000 + seed):
 --test-episodes episodes of up to 3000 steps under pushes from both directions (the first
