@@ -345,6 +345,47 @@ def reward_shaping(name: str):
     return gen
 
 
+STUDY_BEST = {"no_obstacle": 0.873, "obstacle": 0.745}   # the study's best accuracy (reward_shaping.md)
+
+
+def _rs_cell(r: dict, reward: str = "") -> str:
+    """'median [min, max] (reward), k/n within 0.3 m' for one configuration or baseline."""
+    n = len(r["final_distance"])
+    k = sum(d < 0.3 for d in r["final_distance"])
+    lo, hi = r["accuracy_range"]
+    span = f"{r['accuracy_median']:.1%}" if n == 1 else f"{r['accuracy_median']:.1%} [{lo:.1%}, {hi:.1%}]"
+    return span + (f" ({reward})" if reward else "") + f", {k}/{n} within 0.3 m"
+
+
+def reward_shaping_comparison(_results: dict) -> str:
+    """The study beside jaxnav: the default (memory) per algo and reward, the memoryless agent's best reward
+    per algo (the higher median), and the baselines; from the two reward-shaping summaries."""
+    paths = [f"{DISCRETE}/reward-shaping-summary.json", f"{DISCRETE}/reward-shaping-history1-summary.json"]
+    gone = _missing(*paths)
+    if gone:
+        return gone
+    mem, h1 = load(paths[0]), load(paths[1])
+    scen = ("no_obstacle", "obstacle")
+    rows = [["the study (best accuracy, SB3 DQN, memoryless)"] + [f"{100 * STUDY_BEST[s]:.1f} %" for s in scen]]
+    name = {"dqn": "DQN", "qrdqn": "QR-DQN"}
+    for algo, by_reward in mem["results"].items():
+        for reward, by_s in by_reward.items():
+            label = f"jaxnav {name.get(algo, algo)}, {reward} reward" + (" (median [range] over seeds "
+                                                                          f"{_seeds(mem['seeds'])})" if not rows[1:] else "")
+            rows.append([label] + [_rs_cell(by_s[s]) if s in by_s else "" for s in scen])
+    for algo, by_reward in h1["results"].items():
+        cells = []
+        for s in scen:
+            best = max((r for r in by_reward if s in by_reward[r]), key=lambda r: by_reward[r][s]["accuracy_median"],
+                       default=None)
+            cells.append("" if best is None else _rs_cell(by_reward[best][s], best))
+        rows.append([f"jaxnav {name.get(algo, algo)}, memoryless (`--history 1`), best reward"] + cells)
+    for kind, label in (("random", "random policy"), ("scripted", "scripted controller (true pose)")):
+        b = mem["baselines"][kind]
+        rows.append([label] + [_rs_cell(b[s]) if s in b else "" for s in scen])
+    return table(["", "without the box", "with the box"], rows)
+
+
 PAGE_TABLES: dict[str, Callable[[dict], str]] = {
     "biped-baselines": biped_baselines,
     "biped-search": biped_search,
@@ -359,4 +400,5 @@ PAGE_TABLES: dict[str, Callable[[dict], str]] = {
     "discrete-sample-efficiency": discrete_sample_efficiency,
     "reward-shaping": reward_shaping("reward-shaping"),
     "reward-shaping-history1": reward_shaping("reward-shaping-history1"),
+    "reward-shaping-comparison": reward_shaping_comparison,
 }
