@@ -386,6 +386,20 @@ def reward_shaping_comparison(_results: dict) -> str:
     return table(["", "without the box", "with the box"], rows)
 
 
+def reward_shaping_history1_ablation(_results: dict) -> str:
+    """The memoryless agent's recipe, one agent setting at a time (DQN, seeds 0-2)."""
+    path = f"{DISCRETE}/reward-shaping-history1-ablation.json"
+    d = load(path)
+    if d is None:
+        return _missing(path)
+    rows = [[r["variant"], r["reward"], r["scenario"], ", ".join(f"{x:.2f}" for x in r["final_distance"]),
+             f"{r['accuracy_median']:.1%} [{r['accuracy_range'][0]:.1%}, {r['accuracy_range'][1]:.1%}]",
+             f"{round(r['within_0.3m'] * len(r['final_distance']))}/{len(r['final_distance'])}"] for r in d["runs"]]
+    return table(["agent (otherwise reward-shaping-fast)", "reward", "scenario",
+                  f"final distance per seed (m), seeds {_seeds(d['seeds'])}", "accuracy, median [min, max]",
+                  "within 0.3 m"], rows, align="llllrr")
+
+
 PAGE_TABLES: dict[str, Callable[[dict], str]] = {
     "biped-baselines": biped_baselines,
     "biped-search": biped_search,
@@ -401,4 +415,5 @@ PAGE_TABLES: dict[str, Callable[[dict], str]] = {
     "reward-shaping": reward_shaping("reward-shaping"),
     "reward-shaping-history1": reward_shaping("reward-shaping-history1"),
     "reward-shaping-comparison": reward_shaping_comparison,
+    "reward-shaping-history1-ablation": reward_shaping_history1_ablation,
 }

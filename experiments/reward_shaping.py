@@ -57,6 +57,13 @@ STUDY = {"no_obstacle": 0.873, "obstacle": 0.745}
 PRESETS = ("reward-shaping-fast", "sb3")
 DEFAULT_STEPS = {"reward-shaping-fast": 6000, "sb3": 15_000}
 DEFAULT_HISTORY = 8   # the agent's memory of the study's (x, y): the newest and 7 moves (README "reward-shaping study")
+DEFAULT_CHUNK = 500
+# The memoryless agent (--history 1, reward-shaping-fast; docs/reward-shaping.md "The memoryless agent"): the
+# position alone must stand for the heading, so the policy is a finer function of (x, y): a 256-256 net, 3-step
+# returns for both rewards (fewer bootstraps through positions aliased across headings), and the agent kept at
+# its first greedy arrival, checked every 250 vector steps (the study reports its best accuracy).
+MEMORYLESS = dict(hidden=(256, 256), n_step=3)
+MEMORYLESS_CHUNK = 250
 
 
 def parse_args(argv=None):
@@ -80,15 +87,23 @@ def parse_args(argv=None):
     p.add_argument("--steps", type=int, default=None,
                    help="vector env steps per seed (default 6000 for reward-shaping-fast, 15000 for sb3)")
     p.add_argument("--num-envs", type=int, default=16)
-    p.add_argument("--chunk-steps", type=int, default=500)
-    p.add_argument("--until-solved", action="store_true",
+    p.add_argument("--chunk-steps", type=int, default=None,
+                   help=f"vector steps per chunk (default {DEFAULT_CHUNK}; {MEMORYLESS_CHUNK} at --history 1, where "
+                        "the greedy episode is checked after every chunk)")
+    p.add_argument("--until-solved", action=argparse.BooleanOptionalAction, default=None,
                    help="keep each seed's agent at its first greedy arrival (checked after every chunk) and stop "
-                        "once every seed has arrived (default: judge the last agent)")
+                        "once every seed has arrived (default: on at --history 1, the study's best accuracy; "
+                        "else off: judge the last agent)")
     p.add_argument("--out", default=os.path.join("runs", "reward-shaping"))
     p.add_argument("--no-progress", action="store_true")
     args = p.parse_args(argv)
     if args.steps is None:
         args.steps = DEFAULT_STEPS[args.preset]
+    memoryless = args.history == 1 and args.preset == "reward-shaping-fast"
+    if args.until_solved is None:
+        args.until_solved = memoryless
+    if args.chunk_steps is None:
+        args.chunk_steps = MEMORYLESS_CHUNK if memoryless else DEFAULT_CHUNK
     cli.check(args, positive=("steps", "num_envs", "chunk_steps", "history"), out_dir="out")
 
     def bad(msg):
@@ -197,10 +212,12 @@ def make_env(reward, scenario, observe_heading=False, history=1, shaping_gamma=N
     return env
 
 
-def agent_config(algo, budget, preset="reward-shaping-fast", shaped=False):
+def agent_config(algo, budget, preset="reward-shaping-fast", shaped=False, history=DEFAULT_HISTORY):
     cfg = agents.make_config(algo, preset)
     if shaped:   # 3-step returns carry the shaped progress to the arrival faster (docs/reward-shaping.md)
         cfg = dataclasses.replace(cfg, n_step=SHAPED_N_STEP)
+    if preset == "reward-shaping-fast" and history == 1:   # the memoryless agent's recipe (MEMORYLESS)
+        cfg = dataclasses.replace(cfg, **MEMORYLESS)
     if preset == "reward-shaping-fast":   # explore over 20 %, anneal lr over the whole run
         return dataclasses.replace(cfg, exploration_steps=max(1, int(budget * 0.2)), lr_decay_steps=max(1, budget))
     frac = 0.1 if algo == "dqn" else 0.005   # SB3 DQN / sb3-contrib QR-DQN exploration_fraction
@@ -254,7 +271,7 @@ def main(argv=None):
                 label = f"{algo}/{reward}/{scen}"
                 shaped = reward == "negative" and args.shaping == "stay-value"
                 budget = args.steps * args.num_envs
-                acfg = agent_config(algo, budget, args.preset, shaped)
+                acfg = agent_config(algo, budget, args.preset, shaped, args.history)
                 env = make_env(reward, scen, args.observe_heading, args.history)   # the study's, for evaluation
                 train_env = make_env(reward, scen, args.observe_heading, args.history, acfg.gamma) if shaped else env
                 stop = dict(eval_every=1, eval_missions=1, until_solved=True) if args.until_solved else {}
@@ -291,6 +308,7 @@ def main(argv=None):
                     "final_distance": finals, "initial_distance": d0s[0], "goal": GOAL_ACCURACY,
                     "goal_reached": bool(acc["accuracy"] >= GOAL_ACCURACY and acc["within_radius"] == 1.0),
                     "study_accuracy": STUDY[scen], "study_reached": bool(np.median(per_seed) >= STUDY[scen]),
+                    "hidden": list(acfg.hidden), "n_step": acfg.n_step,
                     "env_steps_per_seed": res.rows[0][-1]["env_steps"], "compile_s": res.compile_s,
                     "judged_agent": "first greedy arrival (else last)" if args.until_solved else "last",
                     "first_arrival_env_steps": [None if t is None else t["env_steps"] for t in res.time_to_solve]
@@ -309,7 +327,8 @@ def main(argv=None):
     summary = {"results": results, "seeds": args.seeds, "num_envs": args.num_envs, "steps_per_seed": args.steps,
                "preset": args.preset, "observation": "x, y, cos yaw, sin yaw" if args.observe_heading else "x, y",
                "history": args.history, "shaping": args.shaping, "history_move_scale": MOVE_SCALE if args.history > 1 else None,
-               "until_solved": args.until_solved, "baselines": baselines(args.scenarios, args.seeds),
+               "until_solved": args.until_solved, "chunk_steps": args.chunk_steps,
+               "baselines": baselines(args.scenarios, args.seeds),
                "wall_s": time.perf_counter() - t0, "load_average": os.getloadavg()}
     with open(os.path.join(args.out, "summary.json"), "w") as f:
         json.dump(summary, f, indent=1)

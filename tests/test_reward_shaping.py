@@ -102,6 +102,25 @@ def test_reward_shaping_cli_smoke(tmp_path):
     assert bad.returncode == 2 and "--history" in bad.stderr
 
 
+def test_the_memoryless_agent_gets_its_recipe_and_the_others_keep_theirs():
+    """--history 1 with reward-shaping-fast: the 256-256 net, 3-step returns for both rewards and the first
+    greedy arrival kept (docs/reward-shaping.md); --history 8 and --preset sb3 unchanged."""
+    from experiments import reward_shaping as rs
+    one, eight = rs.parse_args(["--history", "1"]), rs.parse_args([])
+    assert one.until_solved and one.chunk_steps == rs.MEMORYLESS_CHUNK
+    assert not eight.until_solved and eight.chunk_steps == rs.DEFAULT_CHUNK
+    assert not rs.parse_args(["--history", "1", "--no-until-solved"]).until_solved
+    assert not rs.parse_args(["--history", "1", "--preset", "sb3"]).until_solved
+    for algo in ("dqn", "qrdqn"):
+        for shaped in (False, True):
+            c1 = rs.agent_config(algo, 96_000, shaped=shaped, history=1)
+            c8 = rs.agent_config(algo, 96_000, shaped=shaped, history=8)
+            assert (c1.hidden, c1.n_step) == ((256, 256), 3)
+            assert (c8.hidden, c8.n_step) == ((64, 64), 3 if shaped else 1)
+            assert c1.gamma == c8.gamma and c1.lr == c8.lr   # the discount (and so the optimum) is the same
+    assert rs.agent_config("dqn", 96_000, preset="sb3", history=1).hidden == (64, 64)
+
+
 def test_robotis_cli_smoke(tmp_path):
     out = tmp_path / "rb"
     r = _run(["experiments.robotis", "--stage", "3", "--steps", "40", "--chunk-steps", "20", "--seeds", "0", "1",
