@@ -1,7 +1,7 @@
 """Train DDPG / TD3 to balance the SARAH-like biped under pushes, test it the study's way, plot.
 
     python -m experiments.biped                        # default: seed 0, parallel preset, native physics
-    python -m experiments.biped --seeds 0 1 2          # the issue's seeds (one after the other)
+    python -m experiments.biped --seeds 0 1 2          # three seeds, one after the other
     python -m experiments.biped --full                 # the study's scale: keras-rl DDPG, 1 env, 1M steps
     python -m experiments.biped --physics mjx          # MJX physics (slow to compile and step on a CPU)
     python -m experiments.biped --resume runs/biped-td3-parallel-s0
@@ -116,6 +116,7 @@ def parse_args(argv=None):
     p.add_argument("--search-iterations", type=int, default=12)
     p.add_argument("--magnitudes", type=float, nargs="+", default=list(MAGNITUDES),
                    help="push magnitudes (N) of --baselines and --robustness")
+    cli.brief_help(p, argv, ("algo", "preset", "seeds", "steps", "push", "ankles", "full", "out", "resume"), __doc__)
     args = p.parse_args(argv)
     cli.check(args, positive=("num_envs", "steps", "evals", "test_episodes", "test_steps", "chunk_steps", "train_push_period"),
               nonnegative=("push", "train_push_start", "sigma_max"), out_dir="out", resume="resume")

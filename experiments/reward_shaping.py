@@ -96,6 +96,7 @@ def parse_args(argv=None):
                         "else off: judge the last agent)")
     p.add_argument("--out", default=os.path.join("runs", "reward-shaping"))
     p.add_argument("--no-progress", action="store_true")
+    cli.brief_help(p, argv, ("algos", "rewards", "scenarios", "seeds", "preset", "history", "steps", "out"), __doc__)
     args = p.parse_args(argv)
     if args.steps is None:
         args.steps = DEFAULT_STEPS[args.preset]

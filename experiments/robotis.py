@@ -126,6 +126,8 @@ def parse_args(argv=None):
     p.add_argument("--baselines-only", action="store_true",
                    help="no training: evaluate the random and the scripted policy on the seeds' missions, write baselines.json")
     p.add_argument("--no-progress", action="store_true")
+    cli.brief_help(p, argv, ("stage", "algo", "preset", "steps", "seeds", "num_envs", "out", "history",
+                             "baselines_only"), __doc__)
     args = p.parse_args(argv)
     cli.check(args, positive=("steps", "num_envs", "chunk_steps", "eval_missions", "eval_episodes", "buffer_size",
                               "history"),

@@ -34,12 +34,15 @@ def test_the_command_list_is_complete():
     assert "jaxnav.cli" not in found  # its docstring's example is not an entry
 
 
+HELP_LINES = 42   # at 80 columns
+
+
 def _help(module: str, tmp: Path) -> tuple[str, subprocess.CompletedProcess]:
     work, cache = tmp / module / "cwd", tmp / module / "cache"
     work.mkdir(parents=True)
     cache.mkdir()
     env = dict(os.environ, PYTHONPATH=str(ROOT), JAX_LOG_COMPILES="1", JAXNAV_CACHE_DIR=str(cache),
-               XDG_CACHE_HOME=str(cache), JAXNAV_COMPILE_CACHE="off", JAX_PLATFORMS="cpu")
+               XDG_CACHE_HOME=str(cache), JAXNAV_COMPILE_CACHE="off", JAX_PLATFORMS="cpu", COLUMNS="80")
     env.pop("JAX_COMPILATION_CACHE_DIR", None)
     r = subprocess.run([sys.executable, "-m", module, "--help"], cwd=work, env=env, capture_output=True,
                        text=True, timeout=180, stdin=subprocess.DEVNULL)
@@ -56,6 +59,8 @@ def test_help_builds_compiles_and_writes_nothing(tmp_path):
         if r.returncode != 0 or "usage:" not in r.stdout or compiled or written or "Traceback" in r.stderr:
             bad.append(f"{module}: rc {r.returncode}, usage {'usage:' in r.stdout}, compiled {compiled[:2]}, "
                        f"wrote {written[:3]}, stderr {r.stderr[-300:]!r}")
+        elif len(r.stdout.splitlines()) > HELP_LINES:   # examples first, the rest behind --help-all
+            bad.append(f"{module}: --help is {len(r.stdout.splitlines())} lines (at most {HELP_LINES})")
     assert not bad, "\n".join(bad)
 
 
