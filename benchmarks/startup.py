@@ -58,6 +58,7 @@ def run_one(study: str, seed: int, timeout: float, quick: bool = False) -> dict:
         out = os.path.join(tmp, "run")
         args = [a.format(out=out, seed=seed) for a in (QUICK if quick else STUDIES[study])]
         env = dict(os.environ, JAXNAV_COMPILE_CACHE="off", JAX_LOG_COMPILES="1", PYTHONUNBUFFERED="1")
+        env.pop("JAX_COMPILATION_CACHE_DIR", None)  # cold: JAX's own cache off too (a user's, or the test suite's)
         t0 = time.time()
         cpu0 = resource.getrusage(resource.RUSAGE_CHILDREN)
         proc = subprocess.Popen([sys.executable, "-m", *args], stdout=subprocess.PIPE, stderr=subprocess.PIPE,

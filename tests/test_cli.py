@@ -8,6 +8,9 @@ import sys
 from jaxnav import cli
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+# JAX's cache settings in the environment (the suite's session cache, tests/conftest.py): left out of the
+# subprocesses here, whose subject is the commands' own cache
+JAX_CACHE_SETTINGS = ("JAX_COMPILATION_CACHE", "JAX_PERSISTENT_CACHE")
 
 
 def test_cache_dir_follows_the_environment(monkeypatch, tmp_path):
@@ -34,7 +37,7 @@ def _min_compile_time(**overrides) -> float:
     """JAX's minimum compile time for a cache entry once `use_compile_cache` ran (before jax's import,
     as in a command), in a fresh interpreter: this environment without any JAX cache settings, plus
     `overrides`."""
-    env = {k: v for k, v in os.environ.items() if k not in ("JAX_COMPILATION_CACHE_DIR", cli.MIN_TIME_ENV)}
+    env = {k: v for k, v in os.environ.items() if not k.startswith(JAX_CACHE_SETTINGS)}
     env.update(overrides)
     code = ("from jaxnav import cli; cli.use_compile_cache(); import jax; "
             "print(jax.config.jax_persistent_cache_min_compile_time_secs)")
@@ -60,8 +63,8 @@ def test_second_run_is_served_from_the_cache_with_the_same_numbers(tmp_path):
     """Two runs of the corridor command with one cache directory: the first fills it, the second finds
     every entry there (no new file) and trains to the same metrics, bit for bit."""
     cache = tmp_path / "xla"
-    env = dict(os.environ, **{cli.CACHE_ENV: str(cache)})
-    env.pop("JAX_COMPILATION_CACHE_DIR", None)
+    env = {k: v for k, v in os.environ.items() if not k.startswith(JAX_CACHE_SETTINGS)}  # the suite's own cache
+    env[cli.CACHE_ENV] = str(cache)
     listings = []
     for run in ("first", "second"):
         proc = subprocess.run([sys.executable, "-m", "experiments.corridor", "--num-envs", "16", "--steps", "3200",
