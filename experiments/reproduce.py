@@ -65,7 +65,8 @@ class Study:
     paper: str                    # what the paper reports, one sentence
     page: str                     # the docs page
     seeds: tuple[int, ...]        # the study's default seeds
-    expected_s: float             # about how long one seed takes (per_seed) or the whole run, on a quiet 2-core CPU
+    expected_s: float             # about how long one seed takes (per_seed) or the whole run (three seeds), with
+                                  # its baselines, two studies at a time on an idle 2-core CPU (a --quick report)
     args: Callable                # (seeds, quick) -> the study command's arguments after `python -m`
     per_seed: bool = True         # one command per seed (--seed S) or one for all seeds (--seeds ...)
     baseline: Optional[str] = None  # experiments.baselines --study NAME
@@ -88,36 +89,36 @@ STUDIES = (
     Study("corridor", "hrse corridor",
           "DDPG learns the corridor; with human data it reaches plain DDPG's reward in 20 % of the steps and has "
           "no collision on 20 random missions after 2.5 h of training",
-          "docs/corridor.md", (0, 1, 2, 3, 4), 30, _corridor("corridor", False), baseline="corridor",
+          "docs/corridor.md", (0, 1, 2, 3, 4), 40, _corridor("corridor", False), baseline="corridor",
           figures=("reward_curve.png", "trajectories.png")),
     Study("corridor-human", "hrse corridor + human data", "(as above: 20 % of plain DDPG's steps)",
-          "docs/corridor.md", (0, 1, 2, 3, 4), 30, _corridor("corridor", True), baseline="corridor",
+          "docs/corridor.md", (0, 1, 2, 3, 4), 65, _corridor("corridor", True), baseline="corridor",
           figures=("reward_curve.png", "trajectories.png"), pair="corridor"),
     Study("maze", "hrse maze",
           "with human data DDPG reaches plain DDPG's reward in 16 % of the steps; no collision on 20 random "
           "missions after under 2 h of training",
-          "docs/corridor.md", (0, 1, 2, 3, 4), 45, _corridor("maze", False), baseline="maze",
+          "docs/corridor.md", (0, 1, 2, 3, 4), 70, _corridor("maze", False), baseline="maze",
           figures=("reward_curve.png", "trajectories.png")),
     Study("maze-human", "hrse maze + human data", "(as above: 16 % of plain DDPG's steps)",
-          "docs/corridor.md", (0, 1, 2, 3, 4), 35, _corridor("maze", True), baseline="maze",
+          "docs/corridor.md", (0, 1, 2, 3, 4), 85, _corridor("maze", True), baseline="maze",
           figures=("reward_curve.png", "trajectories.png"), pair="maze"),
     Study("biped", "SARAH-like biped balance",
           "no test episode passes the bar (survive 3000 steps with reward > 30): best test reward 25.4, one of 5 "
           "episodes fell at 386 steps",
-          "docs/biped.md", (0, 1, 2), 100,
+          "docs/biped.md", (0, 1, 2), 60,
           lambda seed, quick: ["experiments.biped", "--seeds", str(seed), "--no-progress", "--no-filmstrip"],
           baseline="biped", figures=("test_table.png", "episode.png", "reward_curve.png")),
     *(Study(f"robotis-stage{n}", f"ROBOTIS stage {n}, DQN",
             "per-episode reward and max-Q curves only (no success rate published); jaxnav's goal: "
             f"{95 if n < 3 else 90} % of missions reached",
-            "docs/robotis.md", (0, 1, 2), {1: 300, 2: 400, 3: 250, 4: 200}[n],
+            "docs/robotis.md", (0, 1, 2), {1: 90, 2: 95, 3: 100, 4: 95}[n],
             (lambda n: lambda seeds, quick: ["experiments.robotis", "--stage", str(n), "--seeds",
                                              *map(str, seeds), "--no-progress"])(n),
             per_seed=False, baseline=f"robotis-stage{n}", figures=("reward_curve.png", "q_curve.png", "trajectories.png"))
       for n in (1, 2, 3, 4)),
     Study("reward-shaping", "reward shaping, DQN / QR-DQN",
           "best positioning accuracy 87.3 % without and 74.5 % with the obstacle",
-          "docs/reward-shaping.md", (0, 1, 2), 600,
+          "docs/reward-shaping.md", (0, 1, 2), 210,
           lambda seeds, quick: ["experiments.reward_shaping", "--seeds", *map(str, seeds), "--no-progress"],
           per_seed=False, baseline="reward-shaping", figures=("curves.png",)),
 )
@@ -412,7 +413,8 @@ def headline(key: str, entry: dict) -> str:
                 f"{med_range([r['survived'] for r in runs], '{:.0f}')}/{runs[0]['episodes']} episodes, test reward "
                 f"{med_range([r['mean_reward'] for r in runs], '{:.1f}')}")
     if key.startswith("robotis"):
-        return f"missions reached {med_range([r['success_rate'] for r in runs], '{:.0%}')} over seeds"
+        return (f"missions reached {med_range([r['success_rate'] for r in runs], '{:.0%}')}"
+                + (" over seeds" if len(runs) > 1 else ""))
     if key == "reward-shaping":
         cfgs = [k for k in runs[0] if "/" in k]
         best = max(cfgs, key=lambda c: statistics.median(r[c]["accuracy"] for r in runs))
@@ -595,9 +597,13 @@ def table_environment(results: dict) -> str:
             ["jax / mujoco", f"{env.get('jax')} / {env.get('mujoco')}"], ["python", env.get("python")],
             ["jaxnav commit", str(env.get("jaxnav_commit"))[:10]],
             ["wall time of the runs and baselines behind the tables", f"{results.get('wall_s', 0) / 60:.0f} min"]]
-    if results.get("elapsed_s") is not None:
-        rows.append(["the reproduce command, start to end", f"{results['elapsed_s'] / 60:.0f} min "
-                     f"({results.get('jobs', 1)} studies at a time)"])
+    reports = results.get("reports") or ([{"quick": results.get("quick"), "jobs": results.get("jobs", 1),
+                                           "elapsed_s": results["elapsed_s"], "studies": list(studies)}]
+                                         if results.get("elapsed_s") is not None else [])
+    for r in reports:
+        rows.append([f"`python -m experiments.reproduce{' --quick' if r['quick'] else ''}`"
+                     f"{'' if len(r['studies']) == len(BY_KEY) else ' --only ' + ','.join(r['studies'])}, start to end",
+                     f"{r['elapsed_s'] / 60:.1f} min ({r['jobs']} studies at a time)"])
     return _table(["", "results behind these tables"], rows)
 
 
@@ -738,6 +744,10 @@ def build_docs(sources=None, log=print) -> list[str]:
                     shutil.copyfile(os.path.join(source, fig), os.path.join(dest, fig))
                 results["studies"][key] = entry
             results.setdefault("environment", part.get("environment"))
+            if part.get("elapsed_s") is not None:   # the report's own time, start to end
+                results.setdefault("reports", []).append(
+                    {"quick": bool(part.get("quick")), "jobs": part.get("jobs", 1), "elapsed_s": part["elapsed_s"],
+                     "studies": list(part["studies"])})
         results["studies"] = {k: results["studies"][k] for k in BY_KEY if k in results["studies"]}
         results["wall_s"] = round(sum(e.get("wall_s", 0) for e in results["studies"].values()), 1)
         with open(os.path.join(dest, "results.json"), "w") as f:
@@ -769,13 +779,16 @@ def expected_s(study: Study, n_seeds: int) -> float:
     return study.expected_s * (n_seeds if study.per_seed else 0.5 + n_seeds / 6)
 
 
+OVERLAP = 1.6   # two studies at a time on 2 cores: the runs' added-up time / the command's (a --quick report)
+
+
 def _epilog() -> str:
-    quick = sum(expected_s(s, 1) for s in STUDIES)
-    full = sum(expected_s(s, len(s.seeds)) for s in STUDIES)
+    quick = sum(expected_s(s, 1) for s in STUDIES) / OVERLAP
+    full = sum(expected_s(s, len(s.seeds)) for s in STUDIES) / OVERLAP
     per = ", ".join(f"{s.key} {_fmt_s(expected_s(s, len(s.seeds)))}" for s in STUDIES)
-    return (f"studies and about how long their default seeds take on a quiet 2-core CPU, without baselines: {per}; "
-            f"--quick about {_fmt_s(quick)}, all about {_fmt_s(full)} one after the other, about half that with "
-            f"--jobs 2 (a loaded machine takes longer).")
+    return (f"studies and about how long their default seeds take with their baselines, two studies at a time on an "
+            f"idle 2-core CPU: {per}; "
+            f"with --jobs 2, --quick about {_fmt_s(quick)}, all about {_fmt_s(full)} (a loaded machine takes longer).")
 
 
 def parse_args(argv=None):
@@ -885,8 +898,8 @@ def main(argv=None):
             write_report(results, out)
 
     total = sum(expected_s(s, len(seeds)) for _, s, seeds in plan)
-    log(f"{len(plan)} studies, {a.jobs} at a time; their runs take about {_fmt_s(total)} in all on a quiet 2-core "
-        f"CPU, so about {_fmt_s(total / min(a.jobs, len(plan) or 1))} here at best")
+    log(f"{len(plan)} studies, {a.jobs} at a time: about {_fmt_s(total / (OVERLAP if a.jobs > 1 else 1))} on an idle "
+        f"2-core CPU")
     with concurrent.futures.ThreadPoolExecutor(max_workers=a.jobs) as pool:
         futures = {pool.submit(run_study, study, seeds, a.quick, out, log, a.extra.get(key, ())): key
                    for key, study, seeds in plan}
