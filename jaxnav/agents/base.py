@@ -139,17 +139,21 @@ class AgentFns:
     info_weights: Mapping = dataclasses.field(default_factory=dict)
 
 
-def from_module(module, cfg, obs_space, action_space) -> AgentFns:
-    """The bundle of an agent module that has no `build` of its own: its functions with `cfg` and the
-    spaces bound (`Agent` protocol)."""
+def from_module(module, cfg, obs_space, action_space, nets: Optional[Mapping] = None,
+                update_nets: Optional[Mapping] = None) -> AgentFns:
+    """The bundle of an agent module: its functions (`Agent` protocol) with `cfg` and the spaces bound,
+    and, for a module's own `build`, the networks it built once: `nets` passed by keyword to `policy`
+    and `act`, `update_nets` to `update` (None: the module makes them from the shapes it is given)."""
+    nets, update_nets = dict(nets or {}), dict(update_nets or {})
+
     def update(st, batch, key, **kwargs):
-        return module.update(cfg, st, batch, key, **kwargs)
+        return module.update(cfg, st, batch, key, **update_nets, **kwargs)
 
     return AgentFns(
         name=module.NAME, cfg=cfg, obs_space=obs_space, action_space=action_space,
         init=lambda key, num_envs: module.init(cfg, key, obs_space, action_space, num_envs),
-        policy=lambda st, obs: module.policy(cfg, st, obs),
-        act=lambda st, obs, key, new_episode: module.act(cfg, st, obs, key, new_episode),
+        policy=lambda st, obs: module.policy(cfg, st, obs, **nets),
+        act=lambda st, obs, key, new_episode: module.act(cfg, st, obs, key, new_episode, **nets),
         observe=lambda st, obs: module.observe(cfg, st, obs),
         update=update,
         warmup_action=lambda key, n: module.warmup_action(cfg, key, action_space, n),

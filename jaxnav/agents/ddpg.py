@@ -293,20 +293,8 @@ def update(cfg: DDPGConfig, st: AgentState, batch: Transition, key, weights=None
 
 def bundle(module, cfg, obs_space, action_space, actor, critic) -> base.AgentFns:
     """DDPG's or TD3's (`module`) functions closed over networks built once from the spaces."""
-    nets_ = (actor, critic)
-
-    def update_fn(st, batch, key, **kwargs):
-        return module.update(cfg, st, batch, key, nets_=nets_, **kwargs)
-
-    return base.AgentFns(
-        name=module.NAME, cfg=cfg, obs_space=obs_space, action_space=action_space,
-        init=lambda key, num_envs: module.init(cfg, key, obs_space, action_space, num_envs),
-        policy=lambda st, obs: policy(cfg, st, obs, actor),
-        act=lambda st, obs, key, new_episode: act(cfg, st, obs, key, new_episode, actor),
-        observe=lambda st, obs: observe(cfg, st, obs),
-        update=update_fn,
-        warmup_action=lambda key, n: warmup_action(cfg, key, action_space, n),
-        metrics=metrics, info_keys=module.INFO_KEYS, info_weights=dict(module.INFO_WEIGHTS))
+    return base.from_module(module, cfg, obs_space, action_space, nets={"actor": actor},
+                            update_nets={"nets_": (actor, critic)})
 
 
 def build(cfg: DDPGConfig, obs_space, action_space) -> base.AgentFns:

@@ -401,19 +401,7 @@ def update(cfg: DQNConfig, st: AgentState, batch: Transition, key, weights=None,
 def bundle(module, cfg, obs_space, action_space) -> base.AgentFns:
     """DQN's or QR-DQN's (`module`) functions closed over the Q-network built once from the spaces."""
     net = network(cfg, obs_space.size, action_space.n)
-
-    def update_fn(st, batch, key, **kwargs):
-        return module.update(cfg, st, batch, key, net=net, **kwargs)
-
-    return base.AgentFns(
-        name=module.NAME, cfg=cfg, obs_space=obs_space, action_space=action_space,
-        init=lambda key, num_envs: module.init(cfg, key, obs_space, action_space, num_envs),
-        policy=lambda st, obs: policy(cfg, st, obs, net),
-        act=lambda st, obs, key, new_episode: act(cfg, st, obs, key, new_episode, net),
-        observe=lambda st, obs: observe(cfg, st, obs),
-        update=update_fn,
-        warmup_action=lambda key, n: warmup_action(cfg, key, action_space, n),
-        metrics=metrics, info_keys=module.INFO_KEYS, info_weights=dict(module.INFO_WEIGHTS))
+    return base.from_module(module, cfg, obs_space, action_space, nets={"net": net}, update_nets={"net": net})
 
 
 def build(cfg: DQNConfig, obs_space, action_space) -> base.AgentFns:
