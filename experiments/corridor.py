@@ -67,7 +67,6 @@ def parse_args(argv=None):
 
     p = cli.ArgumentParser(prog="python -m experiments.corridor", description=__doc__, usage="%(prog)s [options]",
                            formatter_class=argparse.RawDescriptionHelpFormatter)
-    p.add_argument("--help-all", action="help", help="show every option and exit")
     p.add_argument("--algo", choices=agents.list_agents(), default=None,
                    help="default: the recipe's (corridor ddpg, maze td3)")
     p.add_argument("--preset", default=None, help="hrse | keras_rl | parallel | parallel_nstep | ...")
@@ -133,15 +132,12 @@ def parse_args(argv=None):
                    help="figures 6 / 7 of the study over seeds (see --compare --help)")
     p.add_argument("--time-to-solve", action="store_true",
                    help="env steps to 20/20 over seeds (see --time-to-solve --help)")
-    if "--help-all" not in (sys.argv[1:] if argv is None else argv):
-        for action in p._actions:  # --help shows the common options; --help-all every one
-            if action.dest not in HELP_OPTIONS:
-                action.help = argparse.SUPPRESS
+    cli.brief_help(p, argv, HELP_OPTIONS, __doc__)
     return p.parse_args(argv)
 
 
 # the options --help lists (--help-all: every one)
-HELP_OPTIONS = ("help", "help_all", "env", "seed", "out", "algo", "preset", "num_envs", "steps", "resume", "full",
+HELP_OPTIONS = ("env", "seed", "out", "algo", "preset", "num_envs", "steps", "resume", "full",
                 "demos", "agent_set", "compare", "time_to_solve")
 CLI_POSITIVE = ("num_envs", "steps", "episode_length", "chunk_steps", "eval_missions", "eval_steps")
 ENV_FILE = "env.json"  # the run's --world / --robot, read back on --resume
