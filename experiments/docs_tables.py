@@ -317,6 +317,22 @@ def robotis_stage3(_results: dict) -> str:
                   "reachable share of the missions (the ceiling)", "goal"], rows)
 
 
+def robotis_stage3_screen(_results: dict) -> str:
+    """Learner variants on stage 3 (one seed each): missions reached, collisions, timeouts, reachable ones."""
+    path = f"{DISCRETE}/robotis-stage3-screen.json"
+    d = load(path)
+    if d is None:
+        return _missing(path)
+    n, nr = d["missions"], d["reachable_missions"]
+    rows = [[r["what"], f"`{r['command'].replace('python -m experiments.robotis --stage 3 ', '')}`",
+             f"{r['env_steps'] // 1000}k", f"{r['reached']}/{n}", str(r["collision"]), str(r["timeout"]),
+             f"{r['reached_reachable']}/{nr}"] for r in d["variants"]]
+    rows += [[name, "", "", f"{round(b['success_rate'] * n)}/{n}", "", "", f"{b['reached_reachable']}/{nr}"]
+             for name, b in d.get("baselines", {}).items()]
+    return table(["learner (seed 0)", "options", "transitions", "reached", "collisions", "timeouts",
+                  "reachable reached"], rows, align="lllrrrr")
+
+
 def discrete_sample_efficiency(_results: dict) -> str:
     """Env steps to stage 1's 20/20 at one env, per learner and seed."""
     path = "benchmarks/results/discrete-sample-efficiency.json"
@@ -426,6 +442,7 @@ PAGE_TABLES: dict[str, Callable[[dict], str]] = {
     "deploy-noise": deploy_noise,
     "robotis": robotis_stages,
     "robotis-stage3": robotis_stage3,
+    "robotis-stage3-screen": robotis_stage3_screen,
     "discrete-sample-efficiency": discrete_sample_efficiency,
     "reward-shaping": reward_shaping("reward-shaping"),
     "reward-shaping-history1": reward_shaping("reward-shaping-history1"),

@@ -94,6 +94,8 @@ def parse_args(argv=None):
                    help="keep each seed's agent at its first greedy arrival (checked after every chunk) and stop "
                         "once every seed has arrived (default: on at --history 1, the study's best accuracy; "
                         "else off: judge the last agent)")
+    p.add_argument("--set", nargs="+", default=None, metavar="KEY=VALUE", dest="agent_set",
+                   help="agent config fields on top of the recipe's, for every --algos, e.g. --set n_step=5 lr=5e-4")
     p.add_argument("--out", default=os.path.join("runs", "reward-shaping"))
     p.add_argument("--no-progress", action="store_true")
     cli.brief_help(p, argv, ("algos", "rewards", "scenarios", "seeds", "preset", "history", "steps", "out"), __doc__)
@@ -117,6 +119,7 @@ def parse_args(argv=None):
             bad(f"--{name} {wrong[0]!r}: use {' / '.join(valid)}")
     if len(set(args.seeds)) != len(args.seeds):
         bad(f"--seeds must be distinct, got {args.seeds}")
+    args.agent_overrides = {algo: cli.agent_overrides(algo, args.preset, args.agent_set) for algo in args.algos}
     return args
 
 
@@ -273,6 +276,8 @@ def main(argv=None):
                 shaped = reward == "negative" and args.shaping == "stay-value"
                 budget = args.steps * args.num_envs
                 acfg = agent_config(algo, budget, args.preset, shaped, args.history)
+                if args.agent_overrides[algo]:
+                    acfg = dataclasses.replace(acfg, **args.agent_overrides[algo]).validate()
                 env = make_env(reward, scen, args.observe_heading, args.history)   # the study's, for evaluation
                 train_env = make_env(reward, scen, args.observe_heading, args.history, acfg.gamma) if shaped else env
                 stop = dict(eval_every=1, eval_missions=1, until_solved=True) if args.until_solved else {}
@@ -309,7 +314,7 @@ def main(argv=None):
                     "final_distance": finals, "initial_distance": d0s[0], "goal": GOAL_ACCURACY,
                     "goal_reached": bool(acc["accuracy"] >= GOAL_ACCURACY and acc["within_radius"] == 1.0),
                     "study_accuracy": STUDY[scen], "study_reached": bool(np.median(per_seed) >= STUDY[scen]),
-                    "hidden": list(acfg.hidden), "n_step": acfg.n_step,
+                    "hidden": list(acfg.hidden), "n_step": acfg.n_step, "agent_overrides": args.agent_overrides[algo],
                     "env_steps_per_seed": res.rows[0][-1]["env_steps"], "compile_s": res.compile_s,
                     "judged_agent": "first greedy arrival (else last)" if args.until_solved else "last",
                     "first_arrival_env_steps": [None if t is None else t["env_steps"] for t in res.time_to_solve]

@@ -4,6 +4,7 @@
     python -m experiments.robotis --stage 4 --preset robotis-sb3like   # optimised as SB3
     python -m experiments.robotis --stage 1 --preset robotis   # the ROBOTIS recipe itself
     python -m experiments.robotis --stage 2 --steps 100000 --algo qrdqn
+    python -m experiments.robotis --stage 3 --set hidden=256,256 n_step=3   # agent fields on the preset
 
 Default preset `robotis-fast` on every stage: the ROBOTIS recipe without its online-net bootstrap
 and with epsilon decaying linearly over the first 10 % of the run (see `jaxnav.agents.dqn`; on
@@ -119,6 +120,13 @@ def parse_args(argv=None):
     p.add_argument("--history", type=int, default=1, metavar="K",
                    help="the agent sees the last K states stacked, newest first (jaxnav.envs.wrappers."
                         "ObservationHistory; default 1: the original's state); K > 1 shows the obstacles' motion")
+    p.add_argument("--delta-scale", type=float, default=None, metavar="X",
+                   help="with --history K > 1: the newest state then the K - 1 changes between successive states, "
+                        "times X (ObservationHistory's delta_scale; default: the raw stack)")
+    p.add_argument("--explore-fraction", type=float, default=0.1, metavar="F",
+                   help="presets with a linear epsilon decay it over this share of the run (default 0.1, as SB3)")
+    p.add_argument("--set", nargs="+", default=None, metavar="KEY=VALUE", dest="agent_set",
+                   help="agent config fields on top of the preset, e.g. --set n_step=3 hidden=256,256")
     p.add_argument("--reachability", default=None, metavar="JSON",
                    help="a reachability.json of `experiments.robotis_reachability` for this stage and speed: the "
                         "evaluation also reports success on the missions it marks reachable (default: the committed "
@@ -145,6 +153,11 @@ def parse_args(argv=None):
         bad(f"--algo {args.algo!r}: use dqn or qrdqn")
     if args.preset not in agents.get(args.algo).PRESETS:
         bad(f"--preset {args.preset!r}: use one of {sorted(agents.get(args.algo).PRESETS)}")
+    if not 0 < args.explore_fraction <= 1:
+        bad(f"--explore-fraction {args.explore_fraction}: use a share in (0, 1]")
+    if args.delta_scale is not None and args.history < 2:
+        bad("--delta-scale needs --history K > 1")
+    args.agent_overrides = cli.agent_overrides(args.algo, args.preset, args.agent_set)
     if len(set(args.seeds)) != len(args.seeds):
         bad(f"--seeds must be distinct, got {args.seeds}")
     if args.reachability is None and args.obstacle_rotation is None:
@@ -309,11 +322,11 @@ def main(argv=None):
     over = {} if args.obstacle_rotation is None else {"obstacle_rotation": args.obstacle_rotation}
     env = jaxnav.make(env_name, **over)
     if args.history > 1:
-        env = ObservationHistory(env, args.history)
-    acfg = agents.make_config(args.algo, args.preset)
+        env = ObservationHistory(env, args.history, args.delta_scale)
+    acfg = agents.make_config(args.algo, args.preset, **args.agent_overrides)
     total = args.steps * args.num_envs
     if acfg.eps_schedule == "linear":   # as SB3: explore over the first 10 % of training
-        acfg = dataclasses.replace(acfg, exploration_steps=max(1, total // 10))
+        acfg = dataclasses.replace(acfg, exploration_steps=max(1, int(total * args.explore_fraction)))
     if acfg.lr_end is not None:          # anneal the lr over the whole run
         acfg = dataclasses.replace(acfg, lr_decay_steps=max(1, total))
     buffer = args.buffer_size or min(acfg.buffer_size, max(total, acfg.batch_size, acfg.learning_starts, args.num_envs))
@@ -402,7 +415,8 @@ def main(argv=None):
     goal = GOALS[args.stage]
     summary = {
         "env": env_name, "obstacle_rotation": env.obstacle_rotation if args.stage == 3 else None,
-        "history": args.history,
+        "history": args.history, "delta_scale": args.delta_scale,
+        "explore_fraction": args.explore_fraction, "agent_overrides": args.agent_overrides,
         "algo": args.algo, "preset": args.preset, "seeds": args.seeds,
         "env_steps_per_seed": sched.num_chunks * sched.steps_per_chunk, "num_envs": args.num_envs,
         "agent_config": dataclasses.asdict(acfg),

@@ -121,6 +121,27 @@ def test_the_memoryless_agent_gets_its_recipe_and_the_others_keep_theirs():
     assert rs.agent_config("dqn", 96_000, preset="sb3", history=1).hidden == (64, 64)
 
 
+def test_set_overrides_the_learner_and_refuses_unknown_fields():
+    """--set KEY=VALUE on both discrete CLIs: typed like the preset's field, applied on top of the recipe,
+    checked at parse time (nothing compiles)."""
+    from jaxnav import cli
+    from experiments import reward_shaping as rs_cli
+    from experiments import robotis
+    a = rs_cli.parse_args(["--algos", "qrdqn", "--set", "n_step=5", "kappa=2"])
+    assert a.agent_overrides == {"qrdqn": {"n_step": 5, "kappa": 2.0}}
+    assert rs_cli.parse_args([]).agent_overrides == {"dqn": {}, "qrdqn": {}}
+    with pytest.raises(cli.UsageError, match="kappa"):   # DQN has no kappa: refused for that algo
+        rs_cli.parse_args(["--algos", "dqn", "--set", "kappa=2"])
+    b = robotis.parse_args(["--stage", "3", "--set", "hidden=256,256", "n_step=3", "--history", "4",
+                            "--delta-scale", "10", "--explore-fraction", "0.3"])
+    assert b.agent_overrides == {"hidden": (256, 256), "n_step": 3}
+    assert (b.history, b.delta_scale, b.explore_fraction) == (4, 10.0, 0.3)
+    for bad, msg in ((["--set", "widths=3"], "no field"), (["--delta-scale", "10"], "--history"),
+                     (["--explore-fraction", "0"], "--explore-fraction")):
+        with pytest.raises(cli.UsageError, match=msg):
+            robotis.parse_args(["--stage", "3", *bad])
+
+
 def test_robotis_cli_smoke(tmp_path):
     out = tmp_path / "rb"
     r = _run(["experiments.robotis", "--stage", "3", "--steps", "40", "--chunk-steps", "20", "--seeds", "0", "1",
