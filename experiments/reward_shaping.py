@@ -12,8 +12,9 @@ cos / sin of the heading (not the study's). The agent has memory, as DQN on Atar
 sees the newest (x, y) and the K - 1 moves before it (x10; `--history K`, default 8), from which it
 can tell its heading, which the position alone hides; `--history 1` is the study's memoryless agent.
 The negative reward is learned with `--shaping stay-value` (default): training adds the potential-based
-term gamma Phi(s') - Phi(s), Phi = -d^2 / (1 - gamma), which keeps every policy's rank (Ng et al. 1999),
-and uses 3-step returns; the evaluation drives the study's env (docs/reward-shaping.md).
+term gamma Phi(s') - Phi(s), Phi = -d^2 / (1 - gamma), which keeps every policy's rank (Ng et al. 1999);
+the evaluation drives the study's env (docs/reward-shaping.md). `reward-shaping-fast` learns both rewards
+with 3-step returns (`--preset sb3`: the shaped negative reward only).
 Then the greedy policy drives one episode from the start (the task is deterministic: one episode per
 seed says it all). `--until-solved` (off by default) applies the
 corridor's stopping rule: the greedy episode is also run after every chunk, a seed's agent is kept as
@@ -201,6 +202,9 @@ MOVE_SCALE = 10.0
 
 SHAPINGS = ("stay-value", "none")
 SHAPED_N_STEP = 3
+# reward-shaping-fast learns both rewards with 3-step returns (with 1-step ones the positive reward left 6 of its
+# 12 runs, DQN and QR-DQN x box or not x seeds 0-2, 0.88-1.96 m short of the target; with 3-step ones all arrive)
+FAST_N_STEP = 3
 
 
 def make_env(reward, scenario, observe_heading=False, history=1, shaping_gamma=None):
@@ -220,6 +224,8 @@ def agent_config(algo, budget, preset="reward-shaping-fast", shaped=False, histo
     cfg = agents.make_config(algo, preset)
     if shaped:   # 3-step returns carry the shaped progress to the arrival faster (docs/reward-shaping.md)
         cfg = dataclasses.replace(cfg, n_step=SHAPED_N_STEP)
+    if preset == "reward-shaping-fast":   # 3-step returns for both rewards (FAST_N_STEP)
+        cfg = dataclasses.replace(cfg, n_step=FAST_N_STEP)
     if preset == "reward-shaping-fast" and history == 1:   # the memoryless agent's recipe (MEMORYLESS)
         cfg = dataclasses.replace(cfg, **MEMORYLESS)
     if preset == "reward-shaping-fast":   # explore over 20 %, anneal lr over the whole run

@@ -116,7 +116,8 @@ def test_the_memoryless_agent_gets_its_recipe_and_the_others_keep_theirs():
             c1 = rs.agent_config(algo, 96_000, shaped=shaped, history=1)
             c8 = rs.agent_config(algo, 96_000, shaped=shaped, history=8)
             assert (c1.hidden, c1.n_step) == ((256, 256), 3)
-            assert (c8.hidden, c8.n_step) == ((64, 64), 3 if shaped else 1)
+            assert (c8.hidden, c8.n_step) == ((64, 64), 3)   # 3-step returns for both rewards
+            assert rs.agent_config(algo, 96_000, preset="sb3", shaped=shaped).n_step == (3 if shaped else 1)
             assert c1.gamma == c8.gamma and c1.lr == c8.lr   # the discount (and so the optimum) is the same
     assert rs.agent_config("dqn", 96_000, preset="sb3", history=1).hidden == (64, 64)
 
