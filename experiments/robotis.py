@@ -9,7 +9,7 @@
 Default preset `robotis-fast` on every stage: the ROBOTIS recipe without its online-net bootstrap
 and with epsilon decaying linearly over the first 10 % of the run (see `jaxnav.agents.dqn`; on
 stage 4 it beat `robotis-sb3like` through this CLI, 47/48/45 vs 47/40/48 of 50 missions). Presets
-with a linear epsilon explore over the first 10 % of `--steps`; presets with `lr_end` anneal the
+with a linear epsilon explore over the first 10 % of `--steps` (`--explore-fraction`); presets with `lr_end` anneal the
 lr over the whole run. The
 replay buffer holds the whole run (min(the preset's size, steps x envs), or `--buffer-size`),
 so a checkpoint stays small (60k transitions of stage 2: 14 MB) and nothing is overwritten.
