@@ -12,8 +12,9 @@ cos / sin of the heading (not the study's). The agent has memory, as DQN on Atar
 sees the newest (x, y) and the K - 1 moves before it (x10; `--history K`, default 8), from which it
 can tell its heading, which the position alone hides; `--history 1` is the study's memoryless agent.
 The negative reward is learned with `--shaping stay-value` (default): training adds the potential-based
-term gamma Phi(s') - Phi(s), Phi = -d^2 / (1 - gamma), which keeps every policy's rank (Ng et al. 1999),
-and uses 3-step returns; the evaluation drives the study's env (docs/reward-shaping.md).
+term gamma Phi(s') - Phi(s), Phi = -d^2 / (1 - gamma), which keeps every policy's rank (Ng et al. 1999);
+the evaluation drives the study's env (docs/reward-shaping.md). `reward-shaping-fast` learns both rewards
+with 3-step returns (`--preset sb3`: the shaped negative reward only).
 Then the greedy policy drives one episode from the start (the task is deterministic: one episode per
 seed says it all). `--until-solved` (off by default) applies the
 corridor's stopping rule: the greedy episode is also run after every chunk, a seed's agent is kept as
@@ -94,6 +95,8 @@ def parse_args(argv=None):
                    help="keep each seed's agent at its first greedy arrival (checked after every chunk) and stop "
                         "once every seed has arrived (default: on at --history 1, the study's best accuracy; "
                         "else off: judge the last agent)")
+    p.add_argument("--set", nargs="+", default=None, metavar="KEY=VALUE", dest="agent_set",
+                   help="agent config fields on top of the recipe's, for every --algos, e.g. --set n_step=5 lr=5e-4")
     p.add_argument("--out", default=os.path.join("runs", "reward-shaping"))
     p.add_argument("--no-progress", action="store_true")
     cli.brief_help(p, argv, ("algos", "rewards", "scenarios", "seeds", "preset", "history", "steps", "out"), __doc__)
@@ -117,6 +120,7 @@ def parse_args(argv=None):
             bad(f"--{name} {wrong[0]!r}: use {' / '.join(valid)}")
     if len(set(args.seeds)) != len(args.seeds):
         bad(f"--seeds must be distinct, got {args.seeds}")
+    args.agent_overrides = {algo: cli.agent_overrides(algo, args.preset, args.agent_set) for algo in args.algos}
     return args
 
 
@@ -198,6 +202,9 @@ MOVE_SCALE = 10.0
 
 SHAPINGS = ("stay-value", "none")
 SHAPED_N_STEP = 3
+# reward-shaping-fast learns both rewards with 3-step returns (with 1-step ones the positive reward left 6 of its
+# 12 runs, DQN and QR-DQN x box or not x seeds 0-2, 0.88-1.96 m short of the target; with 3-step ones all arrive)
+FAST_N_STEP = 3
 
 
 def make_env(reward, scenario, observe_heading=False, history=1, shaping_gamma=None):
@@ -217,6 +224,8 @@ def agent_config(algo, budget, preset="reward-shaping-fast", shaped=False, histo
     cfg = agents.make_config(algo, preset)
     if shaped:   # 3-step returns carry the shaped progress to the arrival faster (docs/reward-shaping.md)
         cfg = dataclasses.replace(cfg, n_step=SHAPED_N_STEP)
+    if preset == "reward-shaping-fast":   # 3-step returns for both rewards (FAST_N_STEP)
+        cfg = dataclasses.replace(cfg, n_step=FAST_N_STEP)
     if preset == "reward-shaping-fast" and history == 1:   # the memoryless agent's recipe (MEMORYLESS)
         cfg = dataclasses.replace(cfg, **MEMORYLESS)
     if preset == "reward-shaping-fast":   # explore over 20 %, anneal lr over the whole run
@@ -273,6 +282,8 @@ def main(argv=None):
                 shaped = reward == "negative" and args.shaping == "stay-value"
                 budget = args.steps * args.num_envs
                 acfg = agent_config(algo, budget, args.preset, shaped, args.history)
+                if args.agent_overrides[algo]:
+                    acfg = dataclasses.replace(acfg, **args.agent_overrides[algo]).validate()
                 env = make_env(reward, scen, args.observe_heading, args.history)   # the study's, for evaluation
                 train_env = make_env(reward, scen, args.observe_heading, args.history, acfg.gamma) if shaped else env
                 stop = dict(eval_every=1, eval_missions=1, until_solved=True) if args.until_solved else {}
@@ -309,7 +320,7 @@ def main(argv=None):
                     "final_distance": finals, "initial_distance": d0s[0], "goal": GOAL_ACCURACY,
                     "goal_reached": bool(acc["accuracy"] >= GOAL_ACCURACY and acc["within_radius"] == 1.0),
                     "study_accuracy": STUDY[scen], "study_reached": bool(np.median(per_seed) >= STUDY[scen]),
-                    "hidden": list(acfg.hidden), "n_step": acfg.n_step,
+                    "hidden": list(acfg.hidden), "n_step": acfg.n_step, "agent_overrides": args.agent_overrides[algo],
                     "env_steps_per_seed": res.rows[0][-1]["env_steps"], "compile_s": res.compile_s,
                     "judged_agent": "first greedy arrival (else last)" if args.until_solved else "last",
                     "first_arrival_env_steps": [None if t is None else t["env_steps"] for t in res.time_to_solve]
