@@ -8,7 +8,7 @@
     python -m experiments.biped --baselines            # the passive stand against push magnitude (no training)
     python -m experiments.biped --robustness runs/biped-td3-parallel-s0   # learned vs passive against push magnitude
     python -m experiments.biped --search 29 30         # CEM over constant and feedback policies at fixed pushes
-    python -m experiments.biped --ankles ...           # any of these on the ankle extension (not the study's robot)
+    python -m experiments.biped --ankles ...           # any of these on the ankle extension (not the study's robot; ANKLE_RECIPE)
 
 The task is `jaxnav.make("biped")` (jaxnav/envs/biped.py): 16 observations, 3 CPG actions,
 the study's reward and alive band, alternating pushes (with --ankles: BipedConfig(ankles=True), an
@@ -53,6 +53,18 @@ PARALLEL_OVERRIDES = dict(actor_hidden=(64, 64), critic_hidden=(64, 64), batch_s
 # the training push curriculum: twice as many pushes per step of experience as the test's
 # (period 2.5 s instead of 5 s, the first at 1.5 s instead of 3 s); same magnitudes
 TRAIN_PUSH = dict(push_period=2.5, push_start=1.5)
+# the ankle extension's recipe (--ankles with the parallel preset; explicit flags win), measured on seed 0
+# (docs/biped.md). Exploration: the hip offset and the ankle act on the body within a control step or
+# two, and white noise of sigma 0.1 on them topples even the hand-tuned ankle feedback in 2-3 s of the
+# training pushes, so they explore at a quarter of the per-env sigma (F and A at the full sigma: F moves
+# nothing at A = 0, and a[1] < 0 keeps A at 0 whatever the noise). Replay ratio: 16 envs x 4 updates of
+# 256 per vector step (64 samples per transition against the default 32 x 1: 8), without which seed 0
+# learned nothing in 150k steps. preact_penalty 0.5 keeps the actor near the zero action (which stands)
+# until the critic says otherwise. The training reward's posture term (BipedConfig.posture_weight 0.5):
+# a dense signal of a coming fall. 10 in-training tests (every 20k steps), so that training stops soon after it first
+# passes (the policy drifts off again later in some runs).
+ANKLE_RECIPE = dict(agent=dict(noise_scale=(1.0, 1.0, 0.25, 0.25), updates_per_step=4, preact_penalty=0.5),
+                    num_envs=16, evals=10, posture_weight=0.5)
 # the study's run (sarah_biped.md): keras-rl DDPG, its nets, OU noise, 1 env, 1,000,000 steps
 FULL = dict(algo="ddpg", preset="keras_rl", num_envs=1, steps=1_000_000)
 SUCCESS_REWARD = 30.0    # the study's success bar
@@ -80,6 +92,8 @@ def parse_args(argv=None):
     p.add_argument("--train-push-start", type=float, default=None,
                    help=f"s: the first push in training (default {TRAIN_PUSH['push_start']}, with --full the "
                         "task's; the test: the task's 3 s)")
+    p.add_argument("--train-push-randomization", type=float, default=None,
+                   help="r in training: each push's magnitude x U[1 - r, 1 + r] (default: the task's 0.25, as the test)")
     p.add_argument("--sigma-max", type=float, default=None,
                    help="exploration noise: per-env Gaussian sigma drawn from [sigma_min, this] "
                         "(default: the parallel preset's override, 0.2)")
@@ -89,11 +103,17 @@ def parse_args(argv=None):
     # 1 per step: as much as the study's reward pays per step in the first 2 s (c + 1e-6), where
     # every early fall happens, so that staying up is worth more than the F = 3 Hz bonus alone
     p.add_argument("--alive-bonus", type=float, default=1.0)
+    p.add_argument("--posture-weight", type=float, default=None,
+                   help="--reward shaped: minus this x the central body's distance to a fall (excursion, height "
+                        "drop, speed; BipedConfig.posture_weight) per step (default 0, with --ankles the ankle recipe's)")
+    p.add_argument("--set", nargs="+", default=None, metavar="KEY=VALUE", dest="agent_set",
+                   help="agent config fields on the preset, e.g. --set updates_per_step=2 noise_rho=0.5")
     p.add_argument("--full", action="store_true", help="the study's scale (explicit flags win)")
     p.add_argument("--out", default=None)
     p.add_argument("--resume", default=None, metavar="DIR")
-    p.add_argument("--evals", type=int, default=5,
-                   help="training segments, each followed by an in-training test (its own episodes)")
+    p.add_argument("--evals", type=int, default=None,
+                   help="training segments, each followed by an in-training test (its own episodes; default 5, "
+                        "with --ankles the ankle recipe's 10)")
     p.add_argument("--no-until-solved", action="store_true",
                    help="train all --steps even after an in-training test passed (default: stop there)")
     p.add_argument("--test-episodes", type=int, default=10)
@@ -119,10 +139,17 @@ def parse_args(argv=None):
     cli.brief_help(p, argv, ("algo", "preset", "seeds", "steps", "push", "ankles", "full", "out", "resume"), __doc__)
     args = p.parse_args(argv)
     cli.check(args, positive=("num_envs", "steps", "evals", "test_episodes", "test_steps", "chunk_steps", "train_push_period"),
-              nonnegative=("push", "train_push_start", "sigma_max"), out_dir="out", resume="resume")
+              nonnegative=("push", "train_push_start", "sigma_max", "posture_weight"), out_dir="out", resume="resume")
     if args.resume and len(args.seeds) > 1:
         p.error("--resume continues one run: give one seed")
+    if args.evals is None:
+        args.evals = ANKLE_RECIPE["evals"] if ankle_recipe(args) else 5
     return args
+
+
+def ankle_recipe(args, preset: str | None = None) -> bool:
+    """Whether ANKLE_RECIPE applies: --ankles with the parallel preset, not --full."""
+    return bool(args.ankles) and not args.full and (preset or args.preset or DEFAULTS["preset"]) == "parallel"
 
 
 def env_overrides(args, training: bool) -> dict:
@@ -133,6 +160,12 @@ def env_overrides(args, training: bool) -> dict:
         over["push_magnitude"] = args.push
     if training and args.reward == "shaped":
         over.update(reward="shaped", alive_bonus=args.alive_bonus)
+        w = args.posture_weight if args.posture_weight is not None else \
+            (ANKLE_RECIPE["posture_weight"] if ankle_recipe(args) else 0.0)
+        if w:
+            over["posture_weight"] = w
+    if training and args.train_push_randomization is not None:
+        over["push_randomization"] = args.train_push_randomization
     if training:
         for flag, key in (("train_push_period", "push_period"), ("train_push_start", "push_start")):
             value = getattr(args, flag)
@@ -678,12 +711,13 @@ def run_seed(args, seed: int) -> dict:
     import jax
 
     import jaxnav
-    from jaxnav import agents, trainer
+    from jaxnav import agents, cli, trainer
 
     base = FULL if args.full else DEFAULTS
     algo = args.algo or base["algo"]
     preset = args.preset or base["preset"]
-    num_envs = args.num_envs if args.num_envs is not None else base["num_envs"]
+    num_envs = args.num_envs if args.num_envs is not None else \
+        ANKLE_RECIPE["num_envs"] if ankle_recipe(args, preset) else base["num_envs"]
     steps = args.steps if args.steps is not None else base["steps"]
     chunk = args.chunk_steps or max(1, 10_000 // num_envs)
     out = args.out if args.out and len(args.seeds) == 1 else os.path.join(
@@ -702,9 +736,13 @@ def run_seed(args, seed: int) -> dict:
         tcfg = trainer.TrainConfig(algo=algo, preset=preset, num_envs=num_envs, total_steps=steps,
                                    chunk_steps=chunk, seed=seed, checkpoint_every=0)
         over = dict(PARALLEL_OVERRIDES) if preset == "parallel" and not args.full else {}
+        if ankle_recipe(args, preset):
+            over.update(ANKLE_RECIPE["agent"])
         if args.sigma_max is not None:
             over["sigma_max"] = args.sigma_max
             over["sigma_min"] = min(args.sigma_max, over.get("sigma_min", agents.make_config(algo, preset).sigma_min))
+        if args.agent_set:
+            over.update(cli.agent_overrides(algo, preset, args.agent_set, flag="--set"))
         acfg = agents.make_config(algo, preset, **over)
         trainer.check_configs(tcfg, acfg)
     train_env = jaxnav.make("biped", **env_overrides(args, training=True))
@@ -765,6 +803,7 @@ def run_seed(args, seed: int) -> dict:
         "env": "biped", "algo": res.tcfg.algo, "preset": res.tcfg.preset, "num_envs": res.tcfg.num_envs,
         "seed": res.tcfg.seed, "physics": args.physics, "env_steps": res.env_steps,
         "train_reward": args.reward, "alive_bonus": args.alive_bonus if args.reward == "shaped" else 0.0,
+        "posture_weight": train_env.config.posture_weight,
         "push": dataclasses.asdict(test_env.config)["push_magnitude"],
         "wall_s": {"train_and_compile": round(wall, 1), "compile_last_segment": round(res.compile_s, 1),
                    "evals": round(sum(e["eval_s"] for e in evals), 1), "final_test": round(test_s, 1),

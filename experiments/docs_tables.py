@@ -172,6 +172,39 @@ def biped_results(_results: dict, folder: str = BIPED) -> str:
                   "largest excursion (m)", "pushes recovered", "mean / longest recovery (s)"], rows)
 
 
+# the ankle recipe's variants (docs/biped.md): the JSON files (summary.json of `--ankles` runs) and what
+# each changes from `python -m experiments.biped --ankles --seeds S`
+BIPED_ANKLE_VARIANTS = (
+    (("evals-5-s0",), "`--evals 5` (a test every 30k steps)"),
+    (("no-until-solved-s0",), "`--no-until-solved` (all 150k steps)"),
+    (("updates-8-evals-5-s0",), "`--set updates_per_step=8 --evals 5`"),
+    (("slow-actor-no-until-solved-s0",), "`--set tau=0.01 actor_lr=1e-4 --no-until-solved`"),
+    (("ankle-noise-0.5-s1", "ankle-noise-0.5-s2"), "`--set noise_scale=1,1,0.25,0.5` (twice the ankle's noise)"),
+    (("ddpg-s1",), "`--algo ddpg`"),
+    (("train-push-randomization-0.75-s1",),
+     "`--train-push-randomization 0.75` (training pushes x U[0.25, 1.75])"),
+    (("old-default-s0", "old-default-s1", "old-default-s2"),
+     "without the recipe: `--num-envs 32 --evals 5 --posture-weight 0 --set noise_scale= updates_per_step=1 "
+     "preact_penalty=0`"),
+)
+
+
+def biped_ankle_variants(_results: dict, folder: str = BIPED_ANKLES) -> str:
+    """The ankle recipe's variants: per run its change, steps, final test and in-training tests."""
+    rows = []
+    for names, change in BIPED_ANKLE_VARIANTS:
+        runs = [load(f"{folder}/{n}.json") for n in names]
+        if any(r is None for r in runs):
+            return _missing(*(f"{folder}/{n}.json" for n in names))
+        join = lambda f: ", ".join(f(r) for r in runs)  # noqa: E731
+        rows.append([join(lambda r: str(r["seed"])), change, join(lambda r: f"{r['env_steps']:,}"),
+                     join(lambda r: _survived(r["eval"], r["eval"]["episodes"])),
+                     join(lambda r: f"{r['eval']['mean_reward']:.1f}"),
+                     "; ".join(" ".join(str(e["survived"]) for e in r["evals"]) for r in runs)])
+    return table(["seed", "change", "env steps", "final test survived", "study reward",
+                  "in-training tests survived (of 10, in order)"], rows)
+
+
 def biped_robustness(_results: dict, folder: str = BIPED) -> str:
     """The learned policy, the zero action and the best constant action against push magnitude."""
     path = f"{folder}/robustness-s0.json"
@@ -420,6 +453,7 @@ PAGE_TABLES: dict[str, Callable[[dict], str]] = {
     "biped-ankles-search": lambda r: biped_search(r, BIPED_ANKLES),
     "biped-ankles-results": lambda r: biped_results(r, BIPED_ANKLES),
     "biped-ankles-robustness": lambda r: biped_robustness(r, BIPED_ANKLES),
+    "biped-ankles-variants": biped_ankle_variants,
     "deploy-closed-loop": deploy_closed_loop,
     "deploy-closed-loop-robotis": deploy_closed_loop_robotis,
     "deploy-ros2-node": deploy_ros2_node,

@@ -266,7 +266,7 @@ def check(args, positive: Iterable[str] = (), nonnegative: Iterable[str] = (),
 
 def agent_overrides(algo: str, preset: str, items: Optional[Iterable[str]], flag: str = "--set") -> dict:
     """`KEY=VALUE` strings -> agent config overrides typed like the preset's own fields
-    (int, float, bool, str, tuples of ints like `256,256`), checked by building the config
+    (int, float, bool, str, tuples of numbers like `256,256` or `1,1,1,0.3`), checked by building the config
     (nothing compiles). An unknown key lists the valid ones."""
     import dataclasses
 
@@ -294,7 +294,8 @@ def agent_overrides(algo: str, preset: str, items: Optional[Iterable[str]], flag
             elif isinstance(current, float) or current is None:  # None: an optional number (max_grad_norm)
                 value = None if text.lower() == "none" else float(text)
             elif isinstance(current, tuple):
-                value = tuple(int(v) for v in text.split(",") if v.strip())
+                parts = [v.strip() for v in text.split(",") if v.strip()]
+                value = tuple(int(v) if v.lstrip("+-").isdigit() else float(v) for v in parts)
             else:
                 value = text
         except ValueError as e:

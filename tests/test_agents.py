@@ -167,6 +167,25 @@ def test_correlated_gaussian_noise_is_ar1_with_the_envs_sigma():
         _small(td3, noise_rho=1.0)
 
 
+def test_gaussian_noise_scale_scales_each_dimension():
+    n = 4096
+    cfg = _small(td3, sigma_min=0.2, sigma_max=0.2, noise_scale=(1.0, 0.25))
+    es = explore.init(cfg, jax.random.PRNGKey(0), n, ACT2)
+    a, _ = explore.explore(cfg, es, jnp.zeros((n, 2)), jax.random.PRNGKey(1), jnp.zeros(n, bool))
+    std = np.asarray(a).std(0)
+    assert abs(std[0] - 0.2) < 0.01 and abs(std[1] - 0.05) < 0.003, std
+    # the same draws as without the scale, dimension by dimension
+    plain = _small(td3, sigma_min=0.2, sigma_max=0.2)
+    a1, _ = explore.explore(plain, explore.init(plain, jax.random.PRNGKey(0), n, ACT2), jnp.zeros((n, 2)),
+                            jax.random.PRNGKey(1), jnp.zeros(n, bool))
+    np.testing.assert_allclose(np.asarray(a), np.clip(np.asarray(a1) * [1.0, 0.25], -1, 1), atol=1e-6)
+    with pytest.raises(ValueError, match="noise_scale"):
+        _small(td3, noise_scale=(1.0, -0.1))
+    with pytest.raises(ValueError, match="noise_scale has 3 values"):
+        explore.explore(_small(td3, noise_scale=(1.0, 1.0, 1.0)), es, jnp.zeros((n, 2)), jax.random.PRNGKey(1),
+                        jnp.zeros(n, bool))
+
+
 def test_ou_noise_is_correlated_and_resets():
     cfg = ddpg.make_config("keras_rl")
     es = explore.init(cfg, jax.random.PRNGKey(0), 64, ACT2)

@@ -80,3 +80,24 @@ def test_ankle_feedback_rides_out_25_n_pushes_that_topple_the_passive_stand():
                                     jax.random.PRNGKey(0), episodes=2, steps=200)
     assert fb["survived"] == 2 and fb["balance"]["pushes_recovered"] == [1, 1], fb["steps"]
     assert passive["survived"] == 0, passive["steps"]
+
+
+def test_shaped_reward_posture_term_grows_toward_a_fall_and_tests_keep_the_study_reward():
+    """posture_weight: the shaped reward loses posture_weight x the distance to a fall, about 0 at rest
+    and larger while a push moves the body; the study's reward (and so every test) has no such term."""
+    kw = dict(physics="native", ankles=True, push_magnitude=20.0, push_randomization=0.0, push_start=0.5)
+    shaped = jaxnav.make("biped", reward="shaped", alive_bonus=1.0, posture_weight=0.5, **kw)
+    study = jaxnav.make("biped", **kw)
+    a = jnp.zeros(4)
+    ss, st = shaped.reset(jax.random.PRNGKey(0)), study.reset(jax.random.PRNGKey(0))
+    step_shaped, step_study = jax.jit(shaped.step), jax.jit(study.step)
+    dist = []
+    for _ in range(20):  # 1 s: at rest, then the 0.2 s push from 0.5 s
+        ss, st = step_shaped(ss, a), step_study(st, a)
+        d = float(shaped.posture_distance(ss.pipeline_state))
+        assert 0.0 <= d <= 1.0
+        assert float(ss.reward) == pytest.approx(float(st.reward) + 1.0 - 0.5 * d, abs=1e-5)
+        dist.append(d)
+    assert max(dist[:9]) < 0.01 and max(dist[10:]) > 0.05, dist
+    with pytest.raises(ValueError, match="posture_weight"):
+        jaxnav.make("biped", posture_weight=-1.0)

@@ -289,3 +289,6 @@ def test_agent_overrides_are_typed_like_the_preset():
                     "noise": "ou"}
     assert type(over["batch_size"]) is int and type(over["actor_lr"]) is float
     assert cli.agent_overrides("td3", "parallel_nstep", None) == {}
+    # a tuple of numbers takes floats too (the noise's per-dimension scale), and empty is ()
+    assert cli.agent_overrides("td3", "parallel", ["noise_scale=1,0.25"]) == {"noise_scale": (1, 0.25)}
+    assert cli.agent_overrides("td3", "parallel", ["noise_scale="]) == {"noise_scale": ()}

@@ -17,7 +17,7 @@ Actions are clipped back into [-1, 1] afterwards.
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import NamedTuple
+from typing import NamedTuple, Tuple
 
 import jax
 import jax.numpy as jnp
@@ -41,12 +41,18 @@ class NoiseConfig:
     # new episode. 0: white noise; 0.9 at 10 Hz keeps a turn or a straight run going for about a second,
     # so exploration covers distance instead of jittering in place.
     noise_rho: float = 0.0
+    # 'gaussian': a per-dimension factor on the noise (one per action; (): 1 everywhere). The biped's
+    # ankle extension explores its ankle, which acts on the servo within a control step, at a fraction
+    # of the pattern generator's scale (whose parameters smooth their noise).
+    noise_scale: Tuple[float, ...] = ()
 
     def validate(self):
         if self.noise not in KINDS:
             raise ValueError(f"unknown noise {self.noise!r}; known: {KINDS}")
         if not 0 <= self.sigma_min <= self.sigma_max:
             raise ValueError(f"need 0 <= sigma_min <= sigma_max, got {self.sigma_min}, {self.sigma_max}")
+        if any(not v >= 0 for v in self.noise_scale):
+            raise ValueError(f"noise_scale must be >= 0 per dimension, got {self.noise_scale}")
         if not 0 <= self.noise_rho < 1:
             raise ValueError(f"noise_rho must be in [0, 1), got {self.noise_rho}")
         return self
@@ -95,6 +101,10 @@ def explore(cfg, es: ExploreState, action, key, new_episode):
             prev = jnp.where(new_episode[:, None], jax.random.normal(k2, action.shape), es.ou)
             e = cfg.noise_rho * prev + jnp.sqrt(1.0 - cfg.noise_rho ** 2) * e
             es = es._replace(ou=e)
+        if cfg.noise_scale:
+            if len(cfg.noise_scale) != a_dim:
+                raise ValueError(f"noise_scale has {len(cfg.noise_scale)} values for {a_dim} actions")
+            e = e * jnp.asarray(cfg.noise_scale, e.dtype)
         action = action + sigma[:, None] * e
         es = es._replace(sigma=sigma)
     return jnp.clip(action, -1.0, 1.0), es

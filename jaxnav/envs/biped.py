@@ -51,6 +51,10 @@ view), so an episode is one float64 MuJoCo run; `native_exact=False` restarts ev
 from the float32 fields instead (the older, less exact behaviour).
 
 Outcomes (`BALANCE`): fell (metric `fall`), otherwise survived (the goal).
+Reward "shaped" (training only): the study's plus `alive_bonus` per step alive, minus `posture_weight`
+x `posture_distance` (how near the central body is to a fall: excursion, height drop, speed, each in
+[0, 1]).
+
 `state.pipeline_state` is the MJX data; `state.info` holds the CPG state (`cpg_params`,
 `cpg_rates`, `cpg_phase`), `step_count`, the push schedule's draws, `terminated`,
 `truncated`, `rng`; `state.metrics` holds `fall`, `com_z` (central body height), `push`
@@ -100,6 +104,12 @@ class BipedConfig:
     # reward: "study" (as coded) or "shaped" (the study's plus alive_bonus per step, for learning)
     reward: str = "study"
     alive_bonus: float = 0.0
+    # "shaped" only: minus posture_weight x the mean of three distances to a fall, each in [0, 1]: the
+    # central body's horizontal excursion over xy_max, its height drop below the standing height over the
+    # band below it (to z_min), its horizontal speed over posture_speed (m/s). A dense signal of what
+    # leads to a fall, which the alive bonus pays only when the fall comes; 0: off
+    posture_weight: float = 0.0
+    posture_speed: float = 0.5
     cpg: cpg.CPGConfig = cpg.CPGConfig()
     # the ankle extension (not the study's robot): model "sarah" becomes "sarah_ankles", a 4th
     # action drives both ankle servos' target directly to ankle_max * a[3] rad, 18 observations
@@ -125,7 +135,9 @@ class BipedConfig:
         if not self.control_dt > 0 or abs(n - round(n)) > 1e-6:
             raise ValueError(f"control_dt must be a positive multiple of the {PHYSICS_DT} s physics step, "
                              f"got {self.control_dt}")
-        for name in ("push_magnitude", "push_duration", "push_start", "alive_bonus"):
+        if not self.posture_speed > 0:
+            raise ValueError(f"posture_speed must be > 0, got {self.posture_speed}")
+        for name in ("push_magnitude", "push_duration", "push_start", "alive_bonus", "posture_weight"):
             if getattr(self, name) < 0:
                 raise ValueError(f"{name} must be >= 0, got {getattr(self, name)}")
         if not self.push_period > 0:
@@ -231,6 +243,7 @@ class BipedEnv(JaxnavEnv):
             if cfg.physics == "native" else None
         self._data0 = self._start_data()
         self._start_xy = np.asarray(self._data0.qpos[:2])
+        self._z_stand = float(self._data0.qpos[2])
 
     # ------------------------------------------------------------------ brax API
     @property
@@ -308,6 +321,8 @@ class BipedEnv(JaxnavEnv):
         reward = study_reward(t, freq)
         if cfg.reward == "shaped":
             reward = reward + cfg.alive_bonus
+            if cfg.posture_weight > 0:
+                reward = reward - cfg.posture_weight * self.posture_distance(data)
         reward = jnp.where(ok, reward, 0.0)
         fall = (~ok).astype(jnp.float32)
         forces = self.foot_forces(data)
@@ -319,6 +334,17 @@ class BipedEnv(JaxnavEnv):
                              metrics=metrics, info=new_info)
 
     # ------------------------------------------------------------------ helpers
+    def posture_distance(self, data):
+        """The shaped reward's distance to a fall, in [0, 1]: the mean of the central body's horizontal
+        excursion / xy_max, its height drop below standing / (standing - z_min) and its horizontal speed
+        / posture_speed, each clipped to [0, 1]."""
+        cfg = self.config
+        q, qd = data.qpos, data.qvel
+        dx = jnp.hypot(q[0] - self._start_xy[0], q[1] - self._start_xy[1]) / cfg.xy_max
+        drop = (self._z_stand - q[2]) / (self._z_stand - cfg.z_min)
+        speed = jnp.hypot(qd[0], qd[1]) / cfg.posture_speed
+        return jnp.mean(jnp.clip(jnp.stack([dx, drop, speed]), 0.0, 1.0))
+
     def physics_step(self, data, ctrl):
         """`substeps` physics steps under `ctrl` (6 joint targets, 2 ankle targets with `ankles`, the push force)."""
         data = data.replace(ctrl=ctrl.astype(data.ctrl.dtype))
