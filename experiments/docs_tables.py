@@ -180,6 +180,8 @@ BIPED_ANKLE_VARIANTS = (
     (("updates-8-evals-5-s0",), "`--set updates_per_step=8 --evals 5`"),
     (("slow-actor-no-until-solved-s0",), "`--set tau=0.01 actor_lr=1e-4 --no-until-solved`"),
     (("ankle-noise-0.5-s1", "ankle-noise-0.5-s2"), "`--set noise_scale=1,1,0.25,0.5` (twice the ankle's noise)"),
+    (("steps-300k-s2",), "`--steps 300000 --evals 15` (twice the steps, a test every 20k)"),
+    (("posture-1-s1",), "`--posture-weight 1` (twice the posture term)"),
     (("ddpg-s1",), "`--algo ddpg`"),
     (("train-push-randomization-0.75-s1",),
      "`--train-push-randomization 0.75` (training pushes x U[0.25, 1.75])"),
@@ -202,7 +204,7 @@ def biped_ankle_variants(_results: dict, folder: str = BIPED_ANKLES) -> str:
                      join(lambda r: f"{r['eval']['mean_reward']:.1f}"),
                      "; ".join(" ".join(str(e["survived"]) for e in r["evals"]) for r in runs)])
     return table(["seed", "change", "env steps", "final test survived", "study reward",
-                  "in-training tests survived (of 10, in order)"], rows)
+                  "in-training tests: episodes survived (of 10), in order"], rows)
 
 
 def biped_robustness(_results: dict, folder: str = BIPED) -> str:
