@@ -688,10 +688,10 @@ TABLES: dict[str, Callable[[dict], str]] = {
         ("training s", "training_s"), ("s to 20/20", "time_to_solve_s"), ("env steps to 20/20", "env_steps_to_solve"),
         ("process CPU s", "process_cpu_s")]),
     "bench-suite": bench_table("suite-cpu-2core.json", "rows", [
-        ("test file", "file"), ("tests", "tests"), ("seconds (added up)", "test_s"), ("share", lambda r: f"{r['share_of_tests']:.0%}"),
-        ("JAX tracing + compiling s", "jax_s"), ("JAX share", lambda r: f"{r['jax_share']:.0%}"), ("of it XLA compiling s", "compile_s"),
-        ("compilations", "compilations"), ("read from the session's cache", "cache_hits"),
-        ("subprocesses", "subprocesses")]),
+        ("test file", "file"), ("tests", "tests"),
+        ("share of the suite's test time", lambda r: f"{r['share_of_tests']:.0%}"),
+        ("JAX tracing + compiling s per test s", lambda r: f"{r['jax_share']:.2f}"), ("compilations", "compilations"),
+        ("read from the session's cache", "cache_hits"), ("subprocesses", "subprocesses")]),
     **PAGE_TABLES,   # the study pages' own tables (experiments/docs_tables.py)
 }
 
