@@ -181,6 +181,7 @@ BIPED_ANKLE_VARIANTS = (
     (("slow-actor-no-until-solved-s0",), "`--set tau=0.01 actor_lr=1e-4 --no-until-solved`"),
     (("ankle-noise-0.5-s1", "ankle-noise-0.5-s2"), "`--set noise_scale=1,1,0.25,0.5` (twice the ankle's noise)"),
     (("steps-300k-s2",), "`--steps 300000 --evals 15` (twice the steps, a test every 20k)"),
+    (("evals-15-s1", "evals-15-s2"), "`--evals 15` (a test every 10k steps)"),
     (("posture-1-s1",), "`--posture-weight 1` (twice the posture term)"),
     (("ddpg-s1",), "`--algo ddpg`"),
     (("train-push-randomization-0.75-s1",),
