@@ -106,8 +106,7 @@ def parse_args(argv=None):
     p.add_argument("--posture-weight", type=float, default=None,
                    help="--reward shaped: minus this x the central body's distance to a fall (excursion, height "
                         "drop, speed; BipedConfig.posture_weight) per step (default 0, with --ankles the ankle recipe's)")
-    p.add_argument("--set", nargs="+", default=None, metavar="KEY=VALUE", dest="agent_set",
-                   help="agent config fields on the preset, e.g. --set updates_per_step=2 noise_rho=0.5")
+    cli.add_agent_set(p, "updates_per_step=2 noise_rho=0.5")
     p.add_argument("--full", action="store_true", help="the study's scale (explicit flags win)")
     p.add_argument("--out", default=None)
     p.add_argument("--resume", default=None, metavar="DIR")
@@ -269,7 +268,6 @@ def _trace(out):
 
 def _test_results(env, out, n_policies, episodes, steps):
     import jax
-    import numpy as np
 
     from jaxnav.envs import biped as task
     alive, ret, n, pos, neg, m, _ = jax.device_get(out)

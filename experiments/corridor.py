@@ -112,8 +112,7 @@ def parse_args(argv=None):
                         "before the first env step")
     p.add_argument("--bc-weight", type=float, default=None,
                    help="Q-filtered behaviour cloning on demonstration samples (default 0: off)")
-    p.add_argument("--set", nargs="+", default=None, metavar="KEY=VALUE", dest="agent_set",
-                   help="agent config fields on the preset, e.g. --set batch_size=512 actor_lr=1e-3")
+    cli.add_agent_set(p, "batch_size=512 actor_lr=1e-3")
     p.add_argument("--random-starts", type=float, default=None, metavar="FRACTION",
                    help="training curriculum: this share of training episodes starts at a random free pose "
                         "(NavConfig.random_start_fraction); evaluation always uses the study's start "

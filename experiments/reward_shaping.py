@@ -95,8 +95,7 @@ def parse_args(argv=None):
                    help="keep each seed's agent at its first greedy arrival (checked after every chunk) and stop "
                         "once every seed has arrived (default: on at --history 1, the study's best accuracy; "
                         "else off: judge the last agent)")
-    p.add_argument("--set", nargs="+", default=None, metavar="KEY=VALUE", dest="agent_set",
-                   help="agent config fields on top of the recipe's, for every --algos, e.g. --set n_step=5 lr=5e-4")
+    cli.add_agent_set(p, "n_step=5 lr=5e-4", on="top of the recipe's, for every --algos")
     p.add_argument("--out", default=os.path.join("runs", "reward-shaping"))
     p.add_argument("--no-progress", action="store_true")
     cli.brief_help(p, argv, ("algos", "rewards", "scenarios", "seeds", "preset", "history", "steps", "out"), __doc__)

@@ -125,8 +125,7 @@ def parse_args(argv=None):
                         "times X (ObservationHistory's delta_scale; default: the raw stack)")
     p.add_argument("--explore-fraction", type=float, default=0.1, metavar="F",
                    help="presets with a linear epsilon decay it over this share of the run (default 0.1, as SB3)")
-    p.add_argument("--set", nargs="+", default=None, metavar="KEY=VALUE", dest="agent_set",
-                   help="agent config fields on top of the preset, e.g. --set n_step=3 hidden=256,256")
+    cli.add_agent_set(p, "n_step=3 hidden=256,256", on="top of the preset")
     p.add_argument("--reachability", default=None, metavar="JSON",
                    help="a reachability.json of `experiments.robotis_reachability` for this stage and speed: the "
                         "evaluation also reports success on the missions it marks reachable (default: the committed "
@@ -325,7 +324,7 @@ def main(argv=None):
         env = ObservationHistory(env, args.history, args.delta_scale)
     acfg = agents.make_config(args.algo, args.preset, **args.agent_overrides)
     total = args.steps * args.num_envs
-    if acfg.eps_schedule == "linear":   # as SB3: explore over the first 10 % of training
+    if acfg.eps_schedule == "linear":   # explore over --explore-fraction of training (default 10 %, as SB3)
         acfg = dataclasses.replace(acfg, exploration_steps=max(1, int(total * args.explore_fraction)))
     if acfg.lr_end is not None:          # anneal the lr over the whole run
         acfg = dataclasses.replace(acfg, lr_decay_steps=max(1, total))

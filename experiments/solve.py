@@ -62,8 +62,7 @@ def parse_args(argv=None):
                    help="learner (default: experiments.corridor's recipe for --env)")
     p.add_argument("--preset", default=None,
                    help="agent preset (default: the recipe's; parallel_nstep with another --algo)")
-    p.add_argument("--set", dest="agent_set", nargs="+", default=None, metavar="KEY=VALUE",
-                   help="agent config fields on the preset, as experiments.corridor --set")
+    cli.add_agent_set(p, "batch_size=512 actor_lr=1e-3")
     p.add_argument("--restart-after", type=int, default=None, metavar="N",
                    help="restart a learner after N evaluations without a goal (default: the recipe's)")
     p.add_argument("--smooth", type=int, default=4, help="chunks in the moving average of the curves")

@@ -264,6 +264,12 @@ def check(args, positive: Iterable[str] = (), nonnegative: Iterable[str] = (),
 
 
 
+def add_agent_set(parser: argparse.ArgumentParser, example: str, on: str = "the preset") -> None:
+    """The commands' `--set KEY=VALUE ...` (args.agent_set), read by `agent_overrides`."""
+    parser.add_argument("--set", nargs="+", default=None, metavar="KEY=VALUE", dest="agent_set",
+                        help=f"agent config fields on {on}, e.g. --set {example}")
+
+
 def agent_overrides(algo: str, preset: str, items: Optional[Iterable[str]], flag: str = "--set") -> dict:
     """`KEY=VALUE` strings -> agent config overrides typed like the preset's own fields
     (int, float, bool, str, tuples of numbers like `256,256` or `1,1,1,0.3`), checked by building the config
