@@ -10,7 +10,8 @@ Studies and baselines (jaxnav.baselines):
                       final evaluation's missions (key 10000 + seed, --missions, --eval-steps)
   biped               the zero action, and the best constant action over the grid {-1, 0, 1}^3 of
                       (F, A, O) chosen on the in-training test's episodes (key 20000 + seed); both
-                      scored by the study's final test (`experiments.biped.test_episodes`, key 10000 + seed)
+                      scored by the study's final test (`experiments.biped.test_episodes`, key 10000 + seed);
+                      --ankles: the ankle model, its grid {-1, 0, 1}^4, and the hand-tuned ankle feedback
   robotis-stage1..4   random policy, greedy heading controller; `jaxnav.trainer.evaluate` on the
                       study's missions (key 1000 + seed)
   reward-shaping      random policy, scripted turn-then-drive; one episode from the start, as the
@@ -54,8 +55,9 @@ def navigation(env_name: str, seeds, missions: int = 20, eval_steps: int | None 
 
 
 def biped(seeds, episodes: int = 10, steps: int | None = None, push: float | None = None,
-          grid_episodes: int = 2) -> dict:
-    """The zero action and the best constant action of a small (F, A, O) grid on the study's test.
+          grid_episodes: int = 2, ankles: bool = False) -> dict:
+    """The zero action and the best constant action of a small (F, A, O) grid (with `ankles`, the
+    ankle model: (F, A, O, ankle), and the hand-tuned ankle feedback) on the study's test.
 
     The constant is chosen by mean test reward (survivors first) on `grid_episodes` in-training test
     episodes of the first seed, then scored on every seed's final test like the learner."""
@@ -66,9 +68,10 @@ def biped(seeds, episodes: int = 10, steps: int | None = None, push: float | Non
     from experiments import biped as study
     from jaxnav import baselines
     steps = steps or study.TEST_STEPS
-    env = jaxnav.make("biped", physics="native", **({} if push is None else {"push_magnitude": push}))
-    const = baselines.constant_policy(np.zeros(3, np.float32), "zero action")
-    grid = baselines.constant_grid()
+    env = jaxnav.make("biped", physics="native", ankles=ankles, **({} if push is None else {"push_magnitude": push}))
+    dims = env.action_space.shape[0]
+    const = baselines.constant_policy(np.zeros(dims, np.float32), "zero action")
+    grid = baselines.constant_grid(dims=dims)
     scores = []
     for a in grid:
         ev, _ = study.test_episodes(env, const, None, jax.numpy.asarray(a), jax.random.PRNGKey(study.VAL_KEY + seeds[0]),
@@ -78,13 +81,21 @@ def biped(seeds, episodes: int = 10, steps: int | None = None, push: float | Non
     out = {"grid": {"values": [-1.0, 0.0, 1.0], "chosen_on": f"{grid_episodes} in-training test episodes, seed {seeds[0]}",
                     "scores": [{"action": [float(v) for v in a], "survived": s, "mean_reward": round(r, 2)}
                                for a, (s, r) in zip(grid, scores)]}}
-    for name, action in (("zero action", np.zeros(3, np.float32)),
+    for name, action in (("zero action", np.zeros(dims, np.float32)),
                          ("best constant action " + str([float(v) for v in best]), best)):
         for seed in seeds:
             ev, _ = study.test_episodes(env, const, None, jax.numpy.asarray(action),
                                         jax.random.PRNGKey(study.TEST_KEY + seed), episodes=episodes, steps=steps)
             out.setdefault(name, {})[str(seed)] = {k: ev[k] for k in ("episodes", "survived", "mean_reward",
                                                                       "solved_episodes", "solved")}
+    if ankles:
+        policy = study.feedback_policy(env.reset(jax.random.PRNGKey(0)).obs, True)
+        theta = jax.numpy.asarray([study.ankle_feedback_theta()], jax.numpy.float32)
+        for seed in seeds:
+            ev = study.test_policies(env, policy, theta, 1, jax.random.PRNGKey(study.TEST_KEY + seed),
+                                     episodes=episodes, steps=steps)[0]
+            out.setdefault("ankle feedback (hand-tuned)", {})[str(seed)] = {
+                k: ev[k] for k in ("episodes", "survived", "mean_reward", "solved_episodes", "solved")}
     return out
 
 
@@ -136,7 +147,8 @@ def score(study: str, seeds, **kw) -> dict:
     if study.startswith("robotis-stage"):
         return navigation(study, seeds, kw.get("missions") or 50, None, key_base=1000)
     if study == "biped":
-        return biped(seeds, kw.get("episodes") or 10, kw.get("eval_steps"), kw.get("push"))
+        return biped(seeds, kw.get("episodes") or 10, kw.get("eval_steps"), kw.get("push"),
+                     ankles=bool(kw.get("ankles")))
     if study == "reward-shaping":
         return reward_shaping(seeds)
     raise ValueError(f"unknown study {study!r}; known: {', '.join(STUDIES)}")
@@ -152,11 +164,14 @@ def main(argv=None):
     p.add_argument("--eval-steps", type=int, default=None, help="steps per mission / test episode (default: the study's)")
     p.add_argument("--episodes", type=int, default=None, help="biped: test episodes per seed (default 10)")
     p.add_argument("--push", type=float, default=None, help="biped: push magnitude, N (default: the task's)")
+    p.add_argument("--ankles", action="store_true", help="biped: the ankle model (experiments.biped's default)")
     p.add_argument("--out", default=None, help="JSON file (default: print only)")
     a = p.parse_args(argv)
+    if a.ankles and a.study != "biped":
+        p.error("--ankles: only with --study biped")
     res = {"study": a.study, "seeds": a.seeds,
            "baselines": score(a.study, a.seeds, missions=a.missions, eval_steps=a.eval_steps, episodes=a.episodes,
-                              push=a.push)}
+                              push=a.push, ankles=a.ankles)}
     text = json.dumps(res, indent=1)
     if a.out:
         os.makedirs(os.path.dirname(a.out) or ".", exist_ok=True)

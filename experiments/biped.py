@@ -1,18 +1,22 @@
 """Train DDPG / TD3 to balance the SARAH-like biped under pushes, test it the study's way, plot.
 
-    python -m experiments.biped                        # default: seed 0, parallel preset, native physics
+    python -m experiments.biped                        # default: the ankle model, seed 0, learning from the ankle feedback
     python -m experiments.biped --seeds 0 1 2          # three seeds, one after the other
-    python -m experiments.biped --full                 # the study's scale: keras-rl DDPG, 1 env, 1M steps
-    python -m experiments.biped --physics mjx          # MJX physics (slow to compile and step on a CPU)
+    python -m experiments.biped --demos none           # pure RL on the ankle model (the ankle recipe alone)
+    python -m experiments.biped --model study          # the study's robot (rigid feet, 3 CPG actions), pure RL
+    python -m experiments.biped --model study --full   # the study's scale: keras-rl DDPG, 1 env, 1M steps
     python -m experiments.biped --resume runs/biped-td3-parallel-s0
     python -m experiments.biped --baselines            # the passive stand against push magnitude (no training)
     python -m experiments.biped --robustness runs/biped-td3-parallel-s0   # learned vs passive against push magnitude
-    python -m experiments.biped --search 29 30         # CEM over constant and feedback policies at fixed pushes
-    python -m experiments.biped --ankles ...           # any of these on the ankle extension (not the study's robot; ANKLE_RECIPE)
+    python -m experiments.biped --search 20            # CEM over constant and feedback policies at fixed pushes
 
-The task is `jaxnav.make("biped")` (jaxnav/envs/biped.py): 16 observations, 3 CPG actions,
-the study's reward and alive band, alternating pushes (with --ankles: BipedConfig(ankles=True), an
-actuated ankle pitch per foot, 18 observations, a 4th action for the ankles). Training runs in `jaxnav.trainer.train`
+The task is `jaxnav.make("biped", ankles=True)` by default (jaxnav/envs/biped.py; `--model ankles`, the
+ankle extension, a difference from the study: an actuated ankle pitch per foot, 18 observations, a 4th
+action for the ankles), on which standing still falls to the default pushes; `--model study` is the
+study's robot (16 observations, 3 CPG actions), on which standing still survives them. Both: the
+study's reward and alive band, alternating pushes. On the ankle model with the parallel preset the
+ankle recipe (ANKLE_RECIPE) applies, and with it, unless `--demos none`, demonstrations of the
+hand-tuned ankle feedback (DEMO_RECIPE). Training runs in `jaxnav.trainer.train`
 in --evals segments (each ends in a checkpoint and exact resume); after each, the
 deterministic policy runs the study's test (in-training: its own episodes, key 20000 + seed):
 --test-episodes episodes of up to 3000 steps under pushes from both directions (the first
@@ -65,6 +69,18 @@ TRAIN_PUSH = dict(push_period=2.5, push_start=1.5)
 # passes (the policy drifts off again later in some runs).
 ANKLE_RECIPE = dict(agent=dict(noise_scale=(1.0, 1.0, 0.25, 0.25), updates_per_step=4, preact_penalty=0.5),
                     num_envs=16, evals=10, posture_weight=0.5)
+# --demos feedback (the ankle extension): the hand-tuned ankle feedback's transitions, recorded in the
+# training env (its pushes and reward) with exploration noise of 0.1 x the recipe's noise_scale (so the
+# recording also holds states the feedback alone would not reach, without toppling it), in a mixed replay
+# (a quarter of every batch), with 2,000 updates on the demonstrations alone first and a behaviour-cloning
+# term on the actor (bc_weight 100 x the squared distance to the demonstrated action, so the actor loss is
+# mostly cloning, with TD3's -Q beside it, as in TD3+BC). Measured on seeds 0-2 (docs/biped.md): the
+# Q filter of Nair et al. 2018 (clone only where the critic rates the demonstration higher) passes 2 of 3
+# seeds at bc_weight 100 and 1 of 3 at 10: the critic, wrong early on, vetoes the cloning
+DEMO_RECIPE = dict(steps=32_000, num_envs=16, noise_std=(0.1, 0.1, 0.025, 0.025),
+                   replay=dict(demo_fraction=0.25, pretrain_updates=2_000),
+                   agent=dict(bc_weight=100.0, bc_q_filter=False))
+DEMO_KEY = 30_000        # + seed: the demonstrations' episodes
 # the study's run (sarah_biped.md): keras-rl DDPG, its nets, OU noise, 1 env, 1,000,000 steps
 FULL = dict(algo="ddpg", preset="keras_rl", num_envs=1, steps=1_000_000)
 SUCCESS_REWARD = 30.0    # the study's success bar
@@ -83,9 +99,10 @@ def parse_args(argv=None):
     p.add_argument("--seeds", type=int, nargs="+", default=[0])
     p.add_argument("--physics", choices=("native", "mjx"), default="native")
     p.add_argument("--push", type=float, default=None, help="push magnitude, N (default: the task's)")
-    p.add_argument("--ankles", action="store_true",
-                   help="the ankle extension (not the study's robot): an actuated ankle pitch per foot, a 4th "
-                        "action driving it, 18 observations (BipedConfig(ankles=True), docs/biped.md)")
+    p.add_argument("--model", choices=("ankles", "study"), default=None,
+                   help="ankles (default; with --full: study): an ankle pitch per foot, a 4th action (not the "
+                        "study's robot; docs/biped.md); study: the study's robot, rigid feet")
+    p.add_argument("--ankles", dest="model", action="store_const", const="ankles", help="= --model ankles")
     p.add_argument("--train-push-period", type=float, default=None,
                    help=f"s between pushes in training (default {TRAIN_PUSH['push_period']}, with --full the "
                         "task's; the test always uses the task's 5 s)")
@@ -106,6 +123,11 @@ def parse_args(argv=None):
     p.add_argument("--posture-weight", type=float, default=None,
                    help="--reward shaped: minus this x the central body's distance to a fall (excursion, height "
                         "drop, speed; BipedConfig.posture_weight) per step (default 0, with --ankles the ankle recipe's)")
+    p.add_argument("--demos", choices=("feedback", "none"), default=None,
+                   help="feedback (default on the ankle model): learn from the hand-tuned ankle feedback's "
+                        "transitions too (DEMO_RECIPE); none: pure RL")
+    p.add_argument("--demo-steps", type=int, default=None,
+                   help=f"--demos: transitions recorded (default {DEMO_RECIPE['steps']:,d})")
     cli.add_agent_set(p, "updates_per_step=2 noise_rho=0.5")
     p.add_argument("--full", action="store_true", help="the study's scale (explicit flags win)")
     p.add_argument("--out", default=None)
@@ -135,12 +157,31 @@ def parse_args(argv=None):
     p.add_argument("--search-iterations", type=int, default=12)
     p.add_argument("--magnitudes", type=float, nargs="+", default=list(MAGNITUDES),
                    help="push magnitudes (N) of --baselines and --robustness")
-    cli.brief_help(p, argv, ("algo", "preset", "seeds", "steps", "push", "ankles", "full", "out", "resume"), __doc__)
+    cli.brief_help(p, argv, ("algo", "preset", "seeds", "steps", "push", "model", "demos", "full", "out", "resume"),
+                   __doc__)
     args = p.parse_args(argv)
-    cli.check(args, positive=("num_envs", "steps", "evals", "test_episodes", "test_steps", "chunk_steps", "train_push_period"),
+    cli.check(args, positive=("num_envs", "steps", "demo_steps", "evals", "test_episodes", "test_steps", "chunk_steps", "train_push_period"),
               nonnegative=("push", "train_push_start", "sigma_max", "posture_weight"), out_dir="out", resume="resume")
     if args.resume and len(args.seeds) > 1:
         p.error("--resume continues one run: give one seed")
+    if args.resume and os.path.exists(os.path.join(args.resume, "summary.json")):
+        # a run resumes on its own robot and with its own demonstrations unless the flags say otherwise
+        with open(os.path.join(args.resume, "summary.json")) as f:
+            done = json.load(f)
+        if args.model is None and isinstance(done.get("env_config"), dict):
+            args.model = "ankles" if done["env_config"].get("ankles") else "study"
+        if args.demos is None and "demos" in done:
+            args.demos = "feedback" if done["demos"] else "none"
+    if args.model is None:
+        args.model = "study" if args.full else "ankles"
+    args.ankles = args.model == "ankles"
+    if args.demos == "feedback" and not args.ankles:
+        p.error("--demos feedback: the ankle feedback drives the ankle extension; it needs --model ankles")
+    if args.demos is None:
+        args.demos = "feedback" if ankle_recipe(args) else "none"
+    args.demos = None if args.demos == "none" else args.demos
+    if args.demo_steps is not None and not args.demos:
+        p.error("--demo-steps needs --demos feedback")
     if args.evals is None:
         args.evals = ANKLE_RECIPE["evals"] if ankle_recipe(args) else 5
     return args
@@ -457,6 +498,20 @@ def ankle_feedback_theta(gains: dict = ANKLE_FEEDBACK, ankle_max: float = 0.3):
     return th
 
 
+def feedback_demos(train_env, rest_obs, steps: int, seed: int):
+    """DEMO_RECIPE's demonstrations: `steps` transitions (rounded up to whole vector steps) of the
+    hand-tuned ankle feedback in `train_env`, `rest_obs` the standing robot's reading."""
+    import jax
+    import jax.numpy as jnp
+
+    from jaxnav.demos import scripted
+    policy = feedback_policy(rest_obs, True)
+    theta = jnp.asarray([ankle_feedback_theta()], jnp.float32)
+    n = DEMO_RECIPE["num_envs"]
+    return scripted.record(train_env, lambda obs: policy(theta, obs), num_envs=n, steps=-(-steps // n),
+                           key=jax.random.PRNGKey(DEMO_KEY + seed), noise_std=DEMO_RECIPE["noise_std"])
+
+
 def biped_weight() -> float:
     """The robot's weight (N): its mass (the ankle model's equals sarah.xml's) times g."""
     import numpy as np
@@ -519,9 +574,8 @@ def policy_search(magnitude: float, family: str = "feedback", iterations: int = 
 
 def load_policy(run_dir: str, env):
     """(algo, agent config, agent state, seed) of the checkpoint in run_dir (a run of this command)."""
-    from jaxnav import trainer
+    from jaxnav import agents, export, trainer
     from jaxnav.trainer import checkpoint
-    from jaxnav.trainer.loop import init, make_loop
     from jaxnav.trainer.run import agent_config_from
     path = os.path.join(run_dir, checkpoint.CHECKPOINT)
     if not os.path.exists(path):
@@ -529,8 +583,10 @@ def load_policy(run_dir: str, env):
     meta = checkpoint.read_meta(path)
     tcfg = trainer.TrainConfig(**meta["train_config"])
     acfg = agent_config_from(meta)
-    carry, _ = checkpoint.load(path, init(make_loop(env, tcfg, acfg), tcfg.seed))
-    return tcfg.algo, acfg, carry.agent, tcfg.seed
+    # the agent's arrays alone (they come first in the file): the replay's layout, with or without
+    # demonstrations, does not matter here
+    state = export.agent_from_checkpoint(path, agents.get(tcfg.algo), acfg, env, tcfg.num_envs)
+    return tcfg.algo, acfg, state, tcfg.seed
 
 
 def robustness(run_dir: str, magnitudes=MAGNITUDES, episodes: int = 10, steps: int = TEST_STEPS,
@@ -739,12 +795,24 @@ def run_seed(args, seed: int) -> dict:
         if args.sigma_max is not None:
             over["sigma_max"] = args.sigma_max
             over["sigma_min"] = min(args.sigma_max, over.get("sigma_min", agents.make_config(algo, preset).sigma_min))
+        if args.demos:
+            over.update(DEMO_RECIPE["agent"])
         if args.agent_set:
             over.update(cli.agent_overrides(algo, preset, args.agent_set, flag="--set"))
         acfg = agents.make_config(algo, preset, **over)
         trainer.check_configs(tcfg, acfg)
     train_env = jaxnav.make("biped", **env_overrides(args, training=True))
     test_env = jaxnav.make("biped", **env_overrides(args, training=False))
+    demos = demo_cfg = None
+    if args.demos:
+        from jaxnav.replay.demos import DemoConfig
+        t0 = time.perf_counter()
+        demo_steps = args.demo_steps or DEMO_RECIPE["steps"]
+        demos = feedback_demos(train_env, test_env.reset(jax.random.PRNGKey(0)).obs, demo_steps, seed)
+        demo_cfg = DemoConfig(**DEMO_RECIPE["replay"])
+        ended = int(demos.terminated.sum())
+        print(f"  demonstrations: {demos.count:,d} transitions of the ankle feedback, {ended} falls "
+              f"({time.perf_counter() - t0:.0f} s)", flush=True)
     sched = trainer.schedule(tcfg, acfg or agents.make_config(tcfg.algo, tcfg.preset))
     per_segment = max(1, -(-sched.num_chunks // args.evals))
 
@@ -754,7 +822,7 @@ def run_seed(args, seed: int) -> dict:
     while True:
         t0 = time.perf_counter()
         res = trainer.train(train_env, tcfg, acfg, out_dir=out, resume=resume, progress=not args.no_progress,
-                            env_name="biped", stop_after_chunks=per_segment)
+                            env_name="biped", stop_after_chunks=per_segment, demos=demos, demo_cfg=demo_cfg)
         wall += time.perf_counter() - t0
         if not res.history and evals:
             break
@@ -809,6 +877,10 @@ def run_seed(args, seed: int) -> dict:
                    # CPU seconds of this process (all its threads): a load-independent measure on a shared machine
                    "cpu_total": round(time.process_time() - cpu_start, 1)},
         "stopped_early": stopped_early,
+        "demos": None if demos is None else {
+            "source": "ankle feedback (ANKLE_FEEDBACK)", "transitions": demos.count,
+            "falls": int(demos.terminated.sum()), "noise_std": list(DEMO_RECIPE["noise_std"]),
+            "key": DEMO_KEY + seed, "replay": dataclasses.asdict(demo_cfg)},
         "env_steps_per_s": round(sorted(sps)[len(sps) // 2], 1) if sps else None,
         "eval": ev, "evals": evals, "time_to_solve": round(solved_at, 1) if solved_at is not None else None,
         "filmstrip": film,
@@ -873,7 +945,7 @@ def _search(args) -> dict:
     os.makedirs(folder, exist_ok=True)
     out = {"command": "python -m experiments.biped --search " + " ".join(f"{m:g}" for m in args.search)
            + (f" --search-iterations {args.search_iterations}" if args.search_iterations != 12 else "")
-           + (" --ankles" if args.ankles else ""),
+           + (" --ankles" if args.ankles else " --model study"),
            "features": {"obs_index": list(features(args.ankles)[0]), "scale": list(features(args.ankles)[1])},
            "test": {"episodes": args.test_episodes, "steps": args.test_steps, "key": TEST_KEY, "ankles": args.ankles},
            "searches": rows}
@@ -914,8 +986,7 @@ def _argv_for(args) -> list:
         out += ["--test-episodes", str(args.test_episodes)]
     if args.test_steps != TEST_STEPS:
         out += ["--test-steps", str(args.test_steps)]
-    if args.ankles:
-        out += ["--ankles"]
+    out += ["--ankles"] if args.ankles else ["--model", "study"]
     return out
 
 

@@ -139,8 +139,9 @@ def _test_row(label: str, env_steps: str, ev: dict, episodes: int) -> list[str]:
             "-" if b["recover_mean_s"] is None else f"{b['recover_mean_s']:.2f} / {b['recover_max_s']:.2f}"]
 
 
-def biped_results(_results: dict, folder: str = BIPED) -> str:
-    """Per seed the learned policy's final test; the median over seeds; the passive stand; the study."""
+def biped_results(_results: dict, folder: str = BIPED, demonstrator: str | None = None) -> str:
+    """Per seed the learned policy's final test; the median over seeds; the passive stand; the study.
+    `demonstrator`: a baselines.json whose `ankle_feedback` rows (the hand-tuned ankle feedback) go beside."""
     paths = sorted(glob.glob(os.path.join(ROOT, folder, "summary-s*.json")))
     summaries = sorted((load(os.path.relpath(p, ROOT)) for p in paths), key=lambda s: s["seed"])
     robust = load(f"{folder}/robustness-s0.json")
@@ -165,6 +166,13 @@ def biped_results(_results: dict, folder: str = BIPED) -> str:
                                                                            (f"best constant action {_action(best)}", best)]
     rows += [_test_row(f"{label} (seed {robust['seed']}'s test episodes)", "-", r, robust["test"]["episodes"])
              for label, r in stands]
+    if demonstrator is not None:
+        fb = load(demonstrator)
+        if fb is None:
+            return _missing(demonstrator)
+        i = fb["magnitudes"].index(summaries[0]["push"])
+        rows.append(_test_row(f"hand-tuned ankle feedback, the demonstrator (seed {fb['test']['key'] - 10_000}'s "
+                              "test episodes)", "-", fb["ankle_feedback"][i], fb["test"]["episodes"]))
     paper = STUDY_BIPED["rewards"]
     rows.append(["the study (table 4.2)", f"{STUDY_BIPED['env_steps']:,}", STUDY_BIPED["survived"],
                  f"best {max(paper):.1f} ({min(paper):.1f}-{max(paper):.1f})", "-", "-", "-", "-"])
@@ -173,7 +181,7 @@ def biped_results(_results: dict, folder: str = BIPED) -> str:
 
 
 # the ankle recipe's variants (docs/biped.md): the JSON files (summary.json of `--ankles` runs) and what
-# each changes from `python -m experiments.biped --ankles --seeds S`
+# each changes from `python -m experiments.biped --demos none --seeds S` (the ankle recipe, pure RL)
 BIPED_ANKLE_VARIANTS = (
     (("evals-5-s0",), "`--evals 5` (a test every 30k steps)"),
     (("no-until-solved-s0",), "`--no-until-solved` (all 150k steps)"),
@@ -192,10 +200,10 @@ BIPED_ANKLE_VARIANTS = (
 )
 
 
-def biped_ankle_variants(_results: dict, folder: str = BIPED_ANKLES) -> str:
+def biped_ankle_variants(_results: dict, folder: str = BIPED_ANKLES, variants=BIPED_ANKLE_VARIANTS) -> str:
     """The ankle recipe's variants: per run its change, steps, final test and in-training tests."""
     rows = []
-    for names, change in BIPED_ANKLE_VARIANTS:
+    for names, change in variants:
         runs = [load(f"{folder}/{n}.json") for n in names]
         if any(r is None for r in runs):
             return _missing(*(f"{folder}/{n}.json" for n in names))
@@ -206,6 +214,21 @@ def biped_ankle_variants(_results: dict, folder: str = BIPED_ANKLES) -> str:
                      "; ".join(" ".join(str(e["survived"]) for e in r["evals"]) for r in runs)])
     return table(["seed", "change", "env steps", "final test survived", "study reward",
                   "in-training tests: episodes survived (of 10), in order"], rows)
+
+
+# the demonstration recipe's variants (docs/biped.md): JSON files in BIPED_DEMOS and what each changes from
+# `python -m experiments.biped --seeds S`
+BIPED_DEMOS = "docs/biped/ankles/demos"
+BIPED_DEMO_VARIANTS = (
+    (("q-filter-s0", "q-filter-s1", "q-filter-s2"), "`--set bc_q_filter=true` (the Q filter)"),
+    (("q-filter-bc-10-s0", "q-filter-bc-10-s1", "q-filter-bc-10-s2"),
+     "`--set bc_q_filter=true bc_weight=10` (the Q filter, a tenth of the cloning)"),
+)
+
+
+def biped_demo_variants(_results: dict) -> str:
+    """The demonstration recipe's variants: as `biped_ankle_variants`, from BIPED_DEMOS."""
+    return biped_ankle_variants(_results, BIPED_DEMOS, BIPED_DEMO_VARIANTS)
 
 
 def biped_robustness(_results: dict, folder: str = BIPED) -> str:
@@ -473,6 +496,10 @@ PAGE_TABLES: dict[str, Callable[[dict], str]] = {
     "biped-ankles-results": lambda r: biped_results(r, BIPED_ANKLES),
     "biped-ankles-robustness": lambda r: biped_robustness(r, BIPED_ANKLES),
     "biped-ankles-variants": biped_ankle_variants,
+    # the default: the ankle model learning from the hand-tuned feedback's demonstrations
+    "biped-demos-results": lambda r: biped_results(r, BIPED_DEMOS, demonstrator=f"{BIPED_ANKLES}/baselines.json"),
+    "biped-demos-robustness": lambda r: biped_robustness(r, BIPED_DEMOS),
+    "biped-demos-variants": biped_demo_variants,
     "deploy-closed-loop": deploy_closed_loop,
     "deploy-closed-loop-robotis": deploy_closed_loop_robotis,
     "deploy-ros2-node": deploy_ros2_node,

@@ -102,7 +102,7 @@ STUDIES = (
     Study("maze-human", "hrse maze + human data", "(as above: 16 % of plain DDPG's steps)",
           "docs/corridor.md", (0, 1, 2, 3, 4), 85, _corridor("maze", True), baseline="maze",
           figures=("reward_curve.png", "trajectories.png"), pair="maze"),
-    Study("biped", "SARAH-like biped balance",
+    Study("biped", "SARAH-like biped balance (with ankles)",
           "no test episode passes the bar (survive 3000 steps with reward > 30): best test reward 25.4, one of 5 "
           "episodes fell at 386 steps",
           "docs/biped.md", (0, 1, 2), 60,
@@ -142,7 +142,9 @@ def seed_metrics(study: Study, summary: dict) -> dict:
         return {str(summary["seed"]): {
             "survived": ev["survived"], "episodes": ev["episodes"], "mean_reward": round(ev["mean_reward"], 2),
             "solved": bool(ev["solved"]), "time_to_solve_s": summary.get("time_to_solve"),
-            "env_steps": summary["env_steps"], "push_n": summary.get("push"), "wall_s": wall.get("total")}}
+            "env_steps": summary["env_steps"], "push_n": summary.get("push"), "wall_s": wall.get("total"),
+            "ankles": bool(summary.get("env_config", {}).get("ankles", False)),
+            "demos": (summary.get("demos") or {}).get("source")}}
     if study.key.startswith("robotis"):
         n = max(len(summary["per_seed"]), 1)
         return {str(p["seed"]): {"success_rate": p["success_rate"], "missions": p["missions"],
@@ -297,6 +299,8 @@ def _baselines(study: Study, seeds, path: str, entry: dict, log) -> Optional[dic
             argv += ["--missions", str(runs[0]["missions"])]
         if study.key == "biped" and runs and runs[0].get("push_n") is not None:
             argv += ["--push", str(runs[0]["push_n"])]
+        if study.key == "biped" and runs and runs[0].get("ankles"):
+            argv += ["--ankles"]
         rc, dt = _run(argv, os.path.dirname(path), f"{study.baseline}-log.txt")
         if rc != 0:
             log(f"  {study.key} baselines: exit code {rc}, see {os.path.join(os.path.dirname(path), study.baseline + '-log.txt')}")

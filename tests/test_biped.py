@@ -265,7 +265,7 @@ def test_experiment_smoke(tmp_path):
 
     from experiments import biped as exp
     out = tmp_path / "run"
-    res = exp.main(["--num-envs", "4", "--steps", "400", "--chunk-steps", "50", "--evals", "2",
+    res = exp.main(["--model", "study", "--num-envs", "4", "--steps", "400", "--chunk-steps", "50", "--evals", "2",
                     "--test-episodes", "2", "--test-steps", "40", "--out", str(out), "--no-progress",
                     "--no-filmstrip", "--no-until-solved"])
     summary = json.loads((out / "summary.json").read_text())

@@ -101,3 +101,40 @@ def test_shaped_reward_posture_term_grows_toward_a_fall_and_tests_keep_the_study
     assert max(dist[:9]) < 0.01 and max(dist[10:]) > 0.05, dist
     with pytest.raises(ValueError, match="posture_weight"):
         jaxnav.make("biped", posture_weight=-1.0)
+
+
+def test_default_command_learns_on_the_ankle_model_from_the_feedback_demonstrations(tmp_path, monkeypatch):
+    """python -m experiments.biped with no model flag: the ankle model, the ankle recipe and the hand-tuned
+    feedback's demonstrations (tiny: 64 of them, 3 pretraining updates); the summary says so, and the
+    demonstrations are the feedback's actions in the training env."""
+    import json
+
+    from experiments import biped as exp
+    monkeypatch.setitem(exp.DEMO_RECIPE, "replay", dict(exp.DEMO_RECIPE["replay"], pretrain_updates=3))
+    out = tmp_path / "run"
+    exp.main(["--num-envs", "4", "--steps", "64", "--chunk-steps", "16", "--evals", "1", "--demo-steps", "64",
+              "--test-episodes", "2", "--test-steps", "20", "--out", str(out), "--no-progress", "--no-filmstrip"])
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["env_config"]["ankles"] is True and summary["num_envs"] == 4
+    assert summary["demos"]["transitions"] == 64 and summary["demos"]["replay"]["pretrain_updates"] == 3
+    assert summary["agent_config"]["bc_weight"] == exp.DEMO_RECIPE["agent"]["bc_weight"] > 0
+    assert summary["agent_config"]["updates_per_step"] == exp.ANKLE_RECIPE["agent"]["updates_per_step"]
+    # the recorded actions are the feedback's (plus the recipe's small noise): F at 3 Hz (a0 = 0 + noise),
+    # A held at 0 (a1 = tanh(-1) + noise), and no ankle action outside [-1, 1]
+    args = exp.parse_args(["--demo-steps", "64"])
+    train_env = jaxnav.make("biped", **exp.env_overrides(args, training=True))
+    rest = jaxnav.make("biped", **exp.env_overrides(args, training=False)).reset(jax.random.PRNGKey(0)).obs
+    demos = exp.feedback_demos(train_env, rest, 64, seed=0)
+    assert demos.count == 64 and demos.action.shape == (64, 4) and demos.obs.shape == (64, 18)
+    assert abs(float(np.mean(demos.action[:, 0]))) < 0.05
+    assert abs(float(np.mean(demos.action[:, 1])) - np.tanh(-1.0)) < 0.05
+    assert np.all(np.abs(demos.action) <= 1.0) and float(np.sum(demos.terminated)) == 0.0
+
+
+def test_study_model_needs_no_demonstrations_and_refuses_them():
+    from experiments import biped as exp
+    assert exp.parse_args(["--model", "study"]).demos is None
+    assert exp.parse_args(["--full"]).ankles is False
+    assert exp.parse_args(["--demos", "none"]).demos is None and exp.parse_args([]).demos == "feedback"
+    with pytest.raises(SystemExit):
+        exp.parse_args(["--model", "study", "--demos", "feedback"])

@@ -58,14 +58,15 @@ def test_baselines_and_robustness_commands_tiny(tmp_path):
     """--baselines and --robustness end to end at a tiny scale (a 200-step training run to test)."""
     from experiments import biped as exp
     run = tmp_path / "run"
-    exp.main(["--num-envs", "4", "--steps", "200", "--chunk-steps", "50", "--evals", "1", "--test-episodes", "2",
+    exp.main(["--model", "study", "--num-envs", "4", "--steps", "200", "--chunk-steps", "50", "--evals", "1",
+              "--test-episodes", "2",
               "--test-steps", "30", "--out", str(run), "--no-progress", "--no-filmstrip", "--no-until-solved"])
     summary = json.loads((run / "summary.json").read_text())
     bal = summary["eval"]["balance"]
     assert len(bal["z_min"]) == 2 and all(0.0 < z < 1.0 for z in bal["z_min"] if z is not None)
     assert set(summary["eval"]["balance_summary"]) >= {"z_min", "z_mean", "x_max", "pushes_recovered",
                                                        "recover_mean_s"}
-    tiny = ["--magnitudes", "0", "40", "--test-episodes", "2", "--test-steps", "30", "--no-progress"]
+    tiny = ["--model", "study", "--magnitudes", "0", "40", "--test-episodes", "2", "--test-steps", "30", "--no-progress"]
     base = exp.main(["--baselines", "--out", str(tmp_path / "base"), *tiny])
     assert base["magnitudes"] == [0.0, 40.0] and len(base["zero"]) == 2 and len(base["best_constant"]) == 2
     assert len(base["all"][0]) == len(exp.CONSTANT_GRID)
