@@ -172,6 +172,8 @@ def parse_args(argv=None):
             args.model = "ankles" if done["env_config"].get("ankles") else "study"
         if args.demos is None and "demos" in done:
             args.demos = "feedback" if done["demos"] else "none"
+        if args.demo_steps is None and done.get("demos") and args.demos in (None, "feedback"):
+            args.demo_steps = int(done["demos"]["transitions"])
     if args.model is None:
         args.model = "study" if args.full else "ankles"
     args.ankles = args.model == "ankles"
@@ -808,7 +810,8 @@ def run_seed(args, seed: int) -> dict:
         from jaxnav.replay.demos import DemoConfig
         t0 = time.perf_counter()
         demo_steps = args.demo_steps or DEMO_RECIPE["steps"]
-        demos = feedback_demos(train_env, test_env.reset(jax.random.PRNGKey(0)).obs, demo_steps, seed)
+        # the run's own seed (a resumed run: its checkpoint's), so a resume sees the same demonstrations
+        demos = feedback_demos(train_env, test_env.reset(jax.random.PRNGKey(0)).obs, demo_steps, tcfg.seed)
         demo_cfg = DemoConfig(**DEMO_RECIPE["replay"])
         ended = int(demos.terminated.sum())
         print(f"  demonstrations: {demos.count:,d} transitions of the ankle feedback, {ended} falls "
@@ -880,7 +883,7 @@ def run_seed(args, seed: int) -> dict:
         "demos": None if demos is None else {
             "source": "ankle feedback (ANKLE_FEEDBACK)", "transitions": demos.count,
             "falls": int(demos.terminated.sum()), "noise_std": list(DEMO_RECIPE["noise_std"]),
-            "key": DEMO_KEY + seed, "replay": dataclasses.asdict(demo_cfg)},
+            "key": DEMO_KEY + res.tcfg.seed, "replay": dataclasses.asdict(demo_cfg)},
         "env_steps_per_s": round(sorted(sps)[len(sps) // 2], 1) if sps else None,
         "eval": ev, "evals": evals, "time_to_solve": round(solved_at, 1) if solved_at is not None else None,
         "filmstrip": film,

@@ -220,6 +220,7 @@ def biped_ankle_variants(_results: dict, folder: str = BIPED_ANKLES, variants=BI
 # `python -m experiments.biped --seeds S`
 BIPED_DEMOS = "docs/biped/ankles/demos"
 BIPED_DEMO_VARIANTS = (
+    (("no-until-solved-s1",), "`--no-until-solved` (all 150k steps)"),
     (("q-filter-s0", "q-filter-s1", "q-filter-s2"), "`--set bc_q_filter=true` (the Q filter)"),
     (("q-filter-bc-10-s0", "q-filter-bc-10-s1", "q-filter-bc-10-s2"),
      "`--set bc_q_filter=true bc_weight=10` (the Q filter, a tenth of the cloning)"),
