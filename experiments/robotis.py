@@ -55,6 +55,7 @@ import jaxnav
 from jaxnav import agents, cli, trainer
 from jaxnav.envs.robotis import obstacle_rotation_problem
 from jaxnav.envs.wrappers import ObservationHistory
+from jaxnav.replay.demos import DemoConfig
 from jaxnav.trainer import checkpoint, records
 from jaxnav.trainer.evaluate import make_evaluator
 
@@ -130,6 +131,24 @@ def parse_args(argv=None):
                    help="a reachability.json of `experiments.robotis_reachability` for this stage and speed: the "
                         "evaluation also reports success on the missions it marks reachable (default: the committed "
                         "search for stage 3 at the study's speed, none otherwise)")
+    p.add_argument("--demos", default="none", choices=("none", "search"),
+                   help="search: learn also from demonstrations of the reachability search (experiments.robotis_demos: "
+                        "a planner that knows the map and the cylinders' motion drives --demo-episodes training "
+                        "episodes to their first goal in the real env; mixed replay, DQfD's margin loss); default none")
+    p.add_argument("--demo-episodes", type=int, default=200, metavar="N",
+                   help="with --demos: demonstration episodes (their own reset keys, not the evaluation's; default 200)")
+    p.add_argument("--demo-fraction", type=float, default=0.25, metavar="F",
+                   help="with --demos: share of every batch drawn from the demonstrations (default 0.25)")
+    p.add_argument("--demo-fraction-end", type=float, default=None, metavar="F",
+                   help="with --demos: anneal the share linearly to F over the run's updates (default: constant)")
+    p.add_argument("--demo-pretrain", type=int, default=2000, metavar="U",
+                   help="with --demos: gradient updates on the demonstrations alone before the first env step "
+                        "(default 2000)")
+    p.add_argument("--demo-margin", type=float, default=1.0, metavar="W",
+                   help="with --demos: weight of DQfD's large-margin loss on demonstration samples (the agent "
+                        "config's demo_margin_weight, margin demo_margin 0.8; default 1, 0: off)")
+    p.add_argument("--demo-search", type=float, nargs=3, default=(0.05, 24, 120), metavar=("CELL", "YAW_BINS", "HORIZON"),
+                   help="with --demos: the search's cell (m), yaw bins and horizon (default 0.05 24 120)")
     p.add_argument("--baselines-only", action="store_true",
                    help="no training: evaluate the random and the scripted policy on the seeds' missions, write baselines.json")
     p.add_argument("--no-progress", action="store_true")
@@ -156,7 +175,21 @@ def parse_args(argv=None):
         bad(f"--explore-fraction {args.explore_fraction}: use a share in (0, 1]")
     if args.delta_scale is not None and args.history < 2:
         bad("--delta-scale needs --history K > 1")
+    if args.demos != "none":
+        if args.stage == 4:
+            bad("--demos search: stage 4's cylinders follow their legs; the search is written for stages 1-3")
+        if args.demo_episodes < 1 or args.demo_pretrain < 0 or args.demo_margin < 0:
+            bad("--demo-episodes must be >= 1, --demo-pretrain and --demo-margin >= 0")
+        for name in ("demo_fraction", "demo_fraction_end"):
+            v = getattr(args, name)
+            if v is not None and not 0 <= v <= 1:
+                bad(f"--{name.replace('_', '-')} {v}: use a share in [0, 1]")
+        cell, bins, horizon = args.demo_search
+        if not (cell > 0 and bins >= 4 and horizon >= 1 and bins == int(bins) and horizon == int(horizon)):
+            bad(f"--demo-search {args.demo_search}: need CELL > 0, integer YAW_BINS >= 4 and HORIZON >= 1")
     args.agent_overrides = cli.agent_overrides(args.algo, args.preset, args.agent_set)
+    if args.demos != "none":
+        args.agent_overrides.setdefault("demo_margin_weight", args.demo_margin)
     if len(set(args.seeds)) != len(args.seeds):
         bad(f"--seeds must be distinct, got {args.seeds}")
     if args.reachability is None and args.obstacle_rotation is None:
@@ -345,6 +378,21 @@ def main(argv=None):
               + f" of {args.eval_missions} missions (median over seeds) -> {out}")
         return doc
     title = f"{env_name} {args.algo} ({args.preset}), seeds {args.seeds}"
+    demos = demo_cfg = demo_info = None
+    if args.demos == "search":
+        from experiments import robotis_demos
+        cell, bins, horizon = args.demo_search
+        demos, demo_info = robotis_demos.search_demos(env, jaxnav.make(env_name, noise_sigma=0.0, **over),
+                                                      args.demo_episodes, int(horizon), cell, int(bins),
+                                                      progress=not args.no_progress)
+        anneal = {} if args.demo_fraction_end is None else {   # over the run: about one update per transition
+            "demo_fraction_end": args.demo_fraction_end,
+            "anneal_updates": max(1, total * acfg.updates_per_step // acfg.update_every)}
+        demo_cfg = DemoConfig(mode="mixed", demo_fraction=args.demo_fraction,
+                                                  pretrain_updates=args.demo_pretrain, **anneal).validate()
+        print(f"{env_name}: {demo_info['transitions']} demonstration transitions from {demo_info['episodes']} episodes "
+              f"({demo_info['distinct_goals']} goals; the search reaches {demo_info['goals_with_path']} of "
+              f"{demo_info['goal_candidates']}), {demo_info['wall_s']:.0f} s", flush=True)
 
     status = ChunkStatus(enabled=not args.no_progress)
 
@@ -354,7 +402,8 @@ def main(argv=None):
                       + " ".join(f"{g:4.1f}" for g in goals) + "  eps "
                       + " ".join(f"{r.get('eps', float('nan')):.2f}" for r in rows), last=ci + 1 == n)
 
-    res = trainer.run_seeds(env, tcfg, acfg, args.seeds, label=env_name, on_chunk=on_chunk)
+    res = trainer.run_seeds(env, tcfg, acfg, args.seeds, demos=demos, demo_cfg=demo_cfg, label=env_name,
+                            on_chunk=on_chunk)
     status.close()
     sched = trainer.schedule(tcfg, acfg)
     per_seed = []
@@ -381,7 +430,8 @@ def main(argv=None):
         checkpoint.save(os.path.join(sdir, checkpoint.CHECKPOINT), carry, {
             "train_config": dataclasses.asdict(seed_tcfg), "agent_config": dataclasses.asdict(acfg),
             "algo": args.algo, "env": env_name, "num_chunks": sched.num_chunks, "steps_per_chunk": sched.steps_per_chunk,
-            "outcomes": list(env.outcomes.names), "demo_config": None, "chunk": sched.num_chunks,
+            "outcomes": list(env.outcomes.names),
+            "demo_config": None if demo_cfg is None else dataclasses.asdict(demo_cfg), "chunk": sched.num_chunks,
             "wall_s": res.chunks_s, "env_steps": sched.num_chunks * sched.steps_per_chunk})
         ev = {"missions": args.eval_missions, **{n: int(c) for n, c in zip(names, counts[i])}}
         ep = episodes[i]
@@ -419,6 +469,7 @@ def main(argv=None):
         "algo": args.algo, "preset": args.preset, "seeds": args.seeds,
         "env_steps_per_seed": sched.num_chunks * sched.steps_per_chunk, "num_envs": args.num_envs,
         "agent_config": dataclasses.asdict(acfg),
+        "demos": None if demos is None else {"kind": args.demos, **demo_info, "config": dataclasses.asdict(demo_cfg)},
         "eval": {"success_rate": float(np.median(sr)), "success_rate_range": [min(sr), max(sr)],
                  "goals_per_episode": float(np.median(gpe)), "goals_per_episode_range": [min(gpe), max(gpe)],
                  "collision_free": float(np.median(cf)), "collision_free_range": [min(cf), max(cf)],

@@ -30,9 +30,10 @@ import time
 import numpy as np
 
 
-def _batched_step(env):
+def _batched_step(env, clearance: float = 0.0):
     """A jitted (poses at one time, the obstacles then) -> (poses, alive, the obstacles a step later)
-    over a batch of poses and every action."""
+    over a batch of poses and every action. `clearance` > 0: alive only with the scan's minimum range
+    at least that much above the collision range (0: the env's own collision rule)."""
     import jax
     import jax.numpy as jnp
 
@@ -41,6 +42,8 @@ def _batched_step(env):
     def one(pose, t, movers, legs, action):
         info = dict(base.info, pose=pose, time=t, movers=movers, legs=legs)
         nxt = env.step(base.replace(info=info), action)
+        if clearance > 0:
+            return nxt.info["pose"], nxt.metrics["min_range"] >= env.config.collision_range + clearance
         return nxt.info["pose"], nxt.metrics["crash"] < 0.5
 
     def step(poses, t, movers, legs):
@@ -122,6 +125,74 @@ def reachable_goals(env, goals, horizon: int = 500, cell: float = 0.02, yaw_bins
         if np.all(first >= 0):
             break
     return first, counts
+
+
+def goal_paths(env, goals, horizon: int = 200, cell: float = 0.05, yaw_bins: int = 24, clearance: float = 0.0,
+               progress: bool = False):
+    """For each goal (G, 2): a discrete action sequence that takes the robot from the start pose at
+    time 0 into the goal range without a collision (the env's noise-free kinematics, scan and
+    collision rule), or None where the search finds none within `horizon` steps. The same
+    time-expanded search as `reachable_goals` (one pass answers every goal), keeping each kept
+    state's parent and action; merging keeps the first state of a cell exactly as it is, so
+    every returned sequence replays to the state the search saw. Only collision-free states reach
+    a goal here (`reachable_goals` also counts a step that reaches it while colliding); `clearance`
+    (m) keeps only states whose scan stays that far above the collision range (a margin for the
+    lidar noise of the env the paths are replayed in). Returns (paths, first) with `first` the
+    sequence lengths (-1: none)."""
+    import jax.numpy as jnp
+
+    goals = np.asarray(goals, np.float64)
+    base, step = _batched_step(env, clearance)
+    poses = np.asarray(base.info["pose"], np.float32)[None]
+    movers, legs = base.info["movers"], base.info["legs"]
+    first = np.full(len(goals), -1, np.int64)
+    hit_parent = np.full(len(goals), -1, np.int64)   # the goal step's parent (index into the kept states before it)
+    hit_action = np.full(len(goals), -1, np.int64)
+    parents, actions = [], []   # per step k: each kept state's parent (in step k - 1's kept states) and action
+    dt, goal_range = float(env.config.control_dt), float(env.config.goal_range)
+    yaw_step = 2 * np.pi / yaw_bins
+    for k in range(1, horizon + 1):
+        n = len(poses)
+        size = 1 << max(int(np.ceil(np.log2(max(n, 1)))), 6)
+        padded = np.zeros((size, 3), np.float32)
+        padded[:n] = poses
+        new_poses, alive, (movers, legs) = step(jnp.asarray(padded), jnp.float32((k - 1) * dt), movers, legs)
+        new_poses = np.asarray(new_poses)[:, :n].reshape(-1, 3)   # row a * n + i: state i after action a
+        alive_idx = np.flatnonzero(np.asarray(alive)[:, :n].reshape(-1))
+        open_goals = np.flatnonzero(first < 0)
+        if len(open_goals) and len(alive_idx):
+            xy_all = new_poses[alive_idx, :2].astype(np.float64)
+            keep = _first_per_cell(np.floor(xy_all / 0.005).astype(np.int64))
+            xy = xy_all[keep]
+            for chunk in np.array_split(open_goals, max(1, len(open_goals) * len(xy) // 4_000_000 + 1)):
+                d = np.hypot(xy[None, :, 0] - goals[chunk, None, 0], xy[None, :, 1] - goals[chunk, None, 1])
+                inside = np.round(d, 2) < goal_range
+                hit = np.any(inside, axis=1)
+                j = alive_idx[keep[np.argmax(inside[hit], axis=1)]]
+                first[chunk[hit]], hit_parent[chunk[hit]], hit_action[chunk[hit]] = k, j % n, j // n
+        if len(alive_idx) == 0 or np.all(first >= 0):
+            break
+        p = new_poses[alive_idx]
+        cells = np.stack([np.floor(p[:, 0] / cell), np.floor(p[:, 1] / cell),
+                          np.floor((p[:, 2] + np.pi) / yaw_step) % yaw_bins], -1).astype(np.int64)
+        kept = alive_idx[_first_per_cell(cells)]
+        poses = new_poses[kept]
+        parents.append((kept % n).astype(np.int32))
+        actions.append((kept // n).astype(np.int8))
+        if progress and (k % 25 == 0 or k == horizon):
+            print(f"  step {k}/{horizon}: {len(poses):,} states, {np.sum(first >= 0)}/{len(goals)} goals reached",
+                  flush=True)
+    paths = []
+    for g in range(len(goals)):
+        if first[g] < 0:
+            paths.append(None)
+            continue
+        seq, i = [int(hit_action[g])], int(hit_parent[g])
+        for k in range(first[g] - 2, -1, -1):   # kept states of step k + 1 (0-based lists): back to the start
+            seq.append(int(actions[k][i]))
+            i = int(parents[k][i])
+        paths.append(np.asarray(seq[::-1], np.int32))
+    return paths, first
 
 
 def parse_args(argv=None):

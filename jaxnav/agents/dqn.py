@@ -102,6 +102,11 @@ class DQNConfig(base.OffPolicyConfig):
     eps_spread: bool = False             # Ape-X per-env floors eps_i = base ** (1 + alpha i / (N - 1))
     spread_base: float = 0.4
     spread_alpha: float = 7.0
+    # learning from demonstrations (used only when update() gets a demo_mask): DQfD's large-margin
+    # loss (Hester et al. 2018) on the demonstration samples, weight * [max_a (Q(s, a) + l(a_E, a)) -
+    # Q(s, a_E)] with l = demo_margin for a != a_E, 0 for the demonstrated a_E (0: off)
+    demo_margin_weight: float = 0.0
+    demo_margin: float = 0.8
 
     def validate(self):
         base.OffPolicyConfig.validate(self)
@@ -125,6 +130,9 @@ class DQNConfig(base.OffPolicyConfig):
             raise ValueError("exploration_steps and target_update_every must be >= 1")
         if not 0 < self.tau <= 1:
             raise ValueError(f"tau must be in (0, 1], got {self.tau}")
+        if self.demo_margin_weight < 0 or self.demo_margin < 0:
+            raise ValueError(f"demo_margin_weight and demo_margin must be >= 0, got {self.demo_margin_weight}, "
+                             f"{self.demo_margin}")
         return self
 
 
@@ -372,6 +380,19 @@ def td_loss(cfg, td):
     return cfg.loss_scale * td * td
 
 
+def margin_loss(cfg, q, action, demo_mask):
+    """DQfD's large-margin loss (Hester et al. 2018) averaged over the demonstration samples:
+    max_a (Q(s, a) + l(a_E, a)) - Q(s, a_E), l = `cfg.demo_margin` for a != a_E and 0 for a_E, so it is
+    0 only where the demonstrated action leads every other by the margin. q [B, n_actions] (the net's
+    units), action [B] the demonstrated actions, demo_mask [B] 0/1."""
+    a = action.astype(jnp.int32)
+    other = 1.0 - jax.nn.one_hot(a, q.shape[-1], dtype=q.dtype)
+    q_e = jnp.take_along_axis(q, a[:, None], 1)[:, 0]
+    per = jnp.max(q + cfg.demo_margin * other, -1) - q_e
+    m = demo_mask.astype(q.dtype)
+    return jnp.sum(m * per) / jnp.maximum(jnp.sum(m), 1.0)
+
+
 def update(cfg: DQNConfig, st: AgentState, batch: Transition, key, weights=None, demo_mask=None,
            per_sample: bool = False, discount=None, net: Optional[QNet] = None):
     net = q_network(cfg, st.q, batch.obs.shape[-1], net)
@@ -383,7 +404,10 @@ def update(cfg: DQNConfig, st: AgentState, batch: Transition, key, weights=None,
         q = q_values(cfg, params, batch.obs, net, drop_key)
         q_sa = jnp.take_along_axis(q, batch.action[:, None].astype(jnp.int32), 1)[:, 0]
         per = td_loss(cfg, q_sa - y)
-        return (jnp.mean(per) if weights is None else jnp.mean(weights * per)), (q, q_sa)
+        loss = jnp.mean(per) if weights is None else jnp.mean(weights * per)
+        if cfg.demo_margin_weight > 0 and demo_mask is not None:
+            loss = loss + cfg.demo_margin_weight * margin_loss(cfg, q, batch.action, demo_mask)
+        return loss, (q, q_sa)
 
     (loss, (q, q_sa)), grads = jax.value_and_grad(loss_fn, has_aux=True)(st.q)
     upd, opt = optimiser(cfg).update(grads, st.opt, st.q)

@@ -164,7 +164,10 @@ def update(cfg: QRDQNConfig, st: AgentState, batch: Transition, key, weights=Non
         theta = _quantiles(cfg, params, batch.obs, net, drop_key)
         cur = jnp.take_along_axis(theta, action[:, None, None], 1)[:, 0]
         per = cfg.loss_scale * quantile_huber_loss(cur, target, cfg.kappa)
-        return (jnp.mean(per) if weights is None else jnp.mean(weights * per)), (theta, cur)
+        loss = jnp.mean(per) if weights is None else jnp.mean(weights * per)
+        if cfg.demo_margin_weight > 0 and demo_mask is not None:   # DQfD's margin on the mean over quantiles
+            loss = loss + cfg.demo_margin_weight * dqn.margin_loss(cfg, jnp.mean(theta, -1), action, demo_mask)
+        return loss, (theta, cur)
 
     (loss, (theta, cur)), grads = jax.value_and_grad(loss_fn, has_aux=True)(st.q)
     upd, opt = dqn.optimiser(cfg).update(grads, st.opt, st.q)
