@@ -353,9 +353,36 @@ def robotis_stage3(_results: dict) -> str:
                   "reachable share of the missions (the ceiling)", "goal"], rows)
 
 
-def robotis_stage3_screen(_results: dict) -> str:
+def robotis_stage3_demos(_results: dict) -> str:
+    """Stage 3 with the search's demonstrations beside the pure-RL default and the ceiling, per seed."""
+    path = f"{DISCRETE}/robotis-stage3-demos-summary.json"
+    d, (plain, _) = load(path), _robotis(3)
+    if d is None or plain is None:
+        return _missing(path, f"{DISCRETE}/robotis-stage3-summary.json")
+    goal = "both parts: >= 90 % of the reachable and >= 0.9 x the share"
+
+    def row(name, s):
+        e = s["eval"]
+        return [name, _rate(e), _pct_span(e["success_rate_reachable"], *e["success_rate_reachable_range"]),
+                ", ".join(f"{p['reached']}/{p['missions']}" for p in s["per_seed"]),
+                ", ".join(f"{p['reached_reachable']}/{p['reachable_missions']}" for p in s["per_seed"]),
+                ("reached" if e["goal_reachable_reached"] else "not reached") + f" ({goal})"]
+
+    dm = d["demos"]
+    over = {k: v for k, v in d["agent_overrides"].items() if not k.startswith("demo_")}   # the --set beyond the flags
+    sets = "".join(f" {k}={','.join(map(str, v)) if isinstance(v, list) else v}" for k, v in over.items())
+    rows = [row(f"pure RL: DQN `{plain['preset']}`, {plain['env_steps_per_seed'] // 1000}k steps (the default)", plain),
+            row(f"DQN `{d['preset']}`{sets} + the search's demonstrations ({dm['episodes']} episodes, {dm['transitions']:,} "
+                f"transitions, {dm['distinct_goals']} goals), {d['env_steps_per_seed'] // 1000}k steps", d)]
+    e = d["eval"]
+    rows.append(["any policy (the reachability search)", f"{e['reachable_share']:.0%}", "100 %", "", "", ""])
+    return table(["learner", "all missions, median [range]", "reachable missions, median [range]",
+                  "reached per seed (0, 1, 2)", "reachable reached per seed", "goal"], rows)
+
+
+def robotis_stage3_screen(_results: dict, name: str = "robotis-stage3-screen") -> str:
     """Learner variants on stage 3 (one seed each): missions reached, collisions, timeouts, reachable ones."""
-    path = f"{DISCRETE}/robotis-stage3-screen.json"
+    path = f"{DISCRETE}/{name}.json"
     d = load(path)
     if d is None:
         return _missing(path)
@@ -480,6 +507,8 @@ PAGE_TABLES: dict[str, Callable[[dict], str]] = {
     "robotis": robotis_stages,
     "robotis-stage3": robotis_stage3,
     "robotis-stage3-screen": robotis_stage3_screen,
+    "robotis-stage3-demos": robotis_stage3_demos,
+    "robotis-stage3-demos-screen": lambda r: robotis_stage3_screen(r, "robotis-stage3-demos-screen"),
     "discrete-sample-efficiency": discrete_sample_efficiency,
     "reward-shaping": reward_shaping("reward-shaping"),
     "reward-shaping-history1": reward_shaping("reward-shaping-history1"),

@@ -135,20 +135,23 @@ def parse_args(argv=None):
                    help="search: learn also from demonstrations of the reachability search (experiments.robotis_demos: "
                         "a planner that knows the map and the cylinders' motion drives --demo-episodes training "
                         "episodes to their first goal in the real env; mixed replay, DQfD's margin loss); default none")
-    p.add_argument("--demo-episodes", type=int, default=200, metavar="N",
-                   help="with --demos: demonstration episodes (their own reset keys, not the evaluation's; default 200)")
-    p.add_argument("--demo-fraction", type=float, default=0.25, metavar="F",
-                   help="with --demos: share of every batch drawn from the demonstrations (default 0.25)")
+    p.add_argument("--demo-episodes", type=int, default=600, metavar="N",
+                   help="with --demos: demonstration episodes (their own reset keys, not the evaluation's; default 600)")
+    p.add_argument("--demo-fraction", type=float, default=0.5, metavar="F",
+                   help="with --demos: share of every batch drawn from the demonstrations (default 0.5)")
     p.add_argument("--demo-fraction-end", type=float, default=None, metavar="F",
                    help="with --demos: anneal the share linearly to F over the run's updates (default: constant)")
-    p.add_argument("--demo-pretrain", type=int, default=2000, metavar="U",
+    p.add_argument("--demo-pretrain", type=int, default=10_000, metavar="U",
                    help="with --demos: gradient updates on the demonstrations alone before the first env step "
-                        "(default 2000)")
-    p.add_argument("--demo-margin", type=float, default=1.0, metavar="W",
-                   help="with --demos: weight of DQfD's large-margin loss on demonstration samples (the agent "
-                        "config's demo_margin_weight, margin demo_margin 0.8; default 1, 0: off)")
-    p.add_argument("--demo-search", type=float, nargs=3, default=(0.05, 24, 120), metavar=("CELL", "YAW_BINS", "HORIZON"),
-                   help="with --demos: the search's cell (m), yaw bins and horizon (default 0.05 24 120)")
+                        "(default 10000)")
+    p.add_argument("--demo-margin", type=float, nargs=2, default=(20.0, 5.0), metavar=("WEIGHT", "MARGIN"),
+                   help="with --demos: DQfD's large-margin loss on demonstration samples, its weight and margin in "
+                        "Q units (the agent config's demo_margin_weight and demo_margin; default 20 5, since a goal "
+                        "pays 200 here; WEIGHT 0: off)")
+    p.add_argument("--demo-search", type=float, nargs=4, default=(0.04, 36, 150, 0.015),
+                   metavar=("CELL", "YAW_BINS", "HORIZON", "CLEARANCE"),
+                   help="with --demos: the search's cell (m), yaw bins, horizon (steps) and clearance above the "
+                        "collision range (m, a margin for the lidar noise; default 0.04 36 150 0.015)")
     p.add_argument("--baselines-only", action="store_true",
                    help="no training: evaluate the random and the scripted policy on the seeds' missions, write baselines.json")
     p.add_argument("--no-progress", action="store_true")
@@ -178,18 +181,21 @@ def parse_args(argv=None):
     if args.demos != "none":
         if args.stage == 4:
             bad("--demos search: stage 4's cylinders follow their legs; the search is written for stages 1-3")
-        if args.demo_episodes < 1 or args.demo_pretrain < 0 or args.demo_margin < 0:
+        if args.demo_episodes < 1 or args.demo_pretrain < 0 or min(args.demo_margin) < 0:
             bad("--demo-episodes must be >= 1, --demo-pretrain and --demo-margin >= 0")
         for name in ("demo_fraction", "demo_fraction_end"):
             v = getattr(args, name)
             if v is not None and not 0 <= v <= 1:
                 bad(f"--{name.replace('_', '-')} {v}: use a share in [0, 1]")
-        cell, bins, horizon = args.demo_search
-        if not (cell > 0 and bins >= 4 and horizon >= 1 and bins == int(bins) and horizon == int(horizon)):
-            bad(f"--demo-search {args.demo_search}: need CELL > 0, integer YAW_BINS >= 4 and HORIZON >= 1")
+        cell, bins, horizon, clearance = args.demo_search
+        if not (cell > 0 and bins >= 4 and horizon >= 1 and bins == int(bins) and horizon == int(horizon)
+                and clearance >= 0):
+            bad(f"--demo-search {' '.join(f'{v:g}' for v in args.demo_search)}: need CELL > 0, integer YAW_BINS >= 4, "
+                "integer HORIZON >= 1 and CLEARANCE >= 0")
     args.agent_overrides = cli.agent_overrides(args.algo, args.preset, args.agent_set)
     if args.demos != "none":
-        args.agent_overrides.setdefault("demo_margin_weight", args.demo_margin)
+        args.agent_overrides.setdefault("demo_margin_weight", args.demo_margin[0])
+        args.agent_overrides.setdefault("demo_margin", args.demo_margin[1])
     if len(set(args.seeds)) != len(args.seeds):
         bad(f"--seeds must be distinct, got {args.seeds}")
     if args.reachability is None and args.obstacle_rotation is None:
@@ -381,9 +387,9 @@ def main(argv=None):
     demos = demo_cfg = demo_info = None
     if args.demos == "search":
         from experiments import robotis_demos
-        cell, bins, horizon = args.demo_search
+        cell, bins, horizon, clearance = args.demo_search
         demos, demo_info = robotis_demos.search_demos(env, jaxnav.make(env_name, noise_sigma=0.0, **over),
-                                                      args.demo_episodes, int(horizon), cell, int(bins),
+                                                      args.demo_episodes, int(horizon), cell, int(bins), clearance,
                                                       progress=not args.no_progress)
         anneal = {} if args.demo_fraction_end is None else {   # over the run: about one update per transition
             "demo_fraction_end": args.demo_fraction_end,

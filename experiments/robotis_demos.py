@@ -24,6 +24,9 @@ from jaxnav.replay.base import Transition
 DEMO_KEY = 7_340_033
 
 
+_PATHS: dict = {}   # the search's answer per (stage config, search settings), kept for further runs in one process
+
+
 def _goal_index(candidates, goals):
     d = np.hypot(goals[:, None, 0] - candidates[None, :, 0], goals[:, None, 1] - candidates[None, :, 1])
     return np.argmin(d, 1)
@@ -63,7 +66,10 @@ def search_demos(env, search_env, episodes: int, horizon: int = 200, cell: float
 
     t0 = time.perf_counter()
     candidates = np.asarray(search_env.goal_candidates, np.float64)
-    paths, first = goal_paths(search_env, candidates, horizon, cell, yaw_bins, clearance, progress=progress)
+    memo = (repr(search_env.config), horizon, cell, yaw_bins, clearance)
+    if memo not in _PATHS:
+        _PATHS[memo] = goal_paths(search_env, candidates, horizon, cell, yaw_bins, clearance, progress=progress)
+    paths, first = _PATHS[memo]
     search_s = time.perf_counter() - t0
     if not any(p is not None for p in paths):
         raise ValueError("the search reaches no goal: no demonstrations")

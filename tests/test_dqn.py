@@ -87,6 +87,51 @@ def test_dqn_td_target_and_loss_by_hand(double, term, loss, want_y, want_loss):
     np.testing.assert_allclose(float(info["q_max"]), 2.0)
 
 
+def test_dqfd_margin_loss_by_hand_only_on_demonstrations_and_off_by_default():
+    # Q(s) = [1, 2]; margin 0.8. Demonstrated a_E = 1 leads by 1 >= 0.8: max(1 + 0.8, 2) - 2 = 0.
+    # a_E = 0: max(1, 2 + 0.8) - 1 = 1.8. TD part for a = 0: y = 0.5 + 0.9 * 5 = 5, |td| = 4: huber 3.5.
+    cfg = dqn.make_config("sb3", hidden=(), gamma=0.9, max_grad_norm=None, demo_margin_weight=2.0)
+    st = _linear_state(cfg, [[1.0, 2.0], [3.0, 4.0]], [[0.0, 0.0], [5.0, 1.0]])
+    q = jnp.array([[1.0, 2.0], [1.0, 2.0]])
+    np.testing.assert_allclose(float(dqn.margin_loss(cfg, q, jnp.array([1, 1]), jnp.ones(2))), 0.0, atol=1e-7)
+    np.testing.assert_allclose(float(dqn.margin_loss(cfg, q, jnp.array([0, 0]), jnp.ones(2))), 1.8, rtol=1e-6)
+    # averaged over the demonstrations only: one demo (1.8) and one agent sample (would be 0)
+    np.testing.assert_allclose(float(dqn.margin_loss(cfg, q, jnp.array([0, 1]), jnp.array([1.0, 0.0]))), 1.8, rtol=1e-6)
+    assert float(dqn.margin_loss(cfg, q, jnp.array([0, 0]), jnp.zeros(2))) == 0.0
+    b = _batch(action=0)
+    for mask, want in ((None, 3.5), (jnp.zeros(1), 3.5), (jnp.ones(1), 3.5 + 2.0 * 1.8)):
+        _, info = dqn.update(cfg, st, b, jax.random.PRNGKey(0), demo_mask=mask)
+        np.testing.assert_allclose(float(info["loss"]), want, rtol=1e-5)
+    off = dqn.make_config("sb3", hidden=(), gamma=0.9, max_grad_norm=None)   # default weight 0: no margin term
+    _, info = dqn.update(off, st, b, jax.random.PRNGKey(0), demo_mask=jnp.ones(1))
+    np.testing.assert_allclose(float(info["loss"]), 3.5, rtol=1e-5)
+    # the margin's gradient raises Q(s, a_E) and lowers the leading other action's: a pure-margin
+    # step (TD loss zero: terminal, y = r = Q(s, 0) = 1) moves the greedy action toward a_E = 0
+    sgd = dqn.make_config("sb3", hidden=(), max_grad_norm=None, demo_margin_weight=1.0, lr=0.05)
+    st2 = _linear_state(sgd, [[1.0, 2.0], [3.0, 4.0]], [[0.0, 0.0], [5.0, 1.0]])
+    for _ in range(40):
+        st2, _ = dqn.update(sgd, st2, _batch(term=1.0, action=0, reward=1.0), jax.random.PRNGKey(0),
+                            demo_mask=jnp.ones(1))
+    q_after = np.asarray(dqn.q_values(sgd, st2.q, jnp.array([[1.0, 0.0]])))[0]
+    assert q_after[0] > q_after[1]
+    with pytest.raises(ValueError, match="demo_margin"):
+        dqn.make_config("sb3", demo_margin_weight=-1.0)
+
+
+def test_qrdqn_adds_the_margin_on_its_mean_quantiles():
+    cfg = qrdqn.make_config("sb3", hidden=(8,), n_quantiles=4, demo_margin_weight=3.0)
+    st = qrdqn.init(cfg, jax.random.PRNGKey(1), spaces.Box(0, 1, (2,)), spaces.Discrete(3), 1)
+    b = Transition(obs=jnp.array([[0.3, 0.7], [0.9, 0.1]]), action=jnp.array([2, 0], jnp.int32),
+                   reward=jnp.array([0.5, -1.0]), next_obs=jnp.array([[0.1, 0.2], [0.5, 0.5]]),
+                   terminated=jnp.zeros(2), truncated=jnp.zeros(2))
+    _, plain = qrdqn.update(cfg, st, b, jax.random.PRNGKey(0))
+    _, demo = qrdqn.update(cfg, st, b, jax.random.PRNGKey(0), demo_mask=jnp.array([1.0, 0.0]))
+    q = dqn.q_values(cfg, st.q, b.obs)
+    want = 3.0 * float(dqn.margin_loss(cfg, q[:1], b.action[:1], jnp.ones(1)))
+    assert want > 0
+    np.testing.assert_allclose(float(demo["loss"]) - float(plain["loss"]), want, rtol=1e-4)
+
+
 def test_robotis_preset_bootstraps_from_online_net_first_and_scales_mse():
     cfg = dqn.make_config("robotis", hidden=(), dropout=0.0, gamma=0.9)
     st = _linear_state(cfg, [[1.0, 2.0], [3.0, 4.0]], [[0.0, 0.0], [5.0, 1.0]])

@@ -1,0 +1,89 @@
+"""Demonstrations from the reachability search (experiments.robotis_reachability.goal_paths,
+experiments.robotis_demos) and the robotis CLI's --demos flags."""
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+import jaxnav
+from experiments import robotis, robotis_demos
+from experiments import robotis_reachability as reach
+from jaxnav.envs.robotis import RobotisConfig, RobotisEnv
+
+
+@pytest.fixture(scope="module")
+def stage2():
+    return RobotisEnv(RobotisConfig(stage=2, noise_sigma=0.0))
+
+
+def _run(env, goal, actions):
+    """Replay `actions` from the start at time 0 toward `goal`: ('goal' | 'crash' | 'none', steps)."""
+    s = env.reset(jax.random.PRNGKey(0))
+    s = s.replace(info=dict(s.info, goal=jnp.asarray(goal, jnp.float32)))
+    step = jax.jit(env.step)
+    for i, a in enumerate(actions):
+        s = step(s, jnp.int32(a))
+        if float(s.metrics["crash"]) > 0:
+            return "crash", i + 1
+        if float(s.metrics["goal"]) > 0:
+            return "goal", i + 1
+    return "none", len(actions)
+
+
+def test_the_straight_goal_is_driven_straight_and_far_goals_have_no_path():
+    env = RobotisEnv(RobotisConfig(stage=1, noise_sigma=0.0))
+    # as in test_robotis_reachability: (0.6, 0) straight ahead is first in range after 14 steps of 0.03 m,
+    # which only 14 straight steps (action 2: no turn) achieve; (5, 5) lies outside the arena
+    paths, first = reach.goal_paths(env, np.array([[0.6, 0.0], [5.0, 5.0]]), horizon=20, cell=0.03, yaw_bins=36)
+    assert first.tolist() == [14, -1] and paths[1] is None
+    np.testing.assert_array_equal(paths[0], np.full(14, 2))
+    assert _run(env, (0.6, 0.0), paths[0]) == ("goal", 14)
+
+
+def test_paths_replay_to_the_goal_in_the_env_around_obstacles_and_agree_with_the_reachability(stage2):
+    goals = np.array([[1.0, 1.0], [0.9, 0.2], [0.0, -0.8], [-1.0, 0.5]])
+    paths, first = reach.goal_paths(stage2, goals, horizon=45, cell=0.03, yaw_bins=36)
+    ref, _ = reach.reachable_goals(stage2, goals, horizon=45, cell=0.03, yaw_bins=36)
+    assert any(p is not None for p in paths)
+    for g, p, f, r in zip(goals, paths, first, ref):
+        if p is None:
+            assert f == -1
+            continue
+        assert len(p) == f and r != -1 and f >= r   # collision-free hits only: never before the permissive search
+        assert _run(stage2, g, p) == ("goal", f)    # the exact sequence: no earlier goal, no collision
+    # a clearance keeps the scan further from the walls: never a sooner path, every one still replays
+    safe, sfirst = reach.goal_paths(stage2, goals, horizon=45, cell=0.03, yaw_bins=36, clearance=0.05)
+    for g, p, f, f0 in zip(goals, safe, sfirst, first):
+        assert f == -1 or (f0 != -1 and f >= f0)
+        if p is not None:
+            assert _run(stage2, g, p) == ("goal", f)
+
+
+def test_search_demos_records_the_env_transitions_up_to_the_first_goal(stage2):
+    env = jaxnav.make("robotis-stage2")   # lidar noise on, as in training
+    demos, info = robotis_demos.search_demos(env, stage2, 6, horizon=60, cell=0.05, yaw_bins=24, clearance=0.03)
+    assert info["episodes"] + info["replay_collisions"] == info["episodes_replayed"] == 6
+    n = demos.count
+    assert n == info["transitions"] > 0 and demos.action.dtype == np.int32 and demos.obs.shape == (n, 28)
+    # each kept episode ends at its goal (the goal reward once per episode), none terminates
+    assert np.sum(demos.reward == env.goal_reward) == info["episodes"] and np.all(demos.terminated == 0)
+    # consecutive transitions chain: next_obs of one is the obs of the next, except across episodes
+    chained = np.all(np.isclose(demos.next_obs[:-1], demos.obs[1:]), -1)
+    ends = demos.reward[:-1] == env.goal_reward
+    assert np.all(chained | ends) and not np.any(chained & ends)
+    # every episode starts from its reset: the start pose at time 0, the same scan up to the lidar noise
+    starts = np.concatenate([[0], np.flatnonzero(ends) + 1])
+    assert len(starts) == info["episodes"]
+    np.testing.assert_allclose(demos.obs[starts, :24], np.broadcast_to(demos.obs[0, :24], (len(starts), 24)), atol=0.1)
+    assert np.all(demos.obs[starts, 25] > env.config.goal_range)
+
+
+def test_demo_flags_set_the_margin_and_stay_off_by_default():
+    plain = robotis.parse_args(["--stage", "3"])
+    assert plain.demos == "none" and "demo_margin_weight" not in plain.agent_overrides
+    on = robotis.parse_args(["--stage", "3", "--demos", "search", "--demo-margin", "0.5", "3"])
+    assert on.agent_overrides["demo_margin_weight"] == 0.5 and on.agent_overrides["demo_margin"] == 3
+    assert robotis.parse_args(["--stage", "3", "--demos", "search"]).agent_overrides["demo_margin_weight"] == 20
+    # an explicit --set wins over the flag
+    both = robotis.parse_args(["--stage", "3", "--demos", "search", "--set", "demo_margin_weight=2"])
+    assert both.agent_overrides["demo_margin_weight"] == 2
