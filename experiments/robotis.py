@@ -5,6 +5,7 @@
     python -m experiments.robotis --stage 1 --preset robotis   # the ROBOTIS recipe itself
     python -m experiments.robotis --stage 2 --steps 100000 --algo qrdqn
     python -m experiments.robotis --stage 3 --set hidden=256,256 n_step=3   # agent fields on the preset
+    python -m experiments.robotis --stage 3 --demos search --set hidden=256,256 dropout=0   # + a planner's demos
 
 Default preset `robotis-fast` on every stage: the ROBOTIS recipe without its online-net bootstrap
 and with epsilon decaying linearly over the first 10 % of the run (see `jaxnav.agents.dqn`; on
@@ -37,6 +38,13 @@ search (`experiments.robotis_reachability`, committed as docs/discrete/robotis-s
 the missions that are reachable, `eval.reachable_share` (the ceiling any policy has on them).
 `baselines` in summary.json: a random and a scripted (turn toward the goal, lidar ignored) policy on
 the same missions; `--baselines-only` writes just those (baselines.json), without training.
+
+`--demos search` (stages 1-3) also learns from demonstrations: the reachability search with
+back-pointers (`experiments.robotis_demos`; it knows the map and the obstacles' motion, which the
+policy does not see) drives `--demo-episodes` training episodes (reset keys of their own, not the
+evaluation's) from time 0 to their first goal in the real env; DQN trains on them with mixed replay
+(`--demo-fraction`), `--demo-pretrain` updates on them alone first and DQfD's large-margin loss
+(`--demo-margin WEIGHT MARGIN`); summary.json's `demos` records what the search and the replays gave.
 """
 from __future__ import annotations
 
@@ -156,7 +164,7 @@ def parse_args(argv=None):
                    help="no training: evaluate the random and the scripted policy on the seeds' missions, write baselines.json")
     p.add_argument("--no-progress", action="store_true")
     cli.brief_help(p, argv, ("stage", "algo", "preset", "steps", "seeds", "num_envs", "out", "history",
-                             "baselines_only"), __doc__)
+                             "demos", "baselines_only"), __doc__)
     args = p.parse_args(argv)
     cli.check(args, positive=("steps", "num_envs", "chunk_steps", "eval_missions", "eval_episodes", "buffer_size",
                               "history"),

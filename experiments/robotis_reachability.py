@@ -134,7 +134,9 @@ def goal_paths(env, goals, horizon: int = 200, cell: float = 0.05, yaw_bins: int
     collision rule), or None where the search finds none within `horizon` steps. The same
     time-expanded search as `reachable_goals` (one pass answers every goal), keeping each kept
     state's parent and action; merging keeps the first state of a cell exactly as it is, so
-    every returned sequence replays to the state the search saw. Only collision-free states reach
+    every returned sequence replays to the state the search saw, within the goal range at its last
+    step at the latest (the goal test looks at one state per 5 mm square, so an earlier state of the
+    path can already be within range). Only collision-free states reach
     a goal here (`reachable_goals` also counts a step that reaches it while colliding); `clearance`
     (m) keeps only states whose scan stays that far above the collision range (a margin for the
     lidar noise of the env the paths are replayed in). Returns (paths, first) with `first` the
