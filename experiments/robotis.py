@@ -160,6 +160,10 @@ def parse_args(argv=None):
                    metavar=("CELL", "YAW_BINS", "HORIZON", "CLEARANCE"),
                    help="with --demos: the search's cell (m), yaw bins, horizon (steps) and clearance above the "
                         "collision range (m, a margin for the lidar noise; default 0.04 36 150 0.015)")
+    p.add_argument("--demo-paths", default=None, metavar="FILE",
+                   help="with --demos: take the demonstrations' paths from FILE (written once, offline, by "
+                        "python -m experiments.robotis_demos --out FILE; stage 3's is docs/discrete/robotis-stage3-paths.json) "
+                        "instead of searching at run time (--demo-search is then unused)")
     p.add_argument("--baselines-only", action="store_true",
                    help="no training: evaluate the random and the scripted policy on the seeds' missions, write baselines.json")
     p.add_argument("--no-progress", action="store_true")
@@ -195,6 +199,9 @@ def parse_args(argv=None):
             v = getattr(args, name)
             if v is not None and not 0 <= v <= 1:
                 bad(f"--{name.replace('_', '-')} {v}: use a share in [0, 1]")
+        if args.demo_paths is not None and not os.path.isfile(args.demo_paths):
+            bad(f"--demo-paths {args.demo_paths}: no such file (write it with python -m experiments.robotis_demos "
+                f"--stage {args.stage} --out FILE)")
         cell, bins, horizon, clearance = args.demo_search
         if not (cell > 0 and bins >= 4 and horizon >= 1 and bins == int(bins) and horizon == int(horizon)
                 and clearance >= 0):
@@ -398,7 +405,7 @@ def main(argv=None):
         cell, bins, horizon, clearance = args.demo_search
         demos, demo_info = robotis_demos.search_demos(env, jaxnav.make(env_name, noise_sigma=0.0, **over),
                                                       args.demo_episodes, int(horizon), cell, int(bins), clearance,
-                                                      progress=not args.no_progress)
+                                                      progress=not args.no_progress, paths_file=args.demo_paths)
         anneal = {} if args.demo_fraction_end is None else {   # over the run: about one update per transition
             "demo_fraction_end": args.demo_fraction_end,
             "anneal_updates": max(1, total * acfg.updates_per_step // acfg.update_every)}

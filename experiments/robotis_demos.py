@@ -11,6 +11,9 @@ the cylinders' motion; the agent's policy sees only its observation, in training
 """
 from __future__ import annotations
 
+import json
+import os
+import sys
 import time
 
 import jax
@@ -55,21 +58,67 @@ def replay(env, keys, actions, lengths):
     return jax.device_get(jax.jit(jax.vmap(one))(keys, jnp.asarray(actions, jnp.int32), jnp.asarray(lengths)))
 
 
+def save_paths(path, env, paths, settings: dict, passes: list | None = None, pass_of: list | None = None):
+    """Write the search's paths (one per goal candidate of `env`, None: none) as JSON: the settings and,
+    per candidate, its goal and its action sequence from t = 0 as a string of action digits.
+    `passes` (a list of settings dicts) and `pass_of` (per candidate: the pass whose search gave its path)
+    where several searches filled the file (`--fill`)."""
+    goals = np.asarray(env.goal_candidates, np.float64)
+    doc = {"stage": int(env.config.stage), "num_actions": int(env.config.num_actions), **settings,
+           "goals": len(goals), "goals_with_path": int(sum(p is not None for p in paths))}
+    if passes is not None:
+        doc["passes"] = passes
+    doc["per_goal"] = [{"goal": [round(float(x), 3), round(float(y), 3)],
+                        "actions": None if p is None else "".join(str(int(a)) for a in p),
+                        **({} if pass_of is None or p is None else {"pass": int(pass_of[i])})}
+                       for i, ((x, y), p) in enumerate(zip(goals, paths))]
+    os.makedirs(os.path.dirname(path) or ".", exist_ok=True)
+    with open(path, "w") as f:
+        json.dump(doc, f, indent=0)
+    return doc
+
+
+def load_paths(path, env):
+    """The paths of `save_paths`' file for `env`'s goal candidates (list of int32 arrays or None) and the
+    file's settings; raises ValueError where the file's stage or goal candidates are not `env`'s."""
+    with open(path) as f:
+        doc = json.load(f)
+    goals = np.asarray(env.goal_candidates, np.float64)
+    got = np.asarray([g["goal"] for g in doc["per_goal"]], np.float64)
+    if doc["stage"] != env.config.stage or got.shape != goals.shape or np.max(np.abs(got - goals)) > 1e-3:
+        raise ValueError(f"{path}: paths for stage {doc['stage']}'s {len(got)} goal candidates, "
+                         f"not robotis-stage{env.config.stage}'s {len(goals)}")
+    if doc["num_actions"] != env.config.num_actions:
+        raise ValueError(f"{path}: paths over {doc['num_actions']} actions, the env has {env.config.num_actions}")
+    paths = [None if g["actions"] is None else np.asarray([int(c) for c in g["actions"]], np.int32)
+             for g in doc["per_goal"]]
+    settings = {k: v for k, v in doc.items() if k not in ("per_goal", "goals", "goals_with_path")}
+    settings["pass_of"] = [g.get("pass", 0) for g in doc["per_goal"]]
+    return paths, settings
+
+
 def search_demos(env, search_env, episodes: int, horizon: int = 200, cell: float = 0.05, yaw_bins: int = 24,
-                 clearance: float = 0.03, key: int = DEMO_KEY, progress: bool = False):
+                 clearance: float = 0.03, key: int = DEMO_KEY, progress: bool = False, paths_file: str | None = None):
     """`episodes` demonstration episodes for `env` (the training env, any observation wrapper) as one
     `Transition` batch, with a summary dict. `search_env`: the unwrapped stage without lidar noise
     (the search's model). Episodes whose first goal the search does not reach are skipped (drawn
     again). The search keeps `clearance` (m) above the collision range (default 0.03: three times
-    the lidar noise's sigma); a replay that still collides in the noisy env is dropped."""
+    the lidar noise's sigma); a replay that still collides in the noisy env is dropped.
+    `paths_file`: take the paths from this file of `save_paths` (an offline search) instead of
+    searching (horizon, cell, yaw_bins and clearance are then the file's)."""
     from experiments.robotis_reachability import goal_paths
 
     t0 = time.perf_counter()
     candidates = np.asarray(search_env.goal_candidates, np.float64)
-    memo = (repr(search_env.config), horizon, cell, yaw_bins, clearance)
-    if memo not in _PATHS:
-        _PATHS[memo] = goal_paths(search_env, candidates, horizon, cell, yaw_bins, clearance, progress=progress)
-    paths, first = _PATHS[memo]
+    if paths_file is not None:
+        paths, settings = load_paths(paths_file, search_env)
+        horizon, cell, yaw_bins, clearance = (settings["horizon"], settings["cell_m"], settings["yaw_bins"],
+                                              settings["clearance_m"])
+    else:
+        memo = (repr(search_env.config), horizon, cell, yaw_bins, clearance)
+        if memo not in _PATHS:
+            _PATHS[memo] = goal_paths(search_env, candidates, horizon, cell, yaw_bins, clearance, progress=progress)
+        paths, _ = _PATHS[memo]
     search_s = time.perf_counter() - t0
     if not any(p is not None for p in paths):
         raise ValueError("the search reaches no goal: no demonstrations")
@@ -103,6 +152,64 @@ def search_demos(env, search_env, episodes: int, horizon: int = 200, cell: float
             "replay_misses": int(np.sum(~np.asarray(reached) & ~np.asarray(crashed))),
             "transitions": demos.count, "goals_with_path": int(sum(p is not None for p in paths)),
             "goal_candidates": len(candidates), "distinct_goals": int(len(set(idx[keep].tolist()))),
-            "search": {"horizon": horizon, "cell_m": cell, "yaw_bins": yaw_bins, "clearance_m": clearance, "wall_s": round(search_s, 1)},
+            "search": {"horizon": horizon, "cell_m": cell, "yaw_bins": yaw_bins, "clearance_m": clearance,
+                       "wall_s": round(search_s, 1), "paths_file": paths_file},
             "wall_s": round(time.perf_counter() - t0, 1)}
     return demos, info
+
+
+def parse_args(argv=None):
+    from jaxnav import cli
+    p = cli.ArgumentParser(prog="python -m experiments.robotis_demos",
+                           description="the search's demonstration paths once, offline: one action sequence "
+                                       "per goal candidate, written to --out (JSON)")
+    p.add_argument("--stage", type=int, default=3)
+    p.add_argument("--cell", type=float, default=0.03, help="merge states within this x / y cell (m; default 0.03)")
+    p.add_argument("--yaw-bins", type=int, default=36, help="merge states within 360 / this degrees of yaw (default 36)")
+    p.add_argument("--horizon", type=int, default=250, help="steps (default 250, the committed reachability answer's)")
+    p.add_argument("--clearance", type=float, default=0.015,
+                   help="m above the collision range (a margin for the lidar noise; default 0.015)")
+    p.add_argument("--fill", default=None, metavar="FILE",
+                   help="start from FILE's paths (an earlier run of this command) and add this search's paths for "
+                        "the goals FILE has none for; the file records each search as a pass")
+    p.add_argument("--out", required=True, help="the paths file (JSON), e.g. docs/discrete/robotis-stage3-paths.json")
+    args = p.parse_args(argv)
+    if args.horizon < 1 or args.cell <= 0 or args.yaw_bins < 4 or args.clearance < 0 or not 1 <= args.stage <= 3:
+        p.error("--stage 1-3, --horizon >= 1, --cell > 0, --yaw-bins >= 4 and --clearance >= 0")
+    return args
+
+
+def main(argv=None):
+    args = parse_args(argv)
+    from experiments.robotis_reachability import goal_paths
+    from jaxnav.envs.robotis import RobotisConfig, RobotisEnv
+
+    env = RobotisEnv(RobotisConfig(stage=args.stage, noise_sigma=0.0))
+    goals = np.asarray(env.goal_candidates, np.float64)
+    print(f"robotis-stage{args.stage}: paths to {len(goals)} goal candidates, horizon {args.horizon} steps, cells "
+          f"{args.cell} m x {360 / args.yaw_bins:.1f} deg, clearance {args.clearance} m", flush=True)
+    t0 = time.time()
+    paths, _ = goal_paths(env, goals, args.horizon, args.cell, args.yaw_bins, args.clearance, progress=True)
+    wall = time.time() - t0
+    this = {"horizon": args.horizon, "cell_m": args.cell, "yaw_bins": args.yaw_bins, "clearance_m": args.clearance,
+            "wall_s": round(wall, 1)}
+    if args.fill is None:
+        doc = save_paths(args.out, env, paths, this)
+    else:
+        old, prev = load_paths(args.fill, env)
+        passes = prev.get("passes") or [{k: prev[k] for k in this}]
+        pass_of = [po if o is not None else len(passes) for po, o in zip(prev["pass_of"], old)]
+        merged = [o if o is not None else p for o, p in zip(old, paths)]
+        added = sum(o is None and p is not None for o, p in zip(old, paths))
+        print(f"robotis-stage{args.stage}: {args.fill} has paths to {sum(o is not None for o in old)} goals; "
+              f"this search adds {added}", flush=True)
+        passes = passes + [this]
+        top = {k: max(q[k] for q in passes) if k == "horizon" else passes[0][k] for k in this}   # the first pass's settings, the longest horizon
+        top["wall_s"] = round(sum(q["wall_s"] for q in passes), 1)
+        doc = save_paths(args.out, env, merged, top, passes, pass_of)
+    print(f"robotis-stage{args.stage}: paths to {doc['goals_with_path']}/{len(goals)} goals; {wall:.0f} s; wrote {args.out}")
+    return doc
+
+
+if __name__ == "__main__":
+    sys.exit(0 if main() is not None else 1)

@@ -92,3 +92,32 @@ def test_demo_flags_set_the_margin_and_stay_off_by_default():
     # an explicit --set wins over the flag
     both = robotis.parse_args(["--stage", "3", "--demos", "search", "--set", "demo_margin_weight=2"])
     assert both.agent_overrides["demo_margin_weight"] == 2
+
+
+def test_the_shipped_stage3_paths_load_and_reach_their_goals_in_the_noise_free_env(tmp_path):
+    # docs/discrete/robotis-stage3-paths.json: python -m experiments.robotis_demos --stage 3 --out FILE
+    stage3 = RobotisEnv(RobotisConfig(stage=3, noise_sigma=0.0))
+    paths, settings = robotis_demos.load_paths("docs/discrete/robotis-stage3-paths.json", stage3)
+    assert len(paths) == len(stage3.goal_candidates) and settings["clearance_m"] > 0
+    have = [i for i, p in enumerate(paths) if p is not None]
+    assert have and all(len(paths[i]) <= settings["horizon"] for i in have)
+    # a handful of goals (the shortest, the longest and some between) replay into their goal range
+    # without a collision within the path's length
+    order = sorted(have, key=lambda i: len(paths[i]))
+    for i in {order[0], order[len(order) // 3], order[2 * len(order) // 3], order[-1]}:
+        outcome, steps = _run(stage3, stage3.goal_candidates[i], paths[i])
+        assert outcome == "goal" and steps <= len(paths[i])
+    # a file for other goal candidates is refused; save_paths writes what load_paths reads
+    with pytest.raises(ValueError):
+        robotis_demos.load_paths("docs/discrete/robotis-stage3-paths.json", RobotisEnv(RobotisConfig(stage=1)))
+    f = tmp_path / "p.json"
+    robotis_demos.save_paths(str(f), stage3, paths, {k: settings[k] for k in ("horizon", "cell_m", "yaw_bins", "clearance_m")})
+    again, _ = robotis_demos.load_paths(str(f), stage3)
+    assert all((a is None and b is None) or np.array_equal(a, b) for a, b in zip(again, paths))
+
+
+def test_demo_paths_flag_needs_an_existing_file():
+    args = robotis.parse_args(["--stage", "3", "--demos", "search", "--demo-paths", "docs/discrete/robotis-stage3-paths.json"])
+    assert args.demo_paths.endswith("robotis-stage3-paths.json")
+    with pytest.raises(SystemExit):
+        robotis.parse_args(["--stage", "3", "--demos", "search", "--demo-paths", "no/such/paths.json"])
