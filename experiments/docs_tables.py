@@ -398,6 +398,16 @@ def robotis_stage3_demos(_results: dict) -> str:
     rows = [row(f"pure RL: DQN `{plain['preset']}`, {plain['env_steps_per_seed'] // 1000}k steps (the default)", plain),
             row(f"DQN `{d['preset']}`{sets} + the search's demonstrations ({dm['episodes']} episodes, {dm['transitions']:,} "
                 f"transitions, {dm['distinct_goals']} goals), {d['env_steps_per_seed'] // 1000}k steps", d)]
+    for name in ("robotis-stage3-demos-paths-summary.json", "robotis-stage3-demos-paths1500-summary.json"):
+        offline = load(f"{DISCRETE}/{name}")   # the offline search's paths (--demo-paths docs/discrete/robotis-stage3-paths.json)
+        if offline is None:
+            continue
+        dm, o_over = offline["demos"], {k: v for k, v in offline["agent_overrides"].items() if not k.startswith("demo_")}
+        o_sets = "".join(f" {k}={','.join(map(str, v)) if isinstance(v, list) else v}" for k, v in o_over.items())
+        rows.append(row(f"DQN `{offline['preset']}`{o_sets} + the offline search's demonstrations (`--demo-paths`, "
+                        f"{dm['goals_with_path']} goals with a path; {dm['episodes']} of {dm['episodes_replayed']} episodes, "
+                        f"{dm['transitions']:,} transitions, {dm['distinct_goals']} goals), "
+                        f"{offline['env_steps_per_seed'] // 1000}k steps", offline))
     e = d["eval"]
     rows.append(["any policy (the reachability search)", f"{e['reachable_share']:.0%}", "100 %", "", "", ""])
     return table(["learner", "all missions, median [range]", "reachable missions, median [range]",

@@ -45,6 +45,8 @@ policy does not see) drives `--demo-episodes` training episodes (reset keys of t
 evaluation's) from time 0 to their first goal in the real env; DQN trains on them with mixed replay
 (`--demo-fraction`), `--demo-pretrain` updates on them alone first and DQfD's large-margin loss
 (`--demo-margin WEIGHT MARGIN`); summary.json's `demos` records what the search and the replays gave.
+`--demo-paths FILE` replays paths computed once offline (`python -m experiments.robotis_demos --stage 3
+--out FILE`; stage 3's are docs/discrete/robotis-stage3-paths.json) instead of searching at run time.
 """
 from __future__ import annotations
 

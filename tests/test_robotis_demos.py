@@ -6,6 +6,7 @@ import numpy as np
 import pytest
 
 import jaxnav
+from jaxnav import cli
 from experiments import robotis, robotis_demos
 from experiments import robotis_reachability as reach
 from jaxnav.envs.robotis import RobotisConfig, RobotisEnv
@@ -119,5 +120,5 @@ def test_the_shipped_stage3_paths_load_and_reach_their_goals_in_the_noise_free_e
 def test_demo_paths_flag_needs_an_existing_file():
     args = robotis.parse_args(["--stage", "3", "--demos", "search", "--demo-paths", "docs/discrete/robotis-stage3-paths.json"])
     assert args.demo_paths.endswith("robotis-stage3-paths.json")
-    with pytest.raises(SystemExit):
+    with pytest.raises(cli.UsageError, match="no such file"):
         robotis.parse_args(["--stage", "3", "--demos", "search", "--demo-paths", "no/such/paths.json"])
