@@ -89,8 +89,7 @@ def biped(seeds, episodes: int = 10, steps: int | None = None, push: float | Non
             out.setdefault(name, {})[str(seed)] = {k: ev[k] for k in ("episodes", "survived", "mean_reward",
                                                                       "solved_episodes", "solved")}
     if ankles:
-        policy = study.feedback_policy(env.reset(jax.random.PRNGKey(0)).obs, True)
-        theta = jax.numpy.asarray([study.ankle_feedback_theta()], jax.numpy.float32)
+        policy, theta = study.ankle_feedback(env)
         for seed in seeds:
             ev = study.test_policies(env, policy, theta, 1, jax.random.PRNGKey(study.TEST_KEY + seed),
                                      episodes=episodes, steps=steps)[0]

@@ -410,10 +410,8 @@ def passive_baselines(magnitudes=MAGNITUDES, grid=CONSTANT_GRID, episodes: int =
         if zero is not None:
             out["zero"].append(row(zero))
         if ankles:
-            import jax.numpy as jnp
-            rest = env.reset(jax.random.PRNGKey(0)).obs
-            fb = test_policies(env, feedback_policy(rest, True), jnp.asarray([ankle_feedback_theta()], jnp.float32), 1,
-                               jax.random.PRNGKey(key), episodes=episodes, steps=steps)[0]
+            fb = test_policies(env, *ankle_feedback(env), 1, jax.random.PRNGKey(key), episodes=episodes,
+                               steps=steps)[0]
             out["ankle_feedback"].append(_short(fb))
             if progress:
                 print(f"  push {mag:g} N: ankle feedback {fb['survived']}/{episodes} ({fb['mean_reward']:.1f})",
@@ -500,15 +498,22 @@ def ankle_feedback_theta(gains: dict = ANKLE_FEEDBACK, ankle_max: float = 0.3):
     return th
 
 
-def feedback_demos(train_env, rest_obs, steps: int, seed: int):
-    """DEMO_RECIPE's demonstrations: `steps` transitions (rounded up to whole vector steps) of the
-    hand-tuned ankle feedback in `train_env`, `rest_obs` the standing robot's reading."""
+def ankle_feedback(env):
+    """The hand-tuned ankle feedback on `env` (the ankle model), against its standing robot's reading:
+    (policy, params) for `test_policies` (one policy) or `policy(params, obs)`."""
     import jax
     import jax.numpy as jnp
+    return (feedback_policy(env.reset(jax.random.PRNGKey(0)).obs, True),
+            jnp.asarray([ankle_feedback_theta()], jnp.float32))
+
+
+def feedback_demos(train_env, steps: int, seed: int):
+    """DEMO_RECIPE's demonstrations: `steps` transitions (rounded up to whole vector steps) of the
+    hand-tuned ankle feedback in `train_env`."""
+    import jax
 
     from jaxnav.demos import scripted
-    policy = feedback_policy(rest_obs, True)
-    theta = jnp.asarray([ankle_feedback_theta()], jnp.float32)
+    policy, theta = ankle_feedback(train_env)
     n = DEMO_RECIPE["num_envs"]
     return scripted.record(train_env, lambda obs: policy(theta, obs), num_envs=n, steps=-(-steps // n),
                            key=jax.random.PRNGKey(DEMO_KEY + seed), noise_std=DEMO_RECIPE["noise_std"])
@@ -811,7 +816,7 @@ def run_seed(args, seed: int) -> dict:
         t0 = time.perf_counter()
         demo_steps = args.demo_steps or DEMO_RECIPE["steps"]
         # the run's own seed (a resumed run: its checkpoint's), so a resume sees the same demonstrations
-        demos = feedback_demos(train_env, test_env.reset(jax.random.PRNGKey(0)).obs, demo_steps, tcfg.seed)
+        demos = feedback_demos(train_env, demo_steps, tcfg.seed)
         demo_cfg = DemoConfig(**DEMO_RECIPE["replay"])
         ended = int(demos.terminated.sum())
         print(f"  demonstrations: {demos.count:,d} transitions of the ankle feedback, {ended} falls "

@@ -123,8 +123,7 @@ def test_default_command_learns_on_the_ankle_model_from_the_feedback_demonstrati
     # A held at 0 (a1 = tanh(-1) + noise), and no ankle action outside [-1, 1]
     args = exp.parse_args(["--demo-steps", "64"])
     train_env = jaxnav.make("biped", **exp.env_overrides(args, training=True))
-    rest = jaxnav.make("biped", **exp.env_overrides(args, training=False)).reset(jax.random.PRNGKey(0)).obs
-    demos = exp.feedback_demos(train_env, rest, 64, seed=0)
+    demos = exp.feedback_demos(train_env, 64, seed=0)
     assert demos.count == 64 and demos.action.shape == (64, 4) and demos.obs.shape == (64, 18)
     assert abs(float(np.mean(demos.action[:, 0]))) < 0.05
     assert abs(float(np.mean(demos.action[:, 1])) - np.tanh(-1.0)) < 0.05
