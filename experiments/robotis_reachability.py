@@ -77,12 +77,39 @@ def _one_per_cell(xy, cell):
     return xy[_first_per_cell(np.floor(xy / cell).astype(np.int64))]
 
 
+def _expand(step, poses, t, movers, legs):
+    """Every action from every pose (n, 3) at time t: the poses reached (A * n, 3; row a * n + i: pose i
+    after action a), alive (A * n) and the obstacles a step later. The batch is padded to a power of
+    two, so the search compiles a few shapes only."""
+    import jax.numpy as jnp
+    n = len(poses)
+    size = 1 << max(int(np.ceil(np.log2(max(n, 1)))), 6)
+    padded = np.zeros((size, 3), np.float32)
+    padded[:n] = poses
+    new_poses, alive, obstacles = step(jnp.asarray(padded), jnp.float32(t), movers, legs)
+    return np.asarray(new_poses)[:, :n].reshape(-1, 3), np.asarray(alive)[:, :n].reshape(-1), obstacles
+
+
+def _state_cells(poses, cell: float, yaw_bins: int):
+    """The (x, y, yaw) merging cell of each pose (N, 3): N x 3 integer indices."""
+    yaw_step = 2 * np.pi / yaw_bins
+    return np.stack([np.floor(poses[:, 0] / cell), np.floor(poses[:, 1] / cell),
+                     np.floor((poses[:, 2] + np.pi) / yaw_step) % yaw_bins], -1).astype(np.int64)
+
+
+def _goal_hits(xy, goals, open_goals, goal_range: float):
+    """The env's goal test, round(distance, 2) < goal_range, of the points xy (M, 2) against the open
+    goals (indices into goals), in chunks of at most about 4M distances: yields (chunk of goal
+    indices, inside [len(chunk), M] bool)."""
+    for chunk in np.array_split(open_goals, max(1, len(open_goals) * len(xy) // 4_000_000 + 1)):
+        d = np.hypot(xy[None, :, 0] - goals[chunk, None, 0], xy[None, :, 1] - goals[chunk, None, 1])
+        yield chunk, np.round(d, 2) < goal_range
+
+
 def reachable_goals(env, goals, horizon: int = 500, cell: float = 0.02, yaw_bins: int = 72,
                     progress: bool = False):
     """For each goal (G, 2): the first step (1..horizon) at which some collision-free state is
     within the env's goal range of it, or -1. Also returns per-step counts of kept states."""
-    import jax.numpy as jnp
-
     goals = np.asarray(goals, np.float64)
     base, step = _batched_step(env)
     poses = np.asarray(base.info["pose"], np.float32)[None]
@@ -91,33 +118,21 @@ def reachable_goals(env, goals, horizon: int = 500, cell: float = 0.02, yaw_bins
     counts = []
     dt = float(env.config.control_dt)
     goal_range = float(env.config.goal_range)
-    yaw_step = 2 * np.pi / yaw_bins
     for k in range(1, horizon + 1):
-        t = jnp.float32((k - 1) * dt)
-        n = len(poses)
-        size = 1 << max(int(np.ceil(np.log2(max(n, 1)))), 6)  # padded to a power of two: few compiles
-        padded = np.zeros((size, 3), np.float32)
-        padded[:n] = poses
-        new_poses, alive, (movers, legs) = step(jnp.asarray(padded), t, movers, legs)
-        new_poses = np.asarray(new_poses)[:, :n].reshape(-1, 3)
-        alive = np.asarray(alive)[:, :n].reshape(-1)
+        new_poses, alive, (movers, legs) = _expand(step, poses, (k - 1) * dt, movers, legs)
         # the env's test, round(distance, 2) < goal_range; a step that reaches the goal counts even if
         # it also collides (the env pays the goal reward then), so this is the permissive side
         open_goals = np.flatnonzero(first < 0)
         if len(open_goals):
             xy = _one_per_cell(new_poses[:, :2].astype(np.float64), 0.005)
-            for chunk in np.array_split(open_goals, max(1, len(open_goals) * len(xy) // 4_000_000 + 1)):
-                d = np.hypot(xy[None, :, 0] - goals[chunk, None, 0], xy[None, :, 1] - goals[chunk, None, 1])
-                hit = np.any(np.round(d, 2) < goal_range, axis=1)
-                first[chunk[hit]] = k
+            for chunk, inside in _goal_hits(xy, goals, open_goals, goal_range):
+                first[chunk[np.any(inside, axis=1)]] = k
         poses = new_poses[alive]
         if len(poses) == 0:
             counts.append(0)
             break
         # merge states in one (x, y, yaw) cell: keep the first
-        cells = np.stack([np.floor(poses[:, 0] / cell), np.floor(poses[:, 1] / cell),
-                          np.floor((poses[:, 2] + np.pi) / yaw_step) % yaw_bins], -1).astype(np.int64)
-        poses = poses[_first_per_cell(cells)]
+        poses = poses[_first_per_cell(_state_cells(poses, cell, yaw_bins))]
         counts.append(len(poses))
         if progress and (k % 25 == 0 or k == horizon):
             print(f"  step {k}/{horizon}: {len(poses):,} states, {np.sum(first >= 0)}/{len(goals)} goals reached",
@@ -141,8 +156,6 @@ def goal_paths(env, goals, horizon: int = 200, cell: float = 0.05, yaw_bins: int
     (m) keeps only states whose scan stays that far above the collision range (a margin for the
     lidar noise of the env the paths are replayed in). Returns (paths, first) with `first` the
     sequence lengths (-1: none)."""
-    import jax.numpy as jnp
-
     goals = np.asarray(goals, np.float64)
     base, step = _batched_step(env, clearance)
     poses = np.asarray(base.info["pose"], np.float32)[None]
@@ -152,32 +165,22 @@ def goal_paths(env, goals, horizon: int = 200, cell: float = 0.05, yaw_bins: int
     hit_action = np.full(len(goals), -1, np.int64)
     parents, actions = [], []   # per step k: each kept state's parent (in step k - 1's kept states) and action
     dt, goal_range = float(env.config.control_dt), float(env.config.goal_range)
-    yaw_step = 2 * np.pi / yaw_bins
     for k in range(1, horizon + 1):
         n = len(poses)
-        size = 1 << max(int(np.ceil(np.log2(max(n, 1)))), 6)
-        padded = np.zeros((size, 3), np.float32)
-        padded[:n] = poses
-        new_poses, alive, (movers, legs) = step(jnp.asarray(padded), jnp.float32((k - 1) * dt), movers, legs)
-        new_poses = np.asarray(new_poses)[:, :n].reshape(-1, 3)   # row a * n + i: state i after action a
-        alive_idx = np.flatnonzero(np.asarray(alive)[:, :n].reshape(-1))
+        new_poses, alive, (movers, legs) = _expand(step, poses, (k - 1) * dt, movers, legs)
+        alive_idx = np.flatnonzero(alive)
         open_goals = np.flatnonzero(first < 0)
         if len(open_goals) and len(alive_idx):
             xy_all = new_poses[alive_idx, :2].astype(np.float64)
             keep = _first_per_cell(np.floor(xy_all / 0.005).astype(np.int64))
             xy = xy_all[keep]
-            for chunk in np.array_split(open_goals, max(1, len(open_goals) * len(xy) // 4_000_000 + 1)):
-                d = np.hypot(xy[None, :, 0] - goals[chunk, None, 0], xy[None, :, 1] - goals[chunk, None, 1])
-                inside = np.round(d, 2) < goal_range
+            for chunk, inside in _goal_hits(xy, goals, open_goals, goal_range):
                 hit = np.any(inside, axis=1)
                 j = alive_idx[keep[np.argmax(inside[hit], axis=1)]]
                 first[chunk[hit]], hit_parent[chunk[hit]], hit_action[chunk[hit]] = k, j % n, j // n
         if len(alive_idx) == 0 or np.all(first >= 0):
             break
-        p = new_poses[alive_idx]
-        cells = np.stack([np.floor(p[:, 0] / cell), np.floor(p[:, 1] / cell),
-                          np.floor((p[:, 2] + np.pi) / yaw_step) % yaw_bins], -1).astype(np.int64)
-        kept = alive_idx[_first_per_cell(cells)]
+        kept = alive_idx[_first_per_cell(_state_cells(new_poses[alive_idx], cell, yaw_bins))]
         poses = new_poses[kept]
         parents.append((kept % n).astype(np.int32))
         actions.append((kept // n).astype(np.int8))
