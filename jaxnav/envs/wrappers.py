@@ -16,7 +16,8 @@ For our trainer::
 For brax's own trainers pass `wrap_env_fn=brax_wrap` (same signature as
 `brax.envs.wrappers.training.wrap`). `DiscreteActions(env, table)` turns a continuous-action
 task into a discrete one (an index picks a row of the table); `ObservationHistory(env, k)`
-shows the agent its last k observations; `RobotNoise(env, ...)` adds dropped beams, one step of
+shows the agent its last k observations; `Odometry(env, time=True, pose=False)` adds the
+episode's clock (and the odometry pose); `RobotNoise(env, ...)` adds dropped beams, one step of
 command latency and wheel-speed noise (what a real robot adds). The info keys are named in
 `jaxnav.envs.keys`.
 """
@@ -227,6 +228,69 @@ class ObservationHistory(Wrapper):
         old = state.info["obs_history"]
         state = self.env.step(state, action)
         return self._observe(state, jnp.concatenate([state.obs[..., None, :], old[..., :-1, :]], axis=-2))
+
+
+class Odometry(Wrapper):
+    """Appends what the robot's own clock and odometry know to the observation.
+
+    * `time`: the steps since the episode's reset over the episode length (0 at reset, 1 at the
+      time limit). With a time limit, time is part of the task's state (Pardo et al. 2018, "Time
+      limits in reinforcement learning"); where obstacles move on a fixed schedule from each reset
+      (ROBOTIS stage 3) it is also their phase, which a 24-beam scan shows only in part.
+    * `pose`: x and y over `pose_scale` metres, cos and sin of the yaw (`info['pose']`, the
+      robot's odometry; ROBOTIS envs).
+
+    The env, its reward and its ends are unchanged: only the agent's input grows. Apply it to the
+    single env, before `wrap_for_training`.
+    """
+
+    def __init__(self, env: Env, time: bool = True, pose: bool = False, pose_scale: float = 2.0):
+        super().__init__(env)
+        inner = base.observation_space(env)
+        if not isinstance(inner, spaces.Box) or len(inner.shape) != 1:
+            raise ValueError(f"Odometry needs a flat Box observation, got {inner.describe()}")
+        if not (time or pose):
+            raise ValueError("Odometry with neither time nor pose adds nothing")
+        if not float(pose_scale) > 0:
+            raise ValueError(f"pose_scale must be > 0, got {pose_scale}")
+        length = base.episode_length(env)
+        if time and length is None:
+            raise ValueError(f"{type(env).__name__} states no episode_length to scale the time by")
+        self.time, self.pose, self.pose_scale = bool(time), bool(pose), float(pose_scale)
+        self._inner, self._horizon = inner, float(length or 1)
+        self._extra = int(self.time) + 4 * int(self.pose)
+
+    @property
+    def observation_space(self) -> spaces.Box:
+        low = [0.0] * int(self.time) + [-np.inf, -np.inf, -1.0, -1.0] * int(self.pose)
+        high = [1.0] * int(self.time) + [np.inf, np.inf, 1.0, 1.0] * int(self.pose)
+        return spaces.Box(np.concatenate([self._inner.low_array, np.asarray(low, np.float32)]),
+                          np.concatenate([self._inner.high_array, np.asarray(high, np.float32)]),
+                          (self._inner.size + self._extra,))
+
+    @property
+    def observation_size(self) -> int:
+        return self._inner.size + self._extra
+
+    def _observe(self, state):
+        parts = [state.obs]
+        if self.time:
+            steps = state.info["step_count"].astype(jnp.float32)
+            parts.append(jnp.minimum(steps / self._horizon, 1.0)[..., None])
+        if self.pose:
+            pose = state.info["pose"]
+            parts.append(jnp.stack([pose[..., 0] / self.pose_scale, pose[..., 1] / self.pose_scale,
+                                    jnp.cos(pose[..., 2]), jnp.sin(pose[..., 2])], -1))
+        return state.replace(obs=jnp.concatenate(parts, -1))
+
+    def reset(self, rng):
+        state = self.env.reset(rng)
+        if self.pose and "pose" not in state.info:
+            raise ValueError(f"{type(base.unwrapped(self.env)).__name__} keeps no info['pose'] for Odometry(pose=True)")
+        return self._observe(state)
+
+    def step(self, state, action):
+        return self._observe(self.env.step(state, action))
 
 
 class RobotNoise(Wrapper):
