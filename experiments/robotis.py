@@ -37,7 +37,12 @@ search (`experiments.robotis_reachability`, committed as docs/discrete/robotis-s
 `--reachability FILE` for another) marks reachable: `eval.success_rate_reachable`, and the share of
 the missions that are reachable, `eval.reachable_share` (the ceiling any policy has on them).
 `baselines` in summary.json: a random and a scripted (turn toward the goal, lidar ignored) policy on
-the same missions; `--baselines-only` writes just those (baselines.json), without training.
+the same missions, and on stage 3 the planner: the safest search's path for each mission's goal
+(docs/discrete/robotis-stage3-safest-paths.json, `python -m experiments.robotis_demos --safest`)
+replayed open loop; `eval.ceiling_all_goals_under_noise` is the mean of that search's probabilities
+of reaching each goal under the lidar noise (a lower bound on the best policy's success, where the
+noise-free reachability bounds it above). `--baselines-only` writes just those (baselines.json).
+`--observe time pose` also shows the agent its clock and odometry pose (jaxnav.envs.wrappers.Odometry).
 
 `--demos search` (stages 1-3) also learns from demonstrations: the reachability search with
 back-pointers (`experiments.robotis_demos`; it knows the map and the obstacles' motion, which the
@@ -64,7 +69,7 @@ import numpy as np
 import jaxnav
 from jaxnav import agents, cli, trainer
 from jaxnav.envs.robotis import obstacle_rotation_problem
-from jaxnav.envs.wrappers import ObservationHistory
+from jaxnav.envs.wrappers import ObservationHistory, Odometry
 from jaxnav.replay.demos import DemoConfig
 from jaxnav.trainer import checkpoint, records
 from jaxnav.trainer.evaluate import make_evaluator
@@ -75,6 +80,10 @@ GOALS = {1: 0.95, 2: 0.95, 3: 0.90, 4: 0.90}
 REACHABILITY = {3: os.path.join(os.path.dirname(os.path.dirname(os.path.abspath(__file__))),
                                 "docs", "discrete", "robotis-stage3-reachability.json")}
 REACHABLE_GOAL = 0.90   # success on the reachable missions, and the share of the ceiling over all missions
+# The safest search's paths for the study's stage 3 (`python -m experiments.robotis_demos --stage 3 --safest
+# --out FILE`): per goal the action sequence most likely to reach it under the lidar noise, and that
+# probability. The planner baseline replays them on the evaluation's missions.
+SAFEST_PATHS = {3: os.path.join(os.path.dirname(REACHABILITY[3]), "robotis-stage3-safest-paths.json")}
 
 
 class ChunkStatus:
@@ -134,6 +143,10 @@ def parse_args(argv=None):
     p.add_argument("--delta-scale", type=float, default=None, metavar="X",
                    help="with --history K > 1: the newest state then the K - 1 changes between successive states, "
                         "times X (ObservationHistory's delta_scale; default: the raw stack)")
+    p.add_argument("--observe", nargs="+", default=[], choices=("time", "pose"), metavar="EXTRA",
+                   help="also show the agent its clock (time: steps since the reset / 500) and/or its odometry pose "
+                        "(pose: x, y, cos yaw, sin yaw) after the study's state (jaxnav.envs.wrappers.Odometry; "
+                        "default: the study's state only); the env, its reward and its ends are unchanged")
     p.add_argument("--explore-fraction", type=float, default=0.1, metavar="F",
                    help="presets with a linear epsilon decay it over this share of the run (default 0.1, as SB3)")
     cli.add_agent_set(p, "n_step=3 hidden=256,256", on="top of the preset")
@@ -224,6 +237,9 @@ def parse_args(argv=None):
             bad(f"--reachability {args.reachability}: {e}")
     else:
         args.reachability_map = None
+    args.planner = None   # the safest search's paths replayed: stage 3 at the study's speed
+    if args.obstacle_rotation is None and args.stage in SAFEST_PATHS and os.path.isfile(SAFEST_PATHS[args.stage]):
+        args.planner = load_planner(SAFEST_PATHS[args.stage], jaxnav.make(f"robotis-stage{args.stage}"))
     return args
 
 
@@ -277,21 +293,56 @@ def baseline_outcomes(env, key, missions: int, kind: str):
     return np.asarray(jax.device_get(run(key)))
 
 
-def baseline_rates(env, eval_keys, seeds, missions: int, reach=None) -> dict:
-    """The random and the scripted policy on each seed's evaluation missions (`baseline_outcomes`)."""
+def planner_outcomes(env, key, missions: int, planner: dict):
+    """Each evaluation mission's outcome (as `baseline_outcomes`) when the safest search's path for its
+    goal is replayed, open loop, from the mission's own reset (the same lidar noise draws as the
+    evaluator's); a mission whose goal has no path counts as a timeout. Also the search's
+    probability of each mission's path (0: none)."""
+    from experiments import robotis_demos
+    names = list(env.outcomes.names)
+    keys = jax.random.split(key, missions)
+    idx = robotis_demos._goal_index(np.asarray(env.goal_candidates, np.float64), mission_goals(env, key, missions))
+    reached, crashed = robotis_demos.mission_replay(env, keys, idx, planner["paths"])
+    pos = np.where(reached, names.index("success"), np.where(crashed, names.index("collision"), names.index("timeout")))
+    return pos, np.asarray(planner["probability"])[idx]
+
+
+def load_planner(path, env) -> dict:
+    """The safest search's paths file for `env` as {paths, probability, mean_probability, path}."""
+    from experiments import robotis_demos
+    paths, settings = robotis_demos.load_paths(path, env)
+    if settings.get("search") != "safest" or "probability" not in settings:
+        raise ValueError(f"{path}: not a file of the safest search (python -m experiments.robotis_demos --safest)")
+    prob = np.asarray(settings["probability"], np.float64)
+    return {"paths": paths, "probability": prob, "mean_probability": float(prob.mean()),
+            "goals_with_path": int(sum(p is not None for p in paths)), "path": path}
+
+
+def baseline_rates(env, eval_keys, seeds, missions: int, reach=None, planner=None) -> dict:
+    """The random and the scripted policy on each seed's evaluation missions (`baseline_outcomes`), and
+    with `planner` (`load_planner`) the safest search's paths replayed on them (`planner_outcomes`)."""
     names = list(env.outcomes.names)
     baselines = {}
-    for kind in ("random", "scripted"):   # trivial policies on each seed's missions
+    for kind in ("random", "scripted") + (("planner",) if planner is not None else ()):
         rows = []
         for i, seed in enumerate(seeds):
-            pos = baseline_outcomes(env, eval_keys[i], missions, kind)
+            if kind == "planner":
+                pos, prob = planner_outcomes(env, eval_keys[i], missions, planner)
+            else:
+                pos = baseline_outcomes(env, eval_keys[i], missions, kind)
             row = {"seed": seed, "success_rate": float(np.mean(pos == names.index("success")))}
+            if kind == "planner":   # what the paths' probabilities predict on these missions
+                row["expected_success_rate"] = float(np.mean(prob))
             if reach is not None:
                 row.update(reachable_split(mission_goals(env, eval_keys[i], missions), pos, names,
                                            reach["reachable"]))
             rows.append(row)
         b = [r["success_rate"] for r in rows]
         baselines[kind] = {"success_rate": float(np.median(b)), "success_rate_range": [min(b), max(b)], "per_seed": rows}
+        if kind == "planner":
+            baselines[kind].update({"paths": os.path.relpath(planner["path"]),
+                                    "mean_probability_all_goals": planner["mean_probability"],
+                                    "goals_with_path": planner["goals_with_path"]})
         if reach is not None:
             br = [r["success_rate_reachable"] for r in rows if r["success_rate_reachable"] is not None]
             baselines[kind]["success_rate_reachable"] = float(np.median(br)) if br else None
@@ -376,6 +427,8 @@ def main(argv=None):
     env_name = f"robotis-stage{args.stage}"
     over = {} if args.obstacle_rotation is None else {"obstacle_rotation": args.obstacle_rotation}
     env = jaxnav.make(env_name, **over)
+    if args.observe:
+        env = Odometry(env, time="time" in args.observe, pose="pose" in args.observe)
     if args.history > 1:
         env = ObservationHistory(env, args.history, args.delta_scale)
     acfg = agents.make_config(args.algo, args.preset, **args.agent_overrides)
@@ -394,7 +447,8 @@ def main(argv=None):
     eval_keys = jnp.stack([jax.random.PRNGKey(1000 + seed) for seed in args.seeds])
     if args.baselines_only:
         doc = {"env": env_name, "seeds": args.seeds, "missions_per_seed": args.eval_missions,
-               "baselines": baseline_rates(env, eval_keys, args.seeds, args.eval_missions, args.reachability_map)}
+               "baselines": baseline_rates(env, eval_keys, args.seeds, args.eval_missions, args.reachability_map,
+                                            args.planner)}
         with open(os.path.join(out, "baselines.json"), "w") as f:
             json.dump(_finite(doc), f, indent=1)
         print(f"{env_name}: " + ", ".join(f"{k} {v['success_rate']:.0%}" for k, v in doc["baselines"].items())
@@ -480,14 +534,14 @@ def main(argv=None):
             "train_ep_return_last": float(np.nanmean([r["ep_return"] for r in last])),
             "train_episodes": int(sum(r["episodes"] for r in rows))})
     plot(res.rows, args.seeds, out, title)
-    baselines = baseline_rates(env, eval_keys, args.seeds, args.eval_missions, reach)
+    baselines = baseline_rates(env, eval_keys, args.seeds, args.eval_missions, reach, args.planner)
     sr = [s["success_rate"] for s in per_seed]
     gpe = [s["goals_per_episode"] for s in per_seed]
     cf = [s["collision_free"] for s in per_seed]
     goal = GOALS[args.stage]
     summary = {
         "env": env_name, "obstacle_rotation": env.obstacle_rotation if args.stage == 3 else None,
-        "history": args.history, "delta_scale": args.delta_scale,
+        "history": args.history, "delta_scale": args.delta_scale, "observe": sorted(set(args.observe)),
         "explore_fraction": args.explore_fraction, "agent_overrides": args.agent_overrides,
         "algo": args.algo, "preset": args.preset, "seeds": args.seeds,
         "env_steps_per_seed": sched.num_chunks * sched.steps_per_chunk, "num_envs": args.num_envs,
@@ -515,9 +569,13 @@ def main(argv=None):
             "goal_reachable": REACHABLE_GOAL, "goal_of_ceiling": REACHABLE_GOAL, "goal_reachable_reached": met,
             "reachability": {k: reach[k] for k in ("goals", "cell_m", "yaw_bins", "horizon")}
             | {"path": os.path.relpath(reach["path"])}})
+        if args.planner is not None:   # under the lidar noise: the safest search's paths (a lower bound on the ceiling)
+            summary["eval"]["ceiling_all_goals_under_noise"] = args.planner["mean_probability"]
         line = (f"; on reachable missions {[None if s['success_rate_reachable'] is None else round(s['success_rate_reachable'], 2) for s in per_seed]}"
                 f" (reachable share {[round(x, 2) for x in share]}, ceiling over all goals {reach['reachable_share']:.0%}; "
                 f"goal {REACHABLE_GOAL:.0%} of reachable and of the ceiling: {'reached' if met else 'not reached'})")
+        if "planner" in baselines:
+            line += f"; the planner's paths replayed {baselines['planner']['success_rate']:.0%}"
     summary["wall_s"] = time.perf_counter() - t_start
     with open(os.path.join(out, "summary.json"), "w") as f:
         json.dump(_finite(summary), f, indent=1)

@@ -38,7 +38,8 @@ def _goal_index(candidates, goals):
 def replay(env, keys, actions, lengths):
     """Replay each episode's action sequence (actions [E, L] padded, lengths [E]) in `env` from
     `env.reset(key)`; returns (Transition [E, L], valid [E, L] 0/1, reached [E], crashed [E]) where
-    an episode stops at its first goal or collision (valid marks the steps before and at it)."""
+    an episode stops at its first goal or collision (valid marks the steps before and at it; a step
+    that does both is a goal, as the evaluator counts it)."""
     def one(key, acts, n):
         s0 = env.reset(key)
 
@@ -49,7 +50,10 @@ def replay(env, keys, actions, lengths):
             valid = live & (i < n)
             tr = Transition(s.obs, a, ns.reward, ns.obs, ns.metrics["crash"], jnp.zeros(()))
             ended = (ns.metrics["goal"] > 0) | (ns.metrics["crash"] > 0)
-            return (ns, valid & ~ended), (tr, valid, valid & (ns.metrics["goal"] > 0), valid & (ns.metrics["crash"] > 0))
+            # a step that reaches the goal and collides is the goal (the env pays the goal reward, the
+            # evaluator counts a success): not a crashed replay
+            goal = valid & (ns.metrics["goal"] > 0)
+            return (ns, valid & ~ended), (tr, valid, goal, valid & (ns.metrics["crash"] > 0) & ~goal)
 
         _, (tr, valid, goal, crash) = jax.lax.scan(step, (s0, jnp.bool_(True)),
                                                    (jnp.arange(acts.shape[0]), acts))
@@ -58,11 +62,64 @@ def replay(env, keys, actions, lengths):
     return jax.device_get(jax.jit(jax.vmap(one))(keys, jnp.asarray(actions, jnp.int32), jnp.asarray(lengths)))
 
 
-def save_paths(path, env, paths, settings: dict, passes: list | None = None, pass_of: list | None = None):
+def mission_replay(env, keys, goals_idx, paths, goal_xy=None):
+    """Replay the path of each mission's goal in `env` from `env.reset(key)` (the env's own lidar noise
+    for that key): reached [E] and crashed [E] bool. `goals_idx` [E]: each mission's goal candidate;
+    a mission whose goal has no path is neither (not reached). `goal_xy` (E, 2): put this goal into
+    each reset state instead of the key's own (the same path under other noise draws)."""
+    lengths = np.asarray([0 if paths[i] is None else len(paths[i]) for i in goals_idx])
+    acts = np.zeros((len(goals_idx), max(int(lengths.max()), 1)), np.int32)
+    for r, i in enumerate(goals_idx):
+        if paths[i] is not None:
+            acts[r, :lengths[r]] = paths[i]
+
+    def one(key, goal, a, n):
+        s0 = env.reset(key)
+        if goal_xy is not None:
+            s0 = s0.replace(info={**s0.info, "goal": goal})
+        return _replay_one(env, s0, a, n)
+
+    goal = jnp.zeros((len(goals_idx), 2), jnp.float32) if goal_xy is None else jnp.asarray(goal_xy, jnp.float32)
+    reached, crashed = jax.jit(jax.vmap(one))(keys, goal, jnp.asarray(acts), jnp.asarray(lengths))
+    return np.asarray(reached), np.asarray(crashed)
+
+
+def _replay_one(env, s0, acts, n):
+    def step(c, x):
+        s, live = c
+        i, a = x
+        ns = env.step(s, a)
+        valid = live & (i < n)
+        goal, crash = valid & (ns.metrics["goal"] > 0), valid & (ns.metrics["crash"] > 0)
+        return (ns, valid & ~goal & ~crash), (goal, crash & ~goal)
+
+    _, (goal, crash) = jax.lax.scan(step, (s0, jnp.bool_(True)), (jnp.arange(acts.shape[0]), acts))
+    return jnp.any(goal), jnp.any(crash)
+
+
+def path_survival(env, paths, trials: int = 200, key: int = DEMO_KEY + 1):
+    """Per goal candidate of `env`: the share of `trials` replays of its path (from t = 0, each under
+    its own lidar noise draws) that reach the goal without a collision; 0 where it has no path. The
+    mean over the candidates is what the planner scores on missions drawn uniformly among them."""
+    goals = np.asarray(env.goal_candidates, np.float64)
+    out = np.zeros(len(goals))
+    with_path = [i for i, p in enumerate(paths) if p is not None]
+    for start in range(0, len(with_path), 16):   # 16 goals x trials replays per call (one shape: padded)
+        chunk = with_path[start:start + 16]
+        idx = np.repeat(np.asarray(chunk + [chunk[-1]] * (16 - len(chunk))), trials)
+        keys = jax.random.split(jax.random.fold_in(jax.random.PRNGKey(key), start), len(idx))
+        reached, _ = mission_replay(env, keys, idx, paths, goal_xy=goals[idx])
+        out[chunk] = reached.reshape(16, trials).mean(1)[:len(chunk)]
+    return out
+
+
+def save_paths(path, env, paths, settings: dict, passes: list | None = None, pass_of: list | None = None,
+               probability=None):
     """Write the search's paths (one per goal candidate of `env`, None: none) as JSON: the settings and,
     per candidate, its goal and its action sequence from t = 0 as a string of action digits.
     `passes` (a list of settings dicts) and `pass_of` (per candidate: the pass whose search gave its path)
-    where several searches filled the file (`--fill`)."""
+    where several searches filled the file (`--fill`); `probability` (per candidate) the safest search's
+    probability that its path reaches the goal under the lidar noise."""
     goals = np.asarray(env.goal_candidates, np.float64)
     doc = {"stage": int(env.config.stage), "num_actions": int(env.config.num_actions), **settings,
            "goals": len(goals), "goals_with_path": int(sum(p is not None for p in paths))}
@@ -70,7 +127,8 @@ def save_paths(path, env, paths, settings: dict, passes: list | None = None, pas
         doc["passes"] = passes
     doc["per_goal"] = [{"goal": [round(float(x), 3), round(float(y), 3)],
                         "actions": None if p is None else "".join(str(int(a)) for a in p),
-                        **({} if pass_of is None or p is None else {"pass": int(pass_of[i])})}
+                        **({} if pass_of is None or p is None else {"pass": int(pass_of[i])}),
+                        **({} if probability is None else {"probability": round(float(probability[i]), 4)})}
                        for i, ((x, y), p) in enumerate(zip(goals, paths))]
     os.makedirs(os.path.dirname(path) or ".", exist_ok=True)
     with open(path, "w") as f:
@@ -88,6 +146,8 @@ def load_paths(path, env):
     if doc["stage"] != env.config.stage or got.shape != goals.shape or np.max(np.abs(got - goals)) > 1e-3:
         raise ValueError(f"{path}: paths for stage {doc['stage']}'s {len(got)} goal candidates, "
                          f"not robotis-stage{env.config.stage}'s {len(goals)}")
+    if "probability" in doc["per_goal"][0]:
+        doc["probability"] = [g["probability"] for g in doc["per_goal"]]
     if doc["num_actions"] != env.config.num_actions:
         raise ValueError(f"{path}: paths over {doc['num_actions']} actions, the env has {env.config.num_actions}")
     paths = [None if g["actions"] is None else np.asarray([int(c) for c in g["actions"]], np.int32)
@@ -169,6 +229,16 @@ def parse_args(argv=None):
     p.add_argument("--horizon", type=int, default=250, help="steps (default 250, the committed reachability answer's)")
     p.add_argument("--clearance", type=float, default=0.015,
                    help="m above the collision range (a margin for the lidar noise; default 0.015)")
+    p.add_argument("--safest", action="store_true",
+                   help="per goal the path most likely to reach it under the lidar noise (robotis_reachability."
+                        "safest_paths: cells keep their most probable state; --clearance and --final-step-any unused) "
+                        "and its probability; default: the first collision-free path with --clearance")
+    p.add_argument("--tolerance", type=float, default=0.0, metavar="P",
+                   help="with --safest: per goal the shortest path within P of the goal's best probability "
+                        "(default 0: the most probable path)")
+    p.add_argument("--final-step-any", action="store_true",
+                   help="the step that reaches the goal may collide or come within the clearance (the env scores it "
+                        "as the goal); every earlier step keeps the clearance (default: every step does)")
     p.add_argument("--fill", default=None, metavar="FILE",
                    help="start from FILE's paths (an earlier run of this command) and add this search's paths for "
                         "the goals FILE has none for; the file records each search as a pass")
@@ -176,28 +246,45 @@ def parse_args(argv=None):
     args = p.parse_args(argv)
     if args.horizon < 1 or args.cell <= 0 or args.yaw_bins < 4 or args.clearance < 0 or not 1 <= args.stage <= 3:
         p.error("--stage 1-3, --horizon >= 1, --cell > 0, --yaw-bins >= 4 and --clearance >= 0")
+    if not 0 <= args.tolerance < 1 or (args.tolerance and not args.safest):
+        p.error("--tolerance P needs --safest and 0 <= P < 1")
+    if args.safest and (args.fill is not None or args.final_step_any):
+        p.error("--safest answers every goal itself and lets the goal step collide: no --fill, no --final-step-any")
     return args
 
 
 def main(argv=None):
     args = parse_args(argv)
-    from experiments.robotis_reachability import goal_paths
+    from experiments.robotis_reachability import goal_paths, safest_paths
     from jaxnav.envs.robotis import RobotisConfig, RobotisEnv
 
     env = RobotisEnv(RobotisConfig(stage=args.stage, noise_sigma=0.0))
     goals = np.asarray(env.goal_candidates, np.float64)
     print(f"robotis-stage{args.stage}: paths to {len(goals)} goal candidates, horizon {args.horizon} steps, cells "
-          f"{args.cell} m x {360 / args.yaw_bins:.1f} deg, clearance {args.clearance} m", flush=True)
+          f"{args.cell} m x {360 / args.yaw_bins:.1f} deg, "
+          + ("the most probable under the lidar noise" if args.safest else f"clearance {args.clearance} m"), flush=True)
     t0 = time.time()
-    paths, _ = goal_paths(env, goals, args.horizon, args.cell, args.yaw_bins, args.clearance, progress=True)
+    prob = None
+    if args.safest:
+        sigma = RobotisConfig(stage=args.stage).noise_sigma   # the noise of the env the paths are replayed in
+        paths, prob, _ = safest_paths(env, goals, args.horizon, args.cell, args.yaw_bins, sigma, progress=True,
+                                      tolerance=args.tolerance)
+    else:
+        paths, _ = goal_paths(env, goals, args.horizon, args.cell, args.yaw_bins, args.clearance, progress=True,
+                              final_step_any=args.final_step_any)
     wall = time.time() - t0
     this = {"horizon": args.horizon, "cell_m": args.cell, "yaw_bins": args.yaw_bins, "clearance_m": args.clearance,
-            "wall_s": round(wall, 1)}
+            "final_step_any": args.final_step_any, "wall_s": round(wall, 1)}
+    if args.safest:
+        this = {"search": "safest", "horizon": args.horizon, "cell_m": args.cell, "yaw_bins": args.yaw_bins,
+                "clearance_m": 0.0, "sigma_m": sigma, "final_step_any": True, "tolerance": args.tolerance,
+                "wall_s": round(wall, 1),
+                "mean_probability": round(float(np.mean(prob)), 4)}
     if args.fill is None:
-        doc = save_paths(args.out, env, paths, this)
+        doc = save_paths(args.out, env, paths, this, probability=prob)
     else:
         old, prev = load_paths(args.fill, env)
-        passes = prev.get("passes") or [{k: prev[k] for k in this}]
+        passes = prev.get("passes") or [{k: prev.get(k, False) for k in this}]
         pass_of = [po if o is not None else len(passes) for po, o in zip(prev["pass_of"], old)]
         merged = [o if o is not None else p for o, p in zip(old, paths)]
         added = sum(o is None and p is not None for o, p in zip(old, paths))
@@ -207,7 +294,9 @@ def main(argv=None):
         top = {k: max(q[k] for q in passes) if k == "horizon" else passes[0][k] for k in this}   # the first pass's settings, the longest horizon
         top["wall_s"] = round(sum(q["wall_s"] for q in passes), 1)
         doc = save_paths(args.out, env, merged, top, passes, pass_of)
-    print(f"robotis-stage{args.stage}: paths to {doc['goals_with_path']}/{len(goals)} goals; {wall:.0f} s; wrote {args.out}")
+    extra = "" if prob is None else f" (reached under the lidar noise with probability {np.mean(prob):.1%} on average over all goals)"
+    print(f"robotis-stage{args.stage}: paths to {doc['goals_with_path']}/{len(goals)} goals{extra}; {wall:.0f} s; "
+          f"wrote {args.out}")
     return doc
 
 

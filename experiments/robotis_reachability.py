@@ -143,7 +143,7 @@ def reachable_goals(env, goals, horizon: int = 500, cell: float = 0.02, yaw_bins
 
 
 def goal_paths(env, goals, horizon: int = 200, cell: float = 0.05, yaw_bins: int = 24, clearance: float = 0.0,
-               progress: bool = False):
+               progress: bool = False, final_step_any: bool = False):
     """For each goal (G, 2): a discrete action sequence that takes the robot from the start pose at
     time 0 into the goal range without a collision (the env's noise-free kinematics, scan and
     collision rule), or None where the search finds none within `horizon` steps. The same
@@ -154,8 +154,10 @@ def goal_paths(env, goals, horizon: int = 200, cell: float = 0.05, yaw_bins: int
     path can already be within range). Only collision-free states reach
     a goal here (`reachable_goals` also counts a step that reaches it while colliding); `clearance`
     (m) keeps only states whose scan stays that far above the collision range (a margin for the
-    lidar noise of the env the paths are replayed in). Returns (paths, first) with `first` the
-    sequence lengths (-1: none)."""
+    lidar noise of the env the paths are replayed in). `final_step_any`: the step that reaches the
+    goal may also collide or come closer than the clearance (the env scores such a step as the goal,
+    as `reachable_goals` counts it; every earlier step still keeps the clearance), so the last step
+    needs no margin for the noise. Returns (paths, first) with `first` the sequence lengths (-1: none)."""
     goals = np.asarray(goals, np.float64)
     base, step = _batched_step(env, clearance)
     poses = np.asarray(base.info["pose"], np.float32)[None]
@@ -170,13 +172,15 @@ def goal_paths(env, goals, horizon: int = 200, cell: float = 0.05, yaw_bins: int
         new_poses, alive, (movers, legs) = _expand(step, poses, (k - 1) * dt, movers, legs)
         alive_idx = np.flatnonzero(alive)
         open_goals = np.flatnonzero(first < 0)
-        if len(open_goals) and len(alive_idx):
-            xy_all = new_poses[alive_idx, :2].astype(np.float64)
+        # the states a goal may be reached in: collision-free (and clear) ones, or every one
+        hit_idx = np.arange(len(new_poses)) if final_step_any else alive_idx
+        if len(open_goals) and len(hit_idx):
+            xy_all = new_poses[hit_idx, :2].astype(np.float64)
             keep = _first_per_cell(np.floor(xy_all / 0.005).astype(np.int64))
             xy = xy_all[keep]
             for chunk, inside in _goal_hits(xy, goals, open_goals, goal_range):
                 hit = np.any(inside, axis=1)
-                j = alive_idx[keep[np.argmax(inside[hit], axis=1)]]
+                j = hit_idx[keep[np.argmax(inside[hit], axis=1)]]
                 first[chunk[hit]], hit_parent[chunk[hit]], hit_action[chunk[hit]] = k, j % n, j // n
         if len(alive_idx) == 0 or np.all(first >= 0):
             break
@@ -198,6 +202,114 @@ def goal_paths(env, goals, horizon: int = 200, cell: float = 0.05, yaw_bins: int
             i = int(parents[k][i])
         paths.append(np.asarray(seq[::-1], np.int32))
     return paths, first
+
+
+def _batched_step_survival(env, sigma: float):
+    """As `_batched_step`, but with each step's log-probability of passing the collision test under the
+    lidar's Gaussian range noise instead of `alive`: the test fails when some beam reads below the
+    collision range, beam by beam independently, so log P = sum_i log Phi((r_i - range) / sigma) over
+    the noise-free ranges r_i of the scan after the step (a range at the scan's clamp: probability 0)."""
+    import jax
+    import jax.numpy as jnp
+    from jax.scipy.stats import norm
+
+    base = env.reset(jax.random.PRNGKey(0))
+    beams = int(env.lidar_config.num_beams)
+
+    def one(pose, t, movers, legs, action):
+        info = dict(base.info, pose=pose, time=t, movers=movers, legs=legs)
+        nxt = env.step(base.replace(info=info), action)
+        ranges = nxt.obs[:beams]   # the env's noise-free state: [0:beams] are the ranges
+        logp = norm.logcdf((ranges - env.config.collision_range) / sigma)
+        # a range at the scan's lower clamp hides how much closer the surface is: count it as a collision,
+        # so a path's probability here never exceeds its true one
+        logp = jnp.where(ranges <= env.lidar_config.range_min + 1e-6, -jnp.inf, logp)
+        return nxt.info["pose"], jnp.sum(logp)
+
+    def step(poses, t, movers, legs):
+        acts = jnp.arange(env.config.num_actions, dtype=jnp.int32)
+        new_poses, logp = jax.vmap(lambda a: jax.vmap(lambda p: one(p, t, movers, legs, a))(poses))(acts)
+        return new_poses, logp, env.move_obstacles(movers, legs, t + env.config.control_dt)
+
+    return base, jax.jit(step)
+
+
+def safest_paths(env, goals, horizon: int = 250, cell: float = 0.03, yaw_bins: int = 36, sigma: float = 0.01,
+                 floor: float = 0.05, progress: bool = False, tolerance: float = 0.0):
+    """For each goal (G, 2): the action sequence from the start pose at time 0 with the highest
+    probability of reaching the goal under the lidar noise (sigma m per beam, the env's 0.01), and that
+    probability; None and 0 where none above `floor` is found. The noise moves nothing (the kinematics
+    and the cylinders are exact), it only fails the collision test at random, so a mission's best
+    success probability over every policy is the best over action sequences of the product of the
+    steps' passing probabilities (`_batched_step_survival`); the step that reaches the goal needs
+    none (the env scores it as the goal). The same time-expanded search as `goal_paths`, but a cell
+    keeps its most probable state (not the first), a state below `floor` is dropped, and a goal keeps
+    the best of every step that reaches it. Merging drops states, so each probability is that of a
+    real path: a lower bound on the best policy's (the noise-free `reachable_goals` bounds it above).
+    `tolerance` > 0: per goal the shortest path whose probability is within `tolerance` of the goal's
+    best (a learner imitates a short path more easily than one that waits and detours).
+    Returns (paths, probability [G], length [G], -1: none)."""
+    goals = np.asarray(goals, np.float64)
+    base, step = _batched_step_survival(env, sigma)
+    poses = np.asarray(base.info["pose"], np.float32)[None]
+    score = np.zeros(1)   # log P(no collision so far) of each kept state
+    movers, legs = base.info["movers"], base.info["legs"]
+    best = np.full(len(goals), -np.inf)
+    # per goal and step: the most probable state reaching it then, its parent and action
+    step_val = np.full((len(goals), horizon), -np.inf)
+    step_parent = np.full((len(goals), horizon), -1, np.int64)
+    step_action = np.full((len(goals), horizon), -1, np.int64)
+    parents, actions = [], []
+    dt, goal_range, log_floor = float(env.config.control_dt), float(env.config.goal_range), float(np.log(floor))
+    for k in range(1, horizon + 1):
+        n = len(poses)
+        new_poses, logp, (movers, legs) = _expand(step, poses, (k - 1) * dt, movers, legs)
+        parent_score = np.tile(score, env.config.num_actions)          # row a * n + i: pose i's score
+        # the goal test: a state reaching a goal carries its parent's probability (the goal step needs none)
+        order = np.argsort(-parent_score, kind="stable")
+        cells = np.floor(new_poses[order, :2].astype(np.float64) / 0.005).astype(np.int64)
+        top = order[_first_per_cell(cells)]                              # the most probable state per 5 mm square
+        # the goals this step can matter for: every goal with a tolerance (an earlier, nearly as good
+        # arrival is kept for the choice at the end), otherwise those whose best it can still raise
+        useful = np.arange(len(goals)) if tolerance > 0 else np.flatnonzero(best < parent_score.max())
+        if len(useful):
+            xy = new_poses[top, :2].astype(np.float64)
+            for chunk, inside in _goal_hits(xy, goals, useful, goal_range):
+                cand = np.where(inside, parent_score[top][None, :], -np.inf)
+                j = np.argmax(cand, axis=1)
+                val = cand[np.arange(len(chunk)), j]
+                hit = val > -np.inf
+                g, jj = chunk[hit], top[j[hit]]
+                step_val[g, k - 1], step_parent[g, k - 1], step_action[g, k - 1] = val[hit], jj % n, jj // n
+                best[g] = np.maximum(best[g], val[hit])
+        cum = parent_score + np.asarray(logp, np.float64)
+        alive_idx = np.flatnonzero(cum >= log_floor)
+        if len(alive_idx) == 0:
+            break
+        # merge: per (x, y, yaw) cell the most probable state
+        alive_idx = alive_idx[np.argsort(-cum[alive_idx], kind="stable")]
+        kept = alive_idx[_first_per_cell(_state_cells(new_poses[alive_idx], cell, yaw_bins))]
+        poses, score = new_poses[kept], cum[kept]
+        parents.append((kept % n).astype(np.int32))
+        actions.append((kept // n).astype(np.int8))
+        if progress and (k % 25 == 0 or k == horizon):
+            print(f"  step {k}/{horizon}: {len(poses):,} states, {np.sum(best >= log_floor)}/{len(goals)} goals, "
+                  f"mean best probability {np.mean(np.exp(best)):.3f}", flush=True)
+    paths, prob = [], np.zeros(len(goals))
+    first = np.full(len(goals), -1, np.int64)
+    for g in range(len(goals)):
+        if best[g] < log_floor:
+            paths.append(None)
+            continue
+        ok = np.exp(step_val[g]) >= np.exp(best[g]) - tolerance - 1e-12 if tolerance > 0 else step_val[g] >= best[g]
+        first[g] = int(np.argmax(ok)) + 1   # the earliest step at the best (within the tolerance)
+        prob[g] = float(np.exp(step_val[g, first[g] - 1]))
+        seq, i = [int(step_action[g, first[g] - 1])], int(step_parent[g, first[g] - 1])
+        for kk in range(first[g] - 2, -1, -1):
+            seq.append(int(actions[kk][i]))
+            i = int(parents[kk][i])
+        paths.append(np.asarray(seq[::-1], np.int32))
+    return paths, prob, first
 
 
 def parse_args(argv=None):

@@ -122,3 +122,73 @@ def test_demo_paths_flag_needs_an_existing_file():
     assert args.demo_paths.endswith("robotis-stage3-paths.json")
     with pytest.raises(cli.UsageError, match="no such file"):
         robotis.parse_args(["--stage", "3", "--demos", "search", "--demo-paths", "no/such/paths.json"])
+
+
+def test_a_goal_step_may_collide_only_with_final_step_any(stage2):
+    goals = np.array([[1.0, 1.0], [0.9, 0.2], [0.0, -0.8], [-1.0, 0.5]])
+    strict, f_strict = reach.goal_paths(stage2, goals, horizon=45, cell=0.03, yaw_bins=36, clearance=0.05)
+    loose, f_loose = reach.goal_paths(stage2, goals, horizon=45, cell=0.03, yaw_bins=36, clearance=0.05,
+                                      final_step_any=True)
+    # the looser goal test can only reach a goal sooner, and every path still ends in its goal range
+    assert all(fl != -1 and fl <= fs for fs, fl in zip(f_strict, f_loose) if fs != -1)
+    for g, p in zip(goals, loose):
+        if p is not None:
+            assert _run(stage2, g, p)[0] == "goal"
+
+
+def test_safest_paths_probabilities_are_what_their_replays_under_the_noise_score(stage2):
+    goals = np.array([[1.0, 1.0], [0.9, 0.2], [0.0, -0.8], [-1.0, 0.5], [5.0, 5.0]])
+    paths, prob, length = reach.safest_paths(stage2, goals, horizon=45, cell=0.03, yaw_bins=36, sigma=0.01)
+    assert paths[-1] is None and prob[-1] == 0 and length[-1] == -1      # outside the arena
+    have = [i for i, p in enumerate(paths) if p is not None]
+    assert len(have) >= 3 and all(len(paths[i]) == length[i] for i in have)
+    for i in have:   # noise-free, each path reaches its goal (a collision only at the goal step)
+        assert _run(stage2, goals[i], paths[i])[0] == "goal"
+    # the oracle: replays under the env's own lidar noise (0.01 m) reach each goal as often as the search's
+    # product of per-step passing probabilities says (binomial sd <= 0.025 at 400 trials)
+    noisy = jaxnav.make("robotis-stage2")
+    idx = np.repeat(np.asarray(have), 400)
+    keys = jax.random.split(jax.random.PRNGKey(5), len(idx))
+    reached, crashed = robotis_demos.mission_replay(noisy, keys, idx, paths, goal_xy=goals[idx])
+    freq = reached.reshape(len(have), 400).mean(1)
+    np.testing.assert_allclose(freq, prob[have], atol=0.08)
+    assert np.all(reached | crashed)   # a path either reaches its goal or collides on the way
+    # with a tolerance: per goal a path no longer than the safest one, within the tolerance of its probability
+    short, sprob, slen = reach.safest_paths(stage2, goals, horizon=45, cell=0.03, yaw_bins=36, sigma=0.01, tolerance=0.1)
+    assert [p is None for p in short] == [p is None for p in paths]
+    assert np.all(slen[have] <= length[have]) and np.all(sprob[have] >= prob[have] - 0.1 - 1e-9)
+    assert np.all(sprob[have] <= prob[have] + 1e-9)
+    # the first collision-free path with no clearance is no more likely to survive than the safest one
+    first, _ = reach.goal_paths(stage2, goals[have], horizon=45, cell=0.03, yaw_bins=36)
+    idx2 = np.repeat(np.arange(len(have)), 400)
+    r2, _ = robotis_demos.mission_replay(noisy, keys, idx2, first, goal_xy=goals[have][idx2])
+    assert np.all(r2.reshape(len(have), 400).mean(1) <= prob[have] + 0.08)
+
+
+def test_a_mission_without_a_path_is_neither_reached_nor_crashed(stage2):
+    paths = [None, np.asarray([2] * 14, np.int32)]
+    keys = jax.random.split(jax.random.PRNGKey(0), 2)
+    env = RobotisEnv(RobotisConfig(stage=1, noise_sigma=0.0))
+    reached, crashed = robotis_demos.mission_replay(env, keys, np.array([0, 1]), paths,
+                                                    goal_xy=np.array([[0.6, 0.0], [0.6, 0.0]]))
+    assert reached.tolist() == [False, True] and not crashed.any()
+
+
+def test_the_planner_baseline_replays_the_shipped_safest_paths_on_the_missions():
+    # docs/discrete/robotis-stage3-safest-paths.json: python -m experiments.robotis_demos --stage 3 --safest --out FILE
+    env = jaxnav.make("robotis-stage3")
+    planner = robotis.load_planner(robotis.SAFEST_PATHS[3], env)
+    prob = planner["probability"]
+    assert len(prob) == len(env.goal_candidates) and np.all((prob >= 0) & (prob <= 1))
+    assert planner["goals_with_path"] == int(np.sum(prob > 0)) and planner["mean_probability"] == pytest.approx(prob.mean())
+    key = jax.random.PRNGKey(1000)   # seed 0's evaluation missions
+    pos, mission_prob = robotis.planner_outcomes(env, key, 20, planner)
+    names = list(env.outcomes.names)
+    won = pos == names.index("success")
+    assert np.all(mission_prob[won] > 0)                          # only a goal with a path is ever reached
+    assert np.all(pos[mission_prob == 0] == names.index("timeout"))
+    assert robotis.parse_args(["--stage", "3"]).planner["path"] == robotis.SAFEST_PATHS[3]
+    assert robotis.parse_args(["--stage", "3", "--obstacle-rotation", "0.25"]).planner is None   # not the study's speed
+    # a paths file of the first-path search carries no probabilities: refused as a planner
+    with pytest.raises(ValueError, match="safest"):
+        robotis.load_planner("docs/discrete/robotis-stage3-paths.json", env)
