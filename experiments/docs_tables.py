@@ -358,6 +358,9 @@ def _reachable(per_seed: list[dict]) -> str:
     return _pct_span(statistics.median(v), min(v), max(v))
 
 
+BASELINE_NAMES = {"planner": "planner: the safest search's path for the goal, replayed (it knows the map and the cylinders)"}
+
+
 def robotis_stage3(_results: dict) -> str:
     """Stage 3 against the ceiling of the reachability search: all missions and the reachable ones."""
     s, base = _robotis(3)
@@ -370,9 +373,16 @@ def robotis_stage3(_results: dict) -> str:
              _rate(e), _pct_span(e["success_rate_reachable"], *e["success_rate_reachable_range"]),
              _pct_span(e["reachable_share"], *e["reachable_share_range"]),
              ("reached" if reached else "not reached") + f" ({goal})"]]
-    rows += [[name, _rate(b), _reachable(b["per_seed"]), "the same missions", ""] for name, b in base.items()]
-    rows.append(["any policy (the search)", f"{e['reachable_share']:.0%}", "100 %",
+    rows += [[BASELINE_NAMES.get(name, name), _rate(b), _reachable(b["per_seed"]), "the same missions", ""]
+             for name, b in base.items()]
+    rows.append(["any policy without the lidar noise (the reachability search)", f"{e['reachable_share']:.0%}", "100 %",
                  f"{e['ceiling_all_goals']:.0%} of all {e['reachability']['goals']} goals", ""])
+    if "planner" in base:   # the safest search: what a policy can expect under the noise, at least
+        pl = base["planner"]
+        exp = [p["expected_success_rate"] for p in pl["per_seed"]]
+        rows.append(["any policy under the lidar noise, at least (the safest search's probabilities)",
+                     _pct_span(statistics.median(exp), min(exp), max(exp)), "",
+                     f"{pl['mean_probability_all_goals']:.0%} over all {e['reachability']['goals']} goals", ""])
     return table(["policy", "all missions, median [range]", "reachable missions, median [range]",
                   "reachable share of the missions (the ceiling)", "goal"], rows)
 
@@ -398,18 +408,30 @@ def robotis_stage3_demos(_results: dict) -> str:
     rows = [row(f"pure RL: DQN `{plain['preset']}`, {plain['env_steps_per_seed'] // 1000}k steps (the default)", plain),
             row(f"DQN `{d['preset']}`{sets} + the search's demonstrations ({dm['episodes']} episodes, {dm['transitions']:,} "
                 f"transitions, {dm['distinct_goals']} goals), {d['env_steps_per_seed'] // 1000}k steps", d)]
-    for name in ("robotis-stage3-demos-paths-summary.json", "robotis-stage3-demos-paths1500-summary.json"):
-        offline = load(f"{DISCRETE}/{name}")   # the offline search's paths (--demo-paths docs/discrete/robotis-stage3-paths.json)
+    for name in ("robotis-stage3-demos-paths-summary.json", "robotis-stage3-demos-paths1500-summary.json",
+                 "robotis-stage3-demos-short-imitation-summary.json", "robotis-stage3-demos-short-summary.json"):
+        offline = load(f"{DISCRETE}/{name}")   # the offline search's paths (--demo-paths docs/discrete/robotis-stage3-*paths.json)
         if offline is None:
             continue
         dm, o_over = offline["demos"], {k: v for k, v in offline["agent_overrides"].items() if not k.startswith("demo_")}
         o_sets = "".join(f" {k}={','.join(map(str, v)) if isinstance(v, list) else v}" for k, v in o_over.items())
-        rows.append(row(f"DQN `{offline['preset']}`{o_sets} + the offline search's demonstrations (`--demo-paths`, "
+        obs = f" --observe {' '.join(offline['observe'])}" if offline.get("observe") else ""
+        which = "safest search's short" if "short" in name else "offline search's"
+        rows.append(row(f"DQN `{offline['preset']}`{o_sets}{obs} + the {which} demonstrations (`--demo-paths`, "
                         f"{dm['goals_with_path']} goals with a path; {dm['episodes']} of {dm['episodes_replayed']} episodes, "
-                        f"{dm['transitions']:,} transitions, {dm['distinct_goals']} goals), "
-                        f"{offline['env_steps_per_seed'] // 1000}k steps", offline))
+                        f"{dm['transitions']:,} transitions, {dm['distinct_goals']} goals; "
+                        f"{dm['config']['pretrain_updates']:,} pretraining updates, margin weight "
+                        f"{offline['agent_overrides'].get('demo_margin_weight', 0):g} x {offline['agent_overrides'].get('demo_margin', 0):g}), "
+                        f"{max(offline['env_steps_per_seed'] // 1000, 1)}k steps", offline))
     e = d["eval"]
-    rows.append(["any policy (the reachability search)", f"{e['reachable_share']:.0%}", "100 %", "", "", ""])
+    planner = _robotis(3)[1].get("planner")
+    if planner is not None:
+        rows.append([BASELINE_NAMES["planner"], _rate(planner), _reachable(planner["per_seed"]),
+                     ", ".join(f"{round(p['success_rate'] * e['missions_per_seed'])}/{e['missions_per_seed']}"
+                               for p in planner["per_seed"]),
+                     ", ".join(f"{p['reached_reachable']}/{p['reachable_missions']}" for p in planner["per_seed"]), ""])
+    rows.append(["any policy without the lidar noise (the reachability search)", f"{e['reachable_share']:.0%}", "100 %",
+                 "", "", ""])
     return table(["learner", "all missions, median [range]", "reachable missions, median [range]",
                   "reached per seed (0, 1, 2)", "reachable reached per seed", "goal"], rows)
 
