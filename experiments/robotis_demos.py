@@ -35,28 +35,31 @@ def _goal_index(candidates, goals):
     return np.argmin(d, 1)
 
 
+def _replay_scan(env, s0, acts, n, record: bool):
+    """Replay `acts` (its first `n`) from `s0` until the first goal or collision: per step (the
+    Transition when `record`, else None; valid; goal; crashed). A step that does both is a goal, as
+    the evaluator counts it (the env pays the goal reward): not a crashed replay."""
+    def step(c, x):
+        s, live = c
+        i, a = x
+        ns = env.step(s, a)
+        valid = live & (i < n)
+        goal = valid & (ns.metrics["goal"] > 0)
+        crash = valid & (ns.metrics["crash"] > 0) & ~goal
+        tr = Transition(s.obs, a, ns.reward, ns.obs, ns.metrics["crash"], jnp.zeros(())) if record else None
+        return (ns, valid & ~goal & ~crash), (tr, valid, goal, crash)
+
+    _, out = jax.lax.scan(step, (s0, jnp.bool_(True)), (jnp.arange(acts.shape[0]), acts))
+    return out
+
+
 def replay(env, keys, actions, lengths):
     """Replay each episode's action sequence (actions [E, L] padded, lengths [E]) in `env` from
     `env.reset(key)`; returns (Transition [E, L], valid [E, L] 0/1, reached [E], crashed [E]) where
     an episode stops at its first goal or collision (valid marks the steps before and at it; a step
     that does both is a goal, as the evaluator counts it)."""
     def one(key, acts, n):
-        s0 = env.reset(key)
-
-        def step(c, x):
-            s, live = c
-            i, a = x
-            ns = env.step(s, a)
-            valid = live & (i < n)
-            tr = Transition(s.obs, a, ns.reward, ns.obs, ns.metrics["crash"], jnp.zeros(()))
-            ended = (ns.metrics["goal"] > 0) | (ns.metrics["crash"] > 0)
-            # a step that reaches the goal and collides is the goal (the env pays the goal reward, the
-            # evaluator counts a success): not a crashed replay
-            goal = valid & (ns.metrics["goal"] > 0)
-            return (ns, valid & ~ended), (tr, valid, goal, valid & (ns.metrics["crash"] > 0) & ~goal)
-
-        _, (tr, valid, goal, crash) = jax.lax.scan(step, (s0, jnp.bool_(True)),
-                                                   (jnp.arange(acts.shape[0]), acts))
+        tr, valid, goal, crash = _replay_scan(env, env.reset(key), acts, n, record=True)
         return tr, valid, jnp.any(goal), jnp.any(crash)
 
     return jax.device_get(jax.jit(jax.vmap(one))(keys, jnp.asarray(actions, jnp.int32), jnp.asarray(lengths)))
@@ -77,24 +80,12 @@ def mission_replay(env, keys, goals_idx, paths, goal_xy=None):
         s0 = env.reset(key)
         if goal_xy is not None:
             s0 = s0.replace(info={**s0.info, "goal": goal})
-        return _replay_one(env, s0, a, n)
+        _, _, reached, crashed = _replay_scan(env, s0, a, n, record=False)
+        return jnp.any(reached), jnp.any(crashed)
 
     goal = jnp.zeros((len(goals_idx), 2), jnp.float32) if goal_xy is None else jnp.asarray(goal_xy, jnp.float32)
     reached, crashed = jax.jit(jax.vmap(one))(keys, goal, jnp.asarray(acts), jnp.asarray(lengths))
     return np.asarray(reached), np.asarray(crashed)
-
-
-def _replay_one(env, s0, acts, n):
-    def step(c, x):
-        s, live = c
-        i, a = x
-        ns = env.step(s, a)
-        valid = live & (i < n)
-        goal, crash = valid & (ns.metrics["goal"] > 0), valid & (ns.metrics["crash"] > 0)
-        return (ns, valid & ~goal & ~crash), (goal, crash & ~goal)
-
-    _, (goal, crash) = jax.lax.scan(step, (s0, jnp.bool_(True)), (jnp.arange(acts.shape[0]), acts))
-    return jnp.any(goal), jnp.any(crash)
 
 
 def path_survival(env, paths, trials: int = 200, key: int = DEMO_KEY + 1):
